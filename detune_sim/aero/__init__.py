@@ -1,0 +1,1 @@
+"""Unsteady aerodynamics of supersonic flat-plate cascades (see README, 'Aerodynamic method')."""

@@ -1,0 +1,385 @@
+"""Infinite flat-plate cascade in supersonic flow with a subsonic leading-edge locus.
+
+Method (README, 'Aerodynamic method'): every blade carries a pressure-jump layer D (transformed
+variable, kernels.py); the blades' fields superpose exactly, and the phase condition makes the
+layer of blade n the reference blade's, times exp(i m phi) (phi = sigma for a uniform cascade, the
+pair phase beta for alternate spacing).  Tangency on the reference blade(s) gives a second-kind
+integral equation on the chord,
+    sum_n c_n [ D(x - s_n) + int G_n(x - xi) D(xi) d xi ] = (2/beta) V(x) exp(i mu x),
+with the Mach-line shifts s_n (exact delta terms) and smooth kernels G_n.  Only the nearest blade
+above and every blade below reach the reference blade; the sum over blades below is carried
+explicitly for ``periods`` periods and its remainder is estimated by a geometric tail
+(``Discretisation.tail``).  The chord is cut into cells whose edges include every point where D
+jumps (Mach waves from neighbours' edges and their reflections), D is constant per cell and the
+equation is averaged over each cell (Galerkin).
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..geometry import Cascade, validate_k
+from .tail import WaveTail
+from .kernels import UGrid, Wavenumbers, antiderivatives, hermite, pressure_kernel, velocity_kernel
+
+ODD, EVEN = 0, 1   # index order of the 2x2 matrices: rows = reference blade, columns = set
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """cells: uniform cells on the chord (jump points are added); du: kernel node spacing;
+    periods: geometric periods summed explicitly below the reference blade; tail: add the
+    geometric estimate of the remainder; max_jumps: cap on tracked jump points."""
+
+    cells: int = 200
+    du: float = 1.0 / 400.0
+    periods: int = 150
+    tail: bool = True
+    tail_window: int = 30
+    max_jumps: int = 400
+
+    def __post_init__(self):
+        if self.cells < 4:
+            raise ValueError(f"cells must be >= 4, got {self.cells}")
+        if not 0.0 < self.du <= 0.1:
+            raise ValueError(f"du must be in (0, 0.1], got {self.du}")
+        if self.periods < 4:
+            raise ValueError(f"periods must be >= 4, got {self.periods}")
+
+
+@dataclass
+class _Source:
+    target: int      # reference-blade type of the target (0 for P = 1)
+    kind: int        # type of the source blade
+    pair: int        # period index m of the source (phase exp(i m phi))
+    dx: float        # x offset of the source leading edge (chords)
+    y: float         # |Y| offset (beta * |dy|)
+    y_signed: float  # Y of target minus source
+    shift: float     # Mach-line shift s = dx + |Y|
+
+
+@dataclass
+class TunedResult:
+    """Uniform cascade: per interblade phase angle sigma (rad), C_M and C_L per radian."""
+
+    sigma: np.ndarray
+    cm: np.ndarray
+    cl: np.ndarray
+
+
+@dataclass
+class PairResult:
+    """Alternate spacing: per pair phase beta (rad) the 2x2 moment and lift matrices,
+    rows = reference blade (odd, even), columns = moving set (odd, even)."""
+
+    beta: np.ndarray
+    cm_matrix: np.ndarray
+    cl_matrix: np.ndarray
+
+
+@dataclass
+class SurfacePressure:
+    """Chordwise distributions on one reference blade for one phase, per radian of the motion.
+
+    x: cell edges (chords); values are cell averages: cp_upper, cp_lower, dcp = lower - upper."""
+
+    x: np.ndarray
+    cp_upper: np.ndarray
+    cp_lower: np.ndarray
+    dcp: np.ndarray
+
+
+class CascadeSolver:
+    """Aerodynamic operator of one cascade at one reduced frequency.
+
+    Precomputes the blade kernels once; each phase then costs one dense solve."""
+
+    def __init__(self, cascade: Cascade, k: float, disc: Discretisation = Discretisation()):
+        self.cascade = cascade
+        self.k = validate_k(k)
+        self.disc = disc
+        self.waves = Wavenumbers.of(cascade.mach, self.k)
+        self.types = cascade.period
+        self.sources = self._enumerate_sources()
+        self.edges = self._cell_edges()
+        grid_jumps = sorted({s.shift for s in self.sources})
+        self.grid = UGrid.build(disc.du, grid_jumps)
+        g = [antiderivatives(self.grid, s.shift, s.dx,
+                             lambda x, s=s: velocity_kernel(x, s.y, self.waves)) for s in self.sources]
+        self._g1 = np.array([a for a, _ in g])
+        self._g2 = np.array([b for _, b in g])
+        self._pressure = None
+        self._galerkin = _GalerkinMap(self.grid, self.edges)
+        self._shift_mats = {}
+        for i, s in enumerate(self.sources):
+            if abs(s.shift) < 1.0:
+                self._shift_mats[i] = _overlap_matrix(self.edges, s.shift)
+        self._rhs = self._motion_rhs()
+        self._groups = self._group_sources()
+        self._tails = self._fit_tails(self._g1, self._g2) if disc.tail else {}
+
+    # ----------------------------------------------------------------- geometry of the sum
+    def _enumerate_sources(self):
+        c, w = self.cascade, self.waves
+        beta = c.beta
+        out = []
+        for target in range(self.types):
+            t_ref = 1 if (self.types == 2 and target == ODD) else 0   # odd reference = blade 1
+            lo = -self.types * self.disc.periods - t_ref
+            for n in range(lo, 3 + t_ref):
+                dx, dy = c.offset(c.locus_position(n) - c.locus_position(t_ref))
+                ys = -beta * float(dy)
+                shift = float(dx) + abs(ys)
+                if shift >= 1.0:
+                    continue
+                kind = 0 if self.types == 1 else (ODD if n % 2 else EVEN)
+                pair = n if self.types == 1 else n // 2
+                out.append(_Source(target, kind, pair, float(dx), abs(ys), ys, shift))
+        return out
+
+    def _cell_edges(self):
+        shifts = [(s.target, s.kind, s.shift) for s in self.sources if 0 < abs(s.shift) < 1.0]
+        jumps = {(t, 0.0) for t in range(self.types)} | {(t, 1.0) for t in range(self.types)}
+        frontier = set(jumps)
+        found = set()
+        while frontier and len(found) < self.disc.max_jumps:
+            new = set()
+            for target, kind, sh in shifts:
+                for (t, y) in frontier:
+                    if t == kind:
+                        x = round(y + sh, 12)
+                        if 0.0 < x < 1.0 and (target, x) not in found:
+                            new.add((target, x))
+            found |= new
+            frontier = new
+        self.jump_points = np.array(sorted({x for _, x in found}))
+        base = np.linspace(0.0, 1.0, self.disc.cells + 1)
+        return np.unique(np.concatenate([base, self.jump_points]))
+
+    # ----------------------------------------------------------------- assembly and solve
+    def _motion_rhs(self):
+        """Cell averages of (2/beta) V exp(i mu x) per unit alpha, V = -[1 + i k (x - x0)]."""
+        gx, gw = np.polynomial.legendre.leggauss(6)
+        a, b = self.edges[:-1, None], self.edges[1:, None]
+        x = a + 0.5 * (b - a) * (gx + 1.0)
+        v = -(1.0 + 1j * self.k * (x - self.cascade.x0)) * np.exp(1j * self.waves.mu * x)
+        return (2.0 / self.waves.beta) * np.sum(0.5 * gw * v, axis=1)
+
+    def _phases(self, phi):
+        """c_n = exp(i m phi) exp(i mu dx) per source, for each phase (n_phi, n_src)."""
+        m = np.array([s.pair for s in self.sources])
+        dx = np.array([s.dx for s in self.sources])
+        return np.exp(1j * (np.outer(phi, m) + self.waves.mu * dx))
+
+    def _group_sources(self):
+        """Source indices per (target, kind), ordered by period."""
+        out = {}
+        for i, s in enumerate(self.sources):
+            out.setdefault((s.target, s.kind), []).append(i)
+        return {key: sorted(v, key=lambda i: self.sources[i].pair) for key, v in out.items()}
+
+    def _fit_tails(self, g1, g2):
+        """WaveTail per (target, kind) from the last periods of the explicit sum."""
+        c, w = self.cascade, self.waves
+        da, dy = c.offset(self.types)
+        theta = w.nu * np.sqrt(da ** 2 - (w.beta * dy) ** 2)
+        window = min(self.disc.tail_window, self.disc.periods // 2)
+        tails = {}
+        for key, sel in self._groups.items():
+            below = [i for i in sel if self.sources[i].pair < 0][:window]
+            if len(below) < window:
+                continue
+            js = -np.array([self.sources[i].pair for i in below], dtype=float)
+            vals = np.concatenate([g1[below], g2[below]], axis=1)
+            dx_ref = self.sources[below[0]].dx + js[0] * da
+            tail = WaveTail.fit(js, vals, theta, float(da), float(dx_ref))
+            tails[key] = _SplitTail(tail, g1.shape[1])
+        return tails
+
+    def _kernel_sums(self, phi, g1, g2, tails):
+        """Phase-weighted sums of the blade antiderivatives per (target, kind), with tails."""
+        ph = self._phases(np.array([phi]))[0]
+        out = {}
+        for key, sel in self._groups.items():
+            c = ph[sel]
+            s1, s2 = c @ g1[sel], c @ g2[sel]
+            if key in tails:
+                t1, t2 = tails[key].sum(phi, self.waves.mu)
+                s1, s2 = s1 + t1, s2 + t2
+            out[key] = (s1, s2)
+        return out
+
+    def _matrix(self, phi):
+        """System matrix (types*Nc, types*Nc) for one phase."""
+        nc = self.edges.size - 1
+        a = np.zeros((self.types * nc, self.types * nc), complex)
+        ph = self._phases(np.array([phi]))[0]
+        for (target, kind), (g1, g2) in self._kernel_sums(phi, self._g1, self._g2, self._tails).items():
+            block = self._galerkin.apply(g2, g1)
+            for i in self._groups[(target, kind)]:
+                if i in self._shift_mats:
+                    block = block + ph[i] * self._shift_mats[i]
+            a[target * nc:(target + 1) * nc, kind * nc:(kind + 1) * nc] = block
+        return a
+
+    def _solve(self, phi, rhs_cols):
+        """Cell averages of D for each phase: (n_phi, types*Nc, n_rhs)."""
+        return np.array([np.linalg.solve(self._matrix(p), rhs_cols) for p in np.atleast_1d(phi)])
+
+    def _loads(self, d):
+        """(C_L, C_M) from cell averages of D on one blade (last axis = cells)."""
+        gx, gw = np.polynomial.legendre.leggauss(6)
+        a, b = self.edges[:-1, None], self.edges[1:, None]
+        x = a + 0.5 * (b - a) * (gx + 1.0)
+        w = 0.5 * (b - a) * gw * np.exp(-1j * self.waves.mu * x)
+        wl = np.sum(w, axis=1)
+        wm = np.sum(w * (self.cascade.x0 - x), axis=1)
+        # dCp = Cp_lower - Cp_upper = -2 D exp(-i mu x)
+        return -2.0 * d @ wl, -2.0 * d @ wm
+
+    def tuned(self, sigma) -> TunedResult:
+        """C_M, C_L of the uniform cascade for interblade phase angles sigma (rad)."""
+        if self.types != 1:
+            raise ValueError("tuned() needs spacing_detuning = 0; use pair() for alternate spacing")
+        sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
+        d = self._solve(sigma, self._rhs[:, None])[:, :, 0]
+        cl, cm = self._loads(d)
+        return TunedResult(sigma, cm, cl)
+
+    def pair(self, beta) -> PairResult:
+        """2x2 moment/lift matrices per pair phase beta (rad); works for d = 0 too."""
+        beta = np.atleast_1d(np.asarray(beta, dtype=float))
+        if self.types == 1:
+            return _pair_from_tuned(self, beta)
+        nc = self.edges.size - 1
+        rhs = np.zeros((2 * nc, 2), complex)
+        rhs[ODD * nc:(ODD + 1) * nc, ODD] = self._rhs
+        rhs[EVEN * nc:(EVEN + 1) * nc, EVEN] = self._rhs
+        d = self._solve(beta, rhs)                     # (nb, 2nc, 2)
+        cm = np.zeros((beta.size, 2, 2), complex)
+        cl = np.zeros_like(cm)
+        for t in (ODD, EVEN):
+            dt = np.swapaxes(d[:, t * nc:(t + 1) * nc, :], 1, 2)   # (nb, set, nc)
+            cl[:, t, :], cm[:, t, :] = self._loads(dt)
+        return PairResult(beta, cm, cl)
+
+    # ----------------------------------------------------------------- surface pressures
+    def surface_pressure(self, phi: float, moving=None) -> list:
+        """Upper/lower Cp on each reference blade for phase phi (rad).
+
+        moving: for alternate spacing, which set moves with unit amplitude ('odd', 'even') or a
+        complex pair (a_odd, a_even); default: both sets with unit amplitude."""
+        nc = self.edges.size - 1
+        if self.types == 1:
+            amp = np.array([1.0])
+        elif moving is None:
+            amp = np.array([1.0, 1.0])
+        elif isinstance(moving, str):
+            amp = np.array([moving == "odd", moving == "even"], dtype=complex)
+        else:
+            amp = np.asarray(moving, dtype=complex)
+        rhs = np.concatenate([a * self._rhs for a in amp])
+        d = self._solve(np.array([phi]), rhs[:, None])[0, :, 0]
+        ph = self._phases(np.array([phi]))[0]
+        pg1, pg2 = self._pressure_antiderivatives()
+        shift_p = self._pressure_shifts()
+        out = []
+        xc = 0.5 * (self.edges[:-1] + self.edges[1:])
+        emu = _cell_avg_exp(self.edges, -self.waves.mu)
+        for t in range(self.types):
+            pinc = np.zeros(nc, complex)
+            for kind in range(self.types):
+                sel = [i for i, s in enumerate(self.sources)
+                       if s.target == t and s.kind == kind and s.pair != 0 or
+                       (s.target == t and s.kind == kind and s.pair == 0 and s.dx != 0.0)]
+                if not sel:
+                    continue
+                c = ph[sel]
+                dk = d[kind * nc:(kind + 1) * nc]
+                pinc += self._galerkin.apply(c @ pg2[sel], c @ pg1[sel]) @ dk
+                for i in sel:
+                    if i in shift_p:
+                        pinc += ph[i] * shift_p[i] @ dk
+            dt = d[t * nc:(t + 1) * nc]
+            # back to physical pressure: multiply by exp(-i mu x) (cell-averaged weight)
+            pu = (0.5 * dt + pinc) * emu
+            pl = (-0.5 * dt + pinc) * emu
+            out.append(SurfacePressure(self.edges.copy(), 2 * pu, 2 * pl, 2 * (pl - pu)))
+        del xc
+        return out
+
+    def _pressure_antiderivatives(self):
+        if self._pressure is None:
+            g = [antiderivatives(self.grid, s.shift, s.dx,
+                                 lambda x, s=s: pressure_kernel(x, s.y_signed, self.waves))
+                 if s.y > 0 else (np.zeros(self.grid.nodes.size), np.zeros(self.grid.nodes.size))
+                 for s in self.sources]
+            self._pressure = (np.array([a for a, _ in g]), np.array([b for _, b in g]))
+        return self._pressure
+
+    def _pressure_shifts(self):
+        """0.5 sgn(Y) D(x - s) terms of the incident pressure (blades other than the target)."""
+        out = {}
+        for i, s in enumerate(self.sources):
+            if s.y > 0 and abs(s.shift) < 1.0:
+                out[i] = 0.5 * np.sign(s.y_signed) * _overlap_matrix(self.edges, s.shift)
+        return out
+
+
+@dataclass
+class _SplitTail:
+    """A WaveTail fitted on [G1, G2] side by side; sum() returns them apart."""
+
+    tail: WaveTail
+    n: int
+
+    def sum(self, phi, mu):
+        v = self.tail.sum(phi, mu)
+        return v[:self.n], v[self.n:]
+
+
+class _GalerkinMap:
+    """Cell-averaged double integrals int_ci int_cm G(x - xi) from G2, G1 node values (Hermite)."""
+
+    def __init__(self, grid: UGrid, edges):
+        self.grid = grid
+        p, q = edges[:-1, None], edges[1:, None]
+        c, d = edges[None, :-1], edges[None, 1:]
+        self.terms = [(q - c, 1.0), (p - c, -1.0), (q - d, -1.0), (p - d, 1.0)]
+        self.width = (q - p)
+
+    def apply(self, g2, g1):
+        total = 0.0
+        for pts, sign in self.terms:
+            total = total + sign * hermite(self.grid, g2, g1, np.clip(pts, -1.0, 1.0))
+        return total / self.width
+
+
+def _overlap_matrix(edges, shift):
+    """W[i, m] = |(cell i - shift) intersect cell m| / |cell i|."""
+    p, q = edges[:-1, None] - shift, edges[1:, None] - shift
+    c, d = edges[None, :-1], edges[None, 1:]
+    ov = np.clip(np.minimum(q, d) - np.maximum(p, c), 0.0, None)
+    return ov / (q - p)
+
+
+def _cell_avg_exp(edges, a):
+    """Cell averages of exp(i a x)."""
+    p, q = edges[:-1], edges[1:]
+    if a == 0.0:
+        return np.ones(p.size, complex)
+    return (np.exp(1j * a * q) - np.exp(1j * a * p)) / (1j * a * (q - p))
+
+
+def _pair_from_tuned(solver: CascadeSolver, beta):
+    """For d = 0: the 2x2 matrices from C_M at sigma and sigma + pi, 2 sigma = beta."""
+    sig = 0.5 * beta
+    r0, r1 = solver.tuned(sig), solver.tuned(sig + np.pi)
+    # eigenvectors: (a_odd, a_even) = (exp(i sigma), 1) with C_M(sigma), (-exp(i sigma), 1) with C_M(sigma+pi)
+    cm = np.zeros((beta.size, 2, 2), complex)
+    cl = np.zeros_like(cm)
+    e = np.exp(1j * sig)
+    for out, a, b in ((cm, r0.cm, r1.cm), (cl, r0.cl, r1.cl)):
+        out[:, ODD, ODD] = out[:, EVEN, EVEN] = 0.5 * (a + b)
+        out[:, ODD, EVEN] = 0.5 * e * (a - b)
+        out[:, EVEN, ODD] = 0.5 * (a - b) / e
+    return PairResult(beta, cm, cl)

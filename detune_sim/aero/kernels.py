@@ -1,0 +1,131 @@
+"""Blade-to-blade kernels of the dipole (pressure-jump) formulation, and their antiderivatives.
+
+Transformed variables (PHYSICS.md): P = p exp(i mu x), Y = beta y, mu = k M^2/beta^2,
+nu = k M/beta^2, kappa = k/beta^2; P obeys P_xx - P_YY + nu^2 P = 0 with x time-like.  A layer of
+pressure jump D(xi) = [P] on a blade radiates, at (X, Y) relative to the source point,
+  normal velocity  (beta/2) [ delta(X - |Y|) + H(X - |Y|) g(X, |Y|) ] * D,
+  g = -nu X J1(nu r)/r + i kappa J0(nu r) + (nu^2 - kappa^2) h(X, Y),   r = sqrt(X^2 - Y^2),
+  h = int_|Y|^X exp(i kappa (X - X')) J0(nu sqrt(X'^2 - Y^2)) dX'
+and pressure  (1/2) sgn(Y) delta(X - |Y|) - (1/2) H(X - |Y|) nu Y J1(nu r)/r.
+Because all blades are parallel plates of unit chord, the kernel between a target point x and a
+source point xi depends on u = x - xi only; the solver needs its first and second antiderivatives
+G1, G2 in u on [-1, 1], computed here by Gauss-Legendre quadrature on a node grid that contains
+the kernel's jump (the Mach line u = s).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import j0, j1
+
+_GU, _GW = np.polynomial.legendre.leggauss(6)      # per u-interval
+_HU, _HW = np.polynomial.legendre.leggauss(8)      # per rho-panel of the h integral
+_PANEL = 0.25                                       # max rho-panel length for h
+
+
+@dataclass(frozen=True)
+class Wavenumbers:
+    """mu, nu, kappa, beta for (mach, k)."""
+
+    beta: float
+    mu: float
+    nu: float
+    kappa: float
+
+    @classmethod
+    def of(cls, mach: float, k: float):
+        b2 = mach * mach - 1.0
+        return cls(np.sqrt(b2), k * mach * mach / b2, k * mach / b2, k / b2)
+
+
+def _gauss_segments(edges):
+    """Gauss points and weights on consecutive segments given by sorted edges."""
+    a, b = edges[:-1, None], edges[1:, None]
+    half = 0.5 * (b - a)
+    return (a + half * (_HU + 1.0)).ravel(), (half * _HW).ravel()
+
+
+def _h_integral(x, y, w: Wavenumbers):
+    """h(X, Y) for increasing X >= Y >= 0 (array X, scalar Y)."""
+    r = np.sqrt(np.maximum(x * x - y * y, 0.0))
+    n0 = max(1, int(np.ceil(r[0] / _PANEL)))
+    edges = np.concatenate([np.linspace(0.0, r[0], n0 + 1), r[1:]])
+    # split long gaps between consecutive r values
+    gaps = np.diff(edges)
+    counts = np.maximum(1, np.ceil(gaps / _PANEL).astype(int))
+    starts = np.cumsum(counts) - counts
+    frac = (np.arange(counts.sum()) - np.repeat(starts, counts)) / np.repeat(counts, counts)
+    fine = np.concatenate([np.repeat(edges[:-1], counts) + frac * np.repeat(gaps, counts),
+                           edges[-1:]])
+    marks = np.concatenate([[n0], n0 + np.cumsum(counts[n0:])])
+    rho, wt = _gauss_segments(fine)
+    q = np.sqrt(rho * rho + y * y)
+    f = np.exp(-1j * w.kappa * q) * j0(w.nu * rho) * np.where(q > 0, rho / np.where(q > 0, q, 1), 1.0)
+    seg = (f * wt).reshape(-1, _HU.size).sum(axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    return np.exp(1j * w.kappa * x) * cum[marks]
+
+
+def velocity_kernel(x, y, w: Wavenumbers):
+    """g(X, Y) of the module docstring for X >= Y >= 0 (X increasing)."""
+    r = np.sqrt(np.maximum(x * x - y * y, 0.0))
+    nr = w.nu * r
+    safe = np.where(r > 1e-12, r, 1.0)
+    xj1 = np.where(r > 1e-12, x * j1(nr) / safe, x * w.nu / 2.0)
+    return -w.nu * xj1 + 1j * w.kappa * j0(nr) + (w.nu ** 2 - w.kappa ** 2) * _h_integral(x, y, w)
+
+
+def pressure_kernel(x, y_signed, w: Wavenumbers):
+    """Smooth part of the pressure kernel, -(1/2) nu Y J1(nu r)/r, for X >= |Y|."""
+    y = y_signed
+    r = np.sqrt(np.maximum(x * x - y * y, 0.0))
+    safe = np.where(r > 1e-12, r, 1.0)
+    j1r = np.where(r > 1e-12, j1(w.nu * r) / safe, w.nu / 2.0)
+    return -0.5 * w.nu * y * j1r
+
+
+@dataclass(frozen=True)
+class UGrid:
+    """Node grid on u in [-1, 1] with the kernels' jump points included."""
+
+    nodes: np.ndarray
+
+    @classmethod
+    def build(cls, du: float, jumps):
+        base = np.linspace(-1.0, 1.0, int(np.ceil(2.0 / du)) + 1)
+        extra = [j for j in jumps if -1.0 < j < 1.0]
+        return cls(np.unique(np.concatenate([base, extra])))
+
+
+def antiderivatives(grid: UGrid, shift: float, dx: float, kernel):
+    """G1, G2 at the grid nodes of a kernel k(X) = kernel(u - dx) that vanishes for u < shift.
+
+    kernel(X) takes increasing X >= the Mach-line value and returns complex values.
+    """
+    u = grid.nodes
+    a, b = u[:-1], u[1:]
+    active = a >= shift - 1e-14
+    i1 = np.zeros(a.size, complex)
+    i2 = np.zeros(a.size, complex)
+    if np.any(active):
+        aa, bb = a[active], b[active]
+        half = 0.5 * (bb - aa)
+        ug = aa[:, None] + half[:, None] * (_GU + 1.0)
+        wg = half[:, None] * _GW
+        vals = kernel(ug.ravel() - dx).reshape(ug.shape)
+        i1[active] = np.sum(wg * vals, axis=1)
+        i2[active] = np.sum(wg * (bb[:, None] - ug) * vals, axis=1)
+    g1 = np.concatenate([[0.0], np.cumsum(i1)])
+    g2 = np.zeros_like(g1)
+    g2[1:] = np.cumsum(np.diff(u) * g1[:-1] + i2)
+    return g1, g2
+
+
+def hermite(grid: UGrid, g2, g1, points):
+    """Cubic Hermite interpolation of G2 (derivative G1) at arbitrary points in [-1, 1]."""
+    u = grid.nodes
+    idx = np.clip(np.searchsorted(u, points, side="right") - 1, 0, u.size - 2)
+    h = u[idx + 1] - u[idx]
+    t = (points - u[idx]) / h
+    t2, t3 = t * t, t * t * t
+    return ((2 * t3 - 3 * t2 + 1) * g2[idx] + (t3 - 2 * t2 + t) * h * g1[idx]
+            + (-2 * t3 + 3 * t2) * g2[idx + 1] + (t3 - t2) * h * g1[idx + 1])

@@ -1,0 +1,55 @@
+"""The one place for detune_sim's conventions (the README repeats them).
+
+* Time factor: complex amplitudes multiply ``exp(+i omega t)``.
+* Reduced frequency ``k = omega c / U`` on the full chord c (the paper's definition); lengths in
+  chords.  Nondimensional time ``tau = U t / c``.
+* Chord frame: x along the chord and the relative flow, y normal.  Blade n has its leading edge at
+  ``n s (sin xi, cos xi)`` (s gap along the leading-edge locus, xi stagger from axial): blade n+1
+  lies above and downstream of blade n.  In a compressor's relative frame the locus direction of
+  increasing n points *against* the rotation.
+* Interblade phase angle sigma: blade n moves as ``alpha_n = alpha exp(i n sigma)``.  The crests of
+  ``exp(i(omega t + n sigma))`` move towards decreasing n, i.e. with the rotation, when sigma > 0:
+  sigma > 0 is a FORWARD travelling wave, sigma < 0 BACKWARD (the paper's +60 deg forward,
+  -38 deg backward).
+* Alternate spacing: even blades 2m at locus position 2m s, odd blades 2m+1 at (2m + 1 - d) s, so
+  with d > 0 the passage above an even blade (between blade 2m and 2m+1) is the narrow one,
+  s (1 - d), and the one above an odd blade is wide, s (1 + d); d < 0 swaps them.  Pair phase
+  beta: pair m (blades 2m, 2m+1) moves as ``exp(i m beta)``; with d = 0 a wave sigma is the pair
+  phase beta = 2 sigma with alpha_odd / alpha_even = exp(i sigma).
+* Torsion angle alpha: positive leading edge up, about the elastic axis x0 (chords from the LE).
+* C_M on ``1/2 rho U^2 c^2`` about x0, positive leading edge up, per radian; C_L on
+  ``1/2 rho U^2 c``, positive along +y.  ``Im(C_M) > 0``: the air does positive work on the blade
+  (destabilising); work per cycle = pi |alpha|^2 (1/2 rho U^2 c^2) Im(C_M).
+* Pressures: ``Cp = p / (1/2 rho U^2)`` per radian, ``dCp = Cp_lower - Cp_upper`` (pushes the blade up).
+* Damping: the paper's eq. (8), ``i omega / omega_0 = d +- i nu``; d > 0 is unstable.
+"""
+import numpy as np
+
+TIME_FACTOR = "exp(+i omega t)"
+FORWARD_IF_POSITIVE_IBPA = True
+
+
+def wave_direction(ibpa_rad: float) -> str:
+    """'forward', 'backward' or 'standing' for an interblade phase angle (rad), wrapped to (-pi, pi]."""
+    s = np.angle(np.exp(1j * ibpa_rad))
+    if np.isclose(s, 0.0, atol=1e-9) or np.isclose(abs(s), np.pi, atol=1e-9):
+        return "standing"
+    return "forward" if s > 0 else "backward"
+
+
+def wrap_deg(angle_deg):
+    """Wrap degrees to (-180, 180]."""
+    a = np.mod(np.asarray(angle_deg, dtype=float) + 180.0, 360.0) - 180.0
+    return np.where(a == -180.0, 180.0, a)
+
+
+SUMMARY = {
+    "time_factor": TIME_FACTOR,
+    "reduced_frequency": "k = omega c / U, full chord",
+    "ibpa": "alpha_n = alpha exp(i n sigma); blade n+1 above and downstream of blade n; "
+            "sigma > 0 forward travelling wave (with rotation)",
+    "cm": "C_M on 1/2 rho U^2 c^2 about x0, positive leading edge up, per rad; Im(C_M) > 0 destabilising",
+    "cl": "C_L on 1/2 rho U^2 c, positive +y, per rad",
+    "spacing": "odd blade 2m+1 at (2m+1-d) s: d > 0 makes the passage above even blades narrow",
+    "damping": "i omega/omega_0 = d +- i nu, d > 0 unstable",
+}

@@ -1,0 +1,49 @@
+"""SimulationRecord: what a time-domain run hands to telemetry, files and the ROS node.
+
+Units: time ``tau`` nondimensional (U t / c); ``time_s`` seconds for the run's chord and speed;
+angles in rad (positive leading edge up); velocities in rad/s; moments in N m per metre span
+when chord/speed/density are given, else as C_M on 1/2 rho U^2 c^2 (``moment_unit`` says which).
+"""
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class ModeEstimate:
+    """One mode: damping d (paper eq. 8, > 0 unstable) and frequency omega/omega_0."""
+
+    label: str
+    damping: float
+    frequency: float
+    damping_std: float = float("nan")
+    frequency_std: float = float("nan")
+
+
+@dataclass
+class DampingTrack:
+    """Damping identified on sliding windows: arrays (n_windows, n_modes); time at window end."""
+
+    time_s: np.ndarray
+    labels: list
+    damping: np.ndarray
+    frequency: np.ndarray
+
+
+@dataclass
+class SimulationRecord:
+    time_s: np.ndarray          # (nt,)
+    tau: np.ndarray             # (nt,)
+    angle: np.ndarray           # (nt, n_blades) rad
+    velocity: np.ndarray        # (nt, n_blades) rad/s
+    moment: np.ndarray          # (nt, n_blades)
+    moment_unit: str
+    params: dict                # case, mach, k, structure, detuning, versions ...
+    modes_eig: list = field(default_factory=list)         # [ModeEstimate] from the model
+    modes_identified: list = field(default_factory=list)  # [ModeEstimate] from the signals
+    track: DampingTrack | None = None
+    root_locus: dict | None = None   # {"ibpa_deg": [...], "damping": [...], "frequency": [...]}
+
+    @property
+    def n_blades(self) -> int:
+        return self.angle.shape[1]
