@@ -16,10 +16,11 @@ equation is averaged over each cell (Galerkin).
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import sparse
 
 from ..geometry import Cascade, validate_k
 from .tail import WaveTail
-from .kernels import UGrid, Wavenumbers, antiderivatives, hermite, pressure_kernel, velocity_kernel
+from .kernels import UGrid, Wavenumbers, antiderivatives, pressure_kernel, velocity_kernel
 
 ODD, EVEN = 0, 1   # index order of the 2x2 matrices: rows = reference blade, columns = set
 
@@ -32,7 +33,7 @@ class Discretisation:
 
     cells: int = 200
     du: float = 1.0 / 400.0
-    periods: int = 150
+    periods: int = 80
     tail: bool = True
     tail_window: int = 30
     max_jumps: int = 400
@@ -93,12 +94,19 @@ class CascadeSolver:
 
     Precomputes the blade kernels once; each phase then costs one dense solve."""
 
-    def __init__(self, cascade: Cascade, k: float, disc: Discretisation = Discretisation()):
+    def __init__(self, cascade: Cascade, k: float, disc: Discretisation = Discretisation(),
+                 interference: bool = True, period: int | None = None):
+        """interference=False keeps only each reference blade's own field: the isolated plate
+        solved by the same discretisation (a check against aero.isolated).  period=2 forces the
+        two-blade (alternate spacing) formulation even for d = 0 (a consistency check)."""
         self.cascade = cascade
+        self.interference = interference
         self.k = validate_k(k)
         self.disc = disc
         self.waves = Wavenumbers.of(cascade.mach, self.k)
-        self.types = cascade.period
+        self.types = cascade.period if period is None else int(period)
+        if self.types not in (1, 2) or self.types < cascade.period:
+            raise ValueError(f"period must be {cascade.period} or 2 for this cascade, got {period}")
         self.sources = self._enumerate_sources()
         self.edges = self._cell_edges()
         grid_jumps = sorted({s.shift for s in self.sources})
@@ -129,7 +137,7 @@ class CascadeSolver:
                 dx, dy = c.offset(c.locus_position(n) - c.locus_position(t_ref))
                 ys = -beta * float(dy)
                 shift = float(dx) + abs(ys)
-                if shift >= 1.0:
+                if shift >= 1.0 or (not self.interference and n != t_ref):
                     continue
                 kind = 0 if self.types == 1 else (ODD if n % 2 else EVEN)
                 pair = n if self.types == 1 else n // 2
@@ -262,6 +270,36 @@ class CascadeSolver:
             cl[:, t, :], cm[:, t, :] = self._loads(dt)
         return PairResult(beta, cm, cl)
 
+    def finite_stack(self, moving: int, above: int = 12) -> dict:
+        """Uniform cascade, no periodicity: blade ``moving`` oscillates with unit amplitude, every
+        other blade is fixed.  Blades moving-1 .. max(moving, 0)+above are solved together (blades
+        further below are not reached; the truncation above decays geometrically with ``above``).
+        Returns {blade n: C_M on blade n}; C_M on blade 0 is the influence coefficient I_moving."""
+        if self.types != 1:
+            raise ValueError("finite_stack() is for the uniform cascade")
+        blades = list(range(moving - 1, max(moving, 0) + above + 1))
+        if len(blades) > self.disc.periods:
+            raise ValueError(f"stack of {len(blades)} blades needs periods >= {len(blades)}")
+        nc = self.edges.size - 1
+        by_offset = {s.pair: i for i, s in enumerate(self.sources)}
+        a = np.zeros((len(blades) * nc, len(blades) * nc), complex)
+        for ti, t in enumerate(blades):
+            for si, n in enumerate(blades):
+                i = by_offset.get(n - t)
+                if i is None:
+                    continue
+                c = np.exp(1j * self.waves.mu * self.sources[i].dx)
+                block = self._galerkin.apply(c * self._g2[i], c * self._g1[i])
+                if i in self._shift_mats:
+                    block = block + c * self._shift_mats[i]
+                a[ti * nc:(ti + 1) * nc, si * nc:(si + 1) * nc] = block
+        rhs = np.zeros(len(blades) * nc, complex)
+        j = blades.index(moving)
+        rhs[j * nc:(j + 1) * nc] = self._rhs
+        d = np.linalg.solve(a, rhs).reshape(len(blades), nc)
+        _, cm = self._loads(d)
+        return dict(zip(blades, cm))
+
     # ----------------------------------------------------------------- surface pressures
     def surface_pressure(self, phi: float, moving=None) -> list:
         """Upper/lower Cp on each reference blade for phase phi (rad).
@@ -338,20 +376,34 @@ class _SplitTail:
 
 
 class _GalerkinMap:
-    """Cell-averaged double integrals int_ci int_cm G(x - xi) from G2, G1 node values (Hermite)."""
+    """Cell-averaged double integrals int_ci int_cm G(x - xi) / |ci| as one sparse linear map of
+    the node values of (G2, G1), through cubic Hermite interpolation of G2."""
 
     def __init__(self, grid: UGrid, edges):
-        self.grid = grid
         p, q = edges[:-1, None], edges[1:, None]
         c, d = edges[None, :-1], edges[None, 1:]
-        self.terms = [(q - c, 1.0), (p - c, -1.0), (q - d, -1.0), (p - d, 1.0)]
-        self.width = (q - p)
+        self.shape = (p.size, c.size)
+        u = grid.nodes
+        n = u.size
+        rows, cols, vals = [], [], []
+        flat = np.arange(p.size * c.size).reshape(self.shape)
+        for pts, sign in ((q - c, 1.0), (p - c, -1.0), (q - d, -1.0), (p - d, 1.0)):
+            x = np.clip(pts, -1.0, 1.0)
+            idx = np.clip(np.searchsorted(u, x, side="right") - 1, 0, n - 2)
+            h = u[idx + 1] - u[idx]
+            t = (x - u[idx]) / h
+            w = sign / (q - p)
+            basis = ((2 * t ** 3 - 3 * t ** 2 + 1, idx), ((t ** 3 - 2 * t ** 2 + t) * h, n + idx),
+                     (-2 * t ** 3 + 3 * t ** 2, idx + 1), ((t ** 3 - t ** 2) * h, n + idx + 1))
+            for b, col in basis:
+                rows.append(flat.ravel())
+                cols.append(col.ravel())
+                vals.append((w * b).ravel())
+        self.map = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                                     shape=(p.size * c.size, 2 * n))
 
     def apply(self, g2, g1):
-        total = 0.0
-        for pts, sign in self.terms:
-            total = total + sign * hermite(self.grid, g2, g1, np.clip(pts, -1.0, 1.0))
-        return total / self.width
+        return (self.map @ np.concatenate([g2, g1])).reshape(self.shape)
 
 
 def _overlap_matrix(edges, shift):

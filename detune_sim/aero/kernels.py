@@ -118,14 +118,3 @@ def antiderivatives(grid: UGrid, shift: float, dx: float, kernel):
     g2 = np.zeros_like(g1)
     g2[1:] = np.cumsum(np.diff(u) * g1[:-1] + i2)
     return g1, g2
-
-
-def hermite(grid: UGrid, g2, g1, points):
-    """Cubic Hermite interpolation of G2 (derivative G1) at arbitrary points in [-1, 1]."""
-    u = grid.nodes
-    idx = np.clip(np.searchsorted(u, points, side="right") - 1, 0, u.size - 2)
-    h = u[idx + 1] - u[idx]
-    t = (points - u[idx]) / h
-    t2, t3 = t * t, t * t * t
-    return ((2 * t3 - 3 * t2 + 1) * g2[idx] + (t3 - 2 * t2 + t) * h * g1[idx]
-            + (-2 * t3 + 3 * t2) * g2[idx + 1] + (t3 - t2) * h * g1[idx + 1])

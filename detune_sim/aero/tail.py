@@ -4,34 +4,38 @@ Far below, a blade's kernel (velocity or pressure, any u) behaves like two cylin
     G_j ~ sum_{+-} exp(+- i j theta) (A0 j^-1/2 + A1 j^-3/2 + A2 j^-5/2),
 theta = nu sqrt(da^2 - db^2) for a period displacement (da, db) in (x, Y).  The amplitudes are
 fitted by least squares on the last ``window`` explicit periods; the remainder
-sum_{j>J} z^j j^-s is summed directly for ``_DIRECT`` more terms and closed by two steps of
-summation by parts.  The sum diverges at an acoustic resonance (z -> 1), where the cascade
-coefficients have their cusps; |1 - z| is floored at ``_Z_FLOOR`` there, which reaches the limit
-to solver precision (tests/test_cascade.py checks continuity across the resonance).
+sum_{j>J} z^j j^-s is the polylogarithm Li_s(z) less the first J terms.  Li_1/2 diverges at an
+acoustic resonance (z -> 1), where the cascade coefficients have their cusps; |psi| is floored
+at ``_PSI_FLOOR`` there, which reaches the limit to solver precision (tests/test_cascade.py
+checks continuity across the resonance).
 """
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import factorial, gamma, zeta
 
 _POWERS = (0.5, 1.5, 2.5)
-_DIRECT = 4096
-_Z_FLOOR = 1e-10
+_SERIES = 60          # terms of the polylogarithm expansion about z = 1
+_PSI_FLOOR = 1e-6     # |psi| floor at an exact resonance (rad)
+_ZETA = {s: zeta(s - np.arange(_SERIES)) / factorial(np.arange(_SERIES)) for s in _POWERS}
+
+
+def polylog(psi, s):
+    """Li_s(exp(i psi)) for non-integer s and real psi, by the expansion about z = 1:
+    Li_s(e^m) = Gamma(1 - s) (-m)^(s-1) + sum_n zeta(s - n) m^n / n!, m = i psi, |psi| <= pi."""
+    psi = np.angle(np.exp(1j * np.atleast_1d(np.asarray(psi, dtype=float))))
+    psi = np.where(np.abs(psi) < _PSI_FLOOR, _PSI_FLOOR, psi)
+    m = 1j * psi
+    series = np.polynomial.polynomial.polyval(m, _ZETA[s])
+    return gamma(1.0 - s) * (-m) ** (s - 1.0) + series
 
 
 def remainder(psi, s, last):
     """sum_{j > last} exp(i j psi) j^-s for an array psi (rad)."""
-    psi = np.atleast_1d(psi)
-    j = np.arange(last + 1, last + _DIRECT + 1)
-    z = np.exp(1j * psi)
-    direct = np.exp(1j * np.outer(psi, j)) @ j ** -s
-    n = last + _DIRECT
-    one_z = 1.0 - z
-    small = np.abs(one_z) < _Z_FLOOR
-    one_z = np.where(small, _Z_FLOOR * np.where(one_z == 0, 1.0, one_z / np.where(small, np.abs(one_z) + 1e-300, 1.0)), one_z)
-    f1 = (n + 1.0) ** -s
-    df2 = (n + 2.0) ** -s - f1
-    rest = (z ** (n + 1) * f1 + z ** (n + 2) * df2 / one_z) / one_z
-    return direct + rest
+    psi = np.atleast_1d(np.asarray(psi, dtype=float))
+    j = np.arange(1, last + 1)
+    head = np.exp(1j * np.outer(psi, j)) @ j ** -s
+    return polylog(psi, s) - head
 
 
 @dataclass
