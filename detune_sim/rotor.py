@@ -82,6 +82,19 @@ class RotorStructure:
         return cls(np.full(n_blades, float(mass_ratio)), np.full(n_blades, float(r_alpha)), f,
                    np.full(n_blades, float(damping)))
 
+    @classmethod
+    def from_frequencies(cls, freq_ratio, mass_ratio=DEFAULT_MASS_RATIO, r_alpha=DEFAULT_R_ALPHA,
+                         damping=DEFAULT_DAMPING):
+        """Arbitrary per-blade mistuning: freq_ratio[j] = omega_alpha_j/omega_0, one per blade.
+
+        mass_ratio, r_alpha, damping: scalars or one value per blade.
+        """
+        f = np.asarray(freq_ratio, dtype=float)
+        if f.ndim != 1 or f.size < 1:
+            raise ValueError(f"freq_ratio must be a non-empty 1-D sequence (one per blade), "
+                             f"got shape {f.shape}")
+        return cls(mass_ratio, r_alpha, f, damping)
+
 
 def _check_n(n):
     if int(n) != n or n < 1:

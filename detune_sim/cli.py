@@ -1,0 +1,138 @@
+"""Command line: ``detune-sim <command>``.  Bad input exits with status 2 and a one-line message."""
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from . import conventions
+from .geometry import DEFAULT_GAP, DEFAULT_MACH, DEFAULT_STAGGER_DEG, DEFAULT_X0, Cascade, validate_k
+from .ranges import parse_values
+
+
+class UsageError(ValueError):
+    """Bad command-line input (exit status 2)."""
+
+
+def _pair(z):
+    return [float(np.real(z)), float(np.imag(z))]
+
+
+def _aero_parser(sub):
+    p = sub.add_parser("aero", help="unsteady moment and lift coefficients of the cascade",
+                       description="Cascade influence coefficients (conventions: README).")
+    p.add_argument("--mach", type=float, default=DEFAULT_MACH, help="relative inlet Mach number (> 1)")
+    p.add_argument("--stagger", type=float, default=DEFAULT_STAGGER_DEG, help="stagger angle, deg")
+    p.add_argument("--gap", type=float, default=DEFAULT_GAP, help="gap / chord along the locus")
+    p.add_argument("--x0", type=float, default=DEFAULT_X0, help="elastic axis, chords from the LE")
+    p.add_argument("--k", type=float, default=1.0, help="reduced frequency omega c / U (full chord)")
+    p.add_argument("--ibpa", default="-180:180:30", help="interblade phase angles, deg")
+    p.add_argument("--spacing-detuning", type=float, default=0.0,
+                   help="alternate spacing level d; gaps s(1-d) above even blades, s(1+d) above odd")
+    p.add_argument("--narrow", choices=("above-even", "above-odd"), default="above-even",
+                   help="which passage is the narrow one (with --spacing-detuning)")
+    p.add_argument("--pair-phase", default="0:300:60", help="pair phase angles beta, deg (alternate spacing)")
+    p.add_argument("--isolated", action="store_true", help="single flat plate, analytic")
+    p.add_argument("--cells", type=int, default=100, help="cells on the chord (accuracy: README)")
+    p.add_argument("--periods", type=int, default=80, help="periods summed before the far-field tail")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(func=cmd_aero)
+
+
+def cmd_aero(args):
+    from .aero.cascade import CascadeSolver, Discretisation
+    from .aero.isolated import isolated_coefficients
+    from .aero.resonance import resonance_phases, resonance_warnings
+
+    d = abs(args.spacing_detuning) * (1 if args.narrow == "above-even" else -1)
+    cascade = Cascade(args.mach, args.stagger, args.gap, args.x0, d)
+    k = validate_k(args.k)
+    base = {"mach": cascade.mach, "stagger_deg": cascade.stagger_deg, "gap": cascade.gap,
+            "x0": cascade.x0, "k": k}
+    warnings = []
+    if args.isolated:
+        ibpa = parse_values(args.ibpa, "--ibpa")
+        cl, cm = isolated_coefficients(cascade.mach, k, cascade.x0)
+        results = [dict(base, ibpa_deg=float(a), cm=_pair(cm), cl=_pair(cl)) for a in ibpa]
+        res_deg = []
+    elif cascade.period == 1:
+        ibpa = parse_values(args.ibpa, "--ibpa")
+        solver = CascadeSolver(cascade, k, Discretisation(cells=args.cells, periods=args.periods))
+        r = solver.tuned(np.radians(ibpa))
+        results = [dict(base, ibpa_deg=float(a), cm=_pair(m), cl=_pair(l),
+                        wave=conventions.wave_direction(np.radians(a)))
+                   for a, m, l in zip(ibpa, r.cm, r.cl)]
+        warnings = resonance_warnings(cascade, k, np.radians(ibpa))
+        res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
+    else:
+        beta = parse_values(args.pair_phase, "--pair-phase")
+        solver = CascadeSolver(cascade, k, Discretisation(cells=args.cells, periods=args.periods))
+        r = solver.pair(np.radians(beta))
+        base["spacing_detuning"] = cascade.spacing_detuning
+        results = [dict(base, pair_phase_deg=float(b),
+                        cm_matrix=[[_pair(x) for x in row] for row in m],
+                        cl_matrix=[[_pair(x) for x in row] for row in l])
+                   for b, m, l in zip(beta, r.cm_matrix, r.cl_matrix)]
+        warnings = resonance_warnings(cascade, k, np.radians(beta))
+        res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
+    if args.json:
+        print(json.dumps({"conventions": conventions.SUMMARY, "resonance_deg": res_deg,
+                          "warnings": warnings, "results": results}, indent=1))
+        return 0
+    _print_aero_table(cascade, k, results, res_deg, warnings, args.isolated)
+    return 0
+
+
+def _print_aero_table(cascade, k, results, res_deg, warnings, isolated):
+    kind = "isolated flat plate (analytic)" if isolated else (
+        "uniform cascade" if cascade.period == 1 else
+        f"alternate spacing d = {cascade.spacing_detuning:+.3f}")
+    print(f"# {kind}: M = {cascade.mach}, stagger = {cascade.stagger_deg} deg, gap = {cascade.gap}, "
+          f"x0 = {cascade.x0}, k = {k}")
+    print("# C_M on 1/2 rho U^2 c^2 about x0, LE up, per rad; time factor exp(+i omega t); "
+          "Im C_M > 0 destabilising")
+    if res_deg:
+        print("# acoustic resonance phases: " + ", ".join(f"{r:.2f}" for r in res_deg) + " deg")
+    if "cm" in results[0]:
+        print(f"{'ibpa_deg':>9} {'Re C_M':>10} {'Im C_M':>10} {'Re C_L':>10} {'Im C_L':>10}  wave")
+        for r in results:
+            print(f"{r['ibpa_deg']:9.2f} {r['cm'][0]:10.5f} {r['cm'][1]:10.5f} "
+                  f"{r['cl'][0]:10.5f} {r['cl'][1]:10.5f}  {r.get('wave', '')}")
+    else:
+        print("# rows: odd, even reference blade; columns: odd, even set")
+        for r in results:
+            m = r["cm_matrix"]
+            print(f"beta = {r['pair_phase_deg']:7.2f} deg  "
+                  f"[{m[0][0][0]:+.5f}{m[0][0][1]:+.5f}i  {m[0][1][0]:+.5f}{m[0][1][1]:+.5f}i]")
+            print(f"{'':19}[{m[1][0][0]:+.5f}{m[1][0][1]:+.5f}i  {m[1][1][0]:+.5f}{m[1][1][1]:+.5f}i]")
+    for w in warnings:
+        print(f"warning: {w}")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser():
+    parser = _Parser(prog="detune-sim", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    _aero_parser(sub)
+    return parser
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileExistsError, FileNotFoundError) as exc:
+        print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"detune-sim {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
