@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
-from ..geometry import Cascade, validate_k
+from ..geometry import Cascade, _finite, validate_k
 from .tail import WaveTail
 from .kernels import UGrid, Wavenumbers, antiderivatives, pressure_kernel, velocity_kernel
 
@@ -32,7 +32,7 @@ class Discretisation:
     geometric estimate of the remainder; max_jumps: cap on tracked jump points."""
 
     cells: int = 200
-    du: float = 1.0 / 400.0
+    du: float = 1.0 / 100.0
     periods: int = 80
     tail: bool = True
     tail_window: int = 30
@@ -164,12 +164,13 @@ class CascadeSolver:
         return np.unique(np.concatenate([base, self.jump_points]))
 
     # ----------------------------------------------------------------- assembly and solve
-    def _motion_rhs(self):
+    def _motion_rhs(self, x0=None):
         """Cell averages of (2/beta) V exp(i mu x) per unit alpha, V = -[1 + i k (x - x0)]."""
+        x0 = self.cascade.x0 if x0 is None else x0
         gx, gw = np.polynomial.legendre.leggauss(6)
         a, b = self.edges[:-1, None], self.edges[1:, None]
         x = a + 0.5 * (b - a) * (gx + 1.0)
-        v = -(1.0 + 1j * self.k * (x - self.cascade.x0)) * np.exp(1j * self.waves.mu * x)
+        v = -(1.0 + 1j * self.k * (x - x0)) * np.exp(1j * self.waves.mu * x)
         return (2.0 / self.waves.beta) * np.sum(0.5 * gw * v, axis=1)
 
     def _phases(self, phi):
@@ -233,24 +234,28 @@ class CascadeSolver:
         """Cell averages of D for each phase: (n_phi, types*Nc, n_rhs)."""
         return np.array([np.linalg.solve(self._matrix(p), rhs_cols) for p in np.atleast_1d(phi)])
 
-    def _loads(self, d):
-        """(C_L, C_M) from cell averages of D on one blade (last axis = cells)."""
+    def _loads(self, d, x0=None):
+        """(C_L, C_M about x0) from cell averages of D on one blade (last axis = cells)."""
+        x0 = self.cascade.x0 if x0 is None else x0
         gx, gw = np.polynomial.legendre.leggauss(6)
         a, b = self.edges[:-1, None], self.edges[1:, None]
         x = a + 0.5 * (b - a) * (gx + 1.0)
         w = 0.5 * (b - a) * gw * np.exp(-1j * self.waves.mu * x)
         wl = np.sum(w, axis=1)
-        wm = np.sum(w * (self.cascade.x0 - x), axis=1)
+        wm = np.sum(w * (x0 - x), axis=1)
         # dCp = Cp_lower - Cp_upper = -2 D exp(-i mu x)
         return -2.0 * d @ wl, -2.0 * d @ wm
 
-    def tuned(self, sigma) -> TunedResult:
-        """C_M, C_L of the uniform cascade for interblade phase angles sigma (rad)."""
+    def tuned(self, sigma, x0=None) -> TunedResult:
+        """C_M, C_L of the uniform cascade for interblade phase angles sigma (rad).
+
+        x0: elastic axis override (chords); the kernels do not depend on it."""
         if self.types != 1:
             raise ValueError("tuned() needs spacing_detuning = 0; use pair() for alternate spacing")
         sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
-        d = self._solve(sigma, self._rhs[:, None])[:, :, 0]
-        cl, cm = self._loads(d)
+        rhs = self._rhs if x0 is None else self._motion_rhs(_finite("x0", x0))
+        d = self._solve(sigma, rhs[:, None])[:, :, 0]
+        cl, cm = self._loads(d, x0)
         return TunedResult(sigma, cm, cl)
 
     def pair(self, beta) -> PairResult:

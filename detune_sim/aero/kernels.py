@@ -19,6 +19,7 @@ from scipy.special import j0, j1
 
 _GU, _GW = np.polynomial.legendre.leggauss(6)      # per u-interval
 _HU, _HW = np.polynomial.legendre.leggauss(8)      # per rho-panel of the h integral
+_TU, _TW = np.polynomial.legendre.leggauss(3)      # between consecutive h targets
 _PANEL = 0.25                                       # max rho-panel length for h
 
 
@@ -37,32 +38,31 @@ class Wavenumbers:
         return cls(np.sqrt(b2), k * mach * mach / b2, k * mach / b2, k / b2)
 
 
-def _gauss_segments(edges):
+def _gauss_segments(edges, nodes, weights):
     """Gauss points and weights on consecutive segments given by sorted edges."""
     a, b = edges[:-1, None], edges[1:, None]
     half = 0.5 * (b - a)
-    return (a + half * (_HU + 1.0)).ravel(), (half * _HW).ravel()
+    return (a + half * (nodes + 1.0)).ravel(), (half * weights).ravel()
 
 
 def _h_integral(x, y, w: Wavenumbers):
-    """h(X, Y) for increasing X >= Y >= 0 (array X, scalar Y)."""
+    """h(X, Y) for increasing X >= Y >= 0 (array X, scalar Y).
+
+    Panels of at most _PANEL from rho = 0 to the first target (8-point Gauss), then 3-point Gauss
+    between consecutive targets (spacing ~ du / 6, far below the integrand's scale 1/(nu + kappa))."""
     r = np.sqrt(np.maximum(x * x - y * y, 0.0))
     n0 = max(1, int(np.ceil(r[0] / _PANEL)))
-    edges = np.concatenate([np.linspace(0.0, r[0], n0 + 1), r[1:]])
-    # split long gaps between consecutive r values
-    gaps = np.diff(edges)
-    counts = np.maximum(1, np.ceil(gaps / _PANEL).astype(int))
-    starts = np.cumsum(counts) - counts
-    frac = (np.arange(counts.sum()) - np.repeat(starts, counts)) / np.repeat(counts, counts)
-    fine = np.concatenate([np.repeat(edges[:-1], counts) + frac * np.repeat(gaps, counts),
-                           edges[-1:]])
-    marks = np.concatenate([[n0], n0 + np.cumsum(counts[n0:])])
-    rho, wt = _gauss_segments(fine)
+    head_rho, head_w = _gauss_segments(np.linspace(0.0, r[0], n0 + 1), _HU, _HW)
+    tail_rho, tail_w = _gauss_segments(r, _TU, _TW)
+    head = np.sum(_h_integrand(head_rho, y, w) * head_w)
+    seg = (_h_integrand(tail_rho, y, w) * tail_w).reshape(-1, _TU.size).sum(axis=1)
+    return np.exp(1j * w.kappa * x) * (head + np.concatenate([[0.0], np.cumsum(seg)]))
+
+
+def _h_integrand(rho, y, w: Wavenumbers):
     q = np.sqrt(rho * rho + y * y)
-    f = np.exp(-1j * w.kappa * q) * j0(w.nu * rho) * np.where(q > 0, rho / np.where(q > 0, q, 1), 1.0)
-    seg = (f * wt).reshape(-1, _HU.size).sum(axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    return np.exp(1j * w.kappa * x) * cum[marks]
+    ratio = np.where(q > 0, rho / np.where(q > 0, q, 1.0), 1.0)
+    return np.exp(-1j * w.kappa * q) * j0(w.nu * rho) * ratio
 
 
 def velocity_kernel(x, y, w: Wavenumbers):

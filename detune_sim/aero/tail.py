@@ -53,7 +53,7 @@ class WaveTail:
         """values: (n_periods, n_values) kernel data of the last periods js (positive ints)."""
         cols = [js ** -p * np.exp(sg * 1j * js * theta) for sg in (1, -1) for p in _POWERS]
         a = np.array(cols).T
-        coef, *_ = np.linalg.lstsq(a, values, rcond=None)
+        coef = np.linalg.pinv(a) @ values
         return cls(int(js.max()), theta, period_dx, dx_ref, coef)
 
     def sum(self, phi, mu):
