@@ -109,6 +109,107 @@ def _print_aero_table(cascade, k, results, res_deg, warnings, isolated):
         print(f"warning: {w}")
 
 
+def _progress(label):
+    """A progress bar on a terminal's stderr; None (silent) otherwise."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done, total):
+        bar = "#" * int(30 * done / total)
+        sys.stderr.write(f"\r{label} [{bar:<30}] {done}/{total}")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+    return show
+
+
+def _reproduce_parser(sub):
+    p = sub.add_parser("reproduce", help="the paper's five cases: plots, tables, comparison")
+    p.add_argument("--defaults", action="store_true", help="documented defaults only (no calibrated set)")
+    p.add_argument("--out", default="logs", help="output folder (default logs/)")
+    p.add_argument("--dk", type=float, default=0.01, help="k sweep step (paper's k)")
+    p.add_argument("--k-range", default="0.5:1.6", help="k_min:k_max of the sweep (paper's k)")
+    p.add_argument("--narrow", choices=("above-even", "above-odd"), help="narrow passage placement")
+    p.add_argument("--mu", type=float, help="mass ratio override")
+    p.add_argument("--r-alpha", type=float, help="radius of gyration override (semichords)")
+    p.add_argument("--g", type=float, help="structural damping override")
+    p.add_argument("--sensitivity", action="store_true",
+                   help="also rerun the cases for mu, r_alpha and g variations (reuses the aerodynamics)")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the table as one JSON object")
+    p.set_defaults(func=cmd_reproduce)
+
+
+def _k_range(text):
+    parts = text.split(":")
+    try:
+        lo, hi = (float(x) for x in parts)
+    except ValueError:
+        raise ValueError(f"--k-range: expected k_min:k_max, got '{text}'") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        raise ValueError(f"--k-range: need 0 < k_min < k_max, got '{text}'")
+    return lo, hi
+
+
+def cmd_reproduce(args):
+    from pathlib import Path
+
+    from . import cases, report
+    from .reproduce import design_pressures, reproduce
+
+    k_range = _k_range(args.k_range)
+    if not 0 < args.dk <= 0.1:
+        raise ValueError(f"--dk must be in (0, 0.1], got {args.dk}")
+    over = dict(narrow=args.narrow, mass_ratio=args.mu, r_alpha=args.r_alpha, damping_g=args.g)
+    sets = [cases.with_overrides(cases.DEFAULTS, **over)]
+    if cases.CALIBRATED is not None and not args.defaults:
+        sets.insert(0, cases.with_overrides(cases.CALIBRATED, **over))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tables = {}
+    reps = [reproduce(p, k_range, args.dk, progress=_progress(p.label), tables=tables) for p in sets]
+    header = ("Calibrated parameters (found by the case-1 scan, README) are used first; "
+              "the documented defaults follow." if len(sets) > 1 else
+              "Documented defaults (no calibrated set in use).")
+    written = report.write(reps, out, header)
+    if args.sensitivity:
+        written += _sensitivity(reps[0].params, k_range, args.dk, tables, out)
+    if not args.no_plots:
+        from . import plots
+        for rep in reps:
+            tag = "calibrated" if rep.params is not cases.DEFAULTS and len(sets) > 1 and rep is reps[0] else "defaults"
+            written += plots.figures(rep, out, tag)
+            written.append(plots.pressure_figure(
+                {c.case: design_pressures(c, rep.params) for c in rep.cases if c.case <= 3}, out, tag))
+    if args.json:
+        print(json.dumps(reps[0].as_json(), default=float))
+        return 0
+    print(header)
+    for rep in reps:
+        print(report.text(rep))
+        print()
+    print("written: " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _sensitivity(base, k_range, dk, tables, out):
+    """Cases 1-5 for mass ratio, radius of gyration and structural damping variations."""
+    from . import cases
+    from .reproduce import reproduce
+
+    variants = [dict(mass_ratio=100.0), dict(mass_ratio=400.0), dict(r_alpha=0.45), dict(r_alpha=0.7),
+                dict(damping_g=0.002), dict(damping_g=0.005)]
+    rows = []
+    for v in variants:
+        p = cases.with_overrides(base, **v)
+        rep = reproduce(p, k_range, dk, tables=tables, progress=_progress(str(v)))
+        rows.append({"change": v, "cases": [c.as_json() for c in rep.cases],
+                     "verdicts": {r["claim"]: r["verdict"] for r in rep.comparison}})
+    path = out / "sensitivity.json"
+    path.write_text(json.dumps({"base": base.as_dict(), "variants": rows}, indent=1, default=float))
+    return [path]
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -118,6 +219,7 @@ def build_parser():
     parser = _Parser(prog="detune-sim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _aero_parser(sub)
+    _reproduce_parser(sub)
     return parser
 
 

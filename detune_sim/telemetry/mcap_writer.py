@@ -1,0 +1,391 @@
+"""Streaming, chunked MCAP writer (ROS 2 profile) for detune_sim runs; no ROS installation needed.
+
+Topics (message encoding cdr, schemas ros2msg as rosbag2 writes them, offered QoS in channel
+metadata ``offered_qos_profiles`` plus ``topic_type_hash``):
+
+* /blade_states, sensor_msgs/msg/JointState, reliable/volatile/keep_last 10: joints
+  blade_00..NN, position = angle [rad], velocity [rad/s], effort = aerodynamic moment (unit in
+  channel metadata ``effort_unit``), header.stamp = simulated time, frame_id "rotor".
+* /modal_damping, std_msgs/msg/Float64MultiArray, reliable/volatile/keep_last 10: identified
+  damping d and frequency omega/omega_0 per mode at each sliding-window end.
+* /modal_damping_eig, std_msgs/msg/Float64MultiArray, reliable/transient_local/keep_last 1
+  (latched): the model eigenvalues, at the first and last state time.
+* /diagnostics, diagnostic_msgs/msg/DiagnosticArray, reliable/volatile/keep_last 10:
+  OK/WARN/ERROR from the least damping against ``DampingThresholds``.
+
+Float64MultiArray carries the modal numbers because it is the standard ROS message a user can
+plot as-is (Foxglove / PlotJuggler: ``/modal_damping/data[j]``) and a monitor can read without
+a custom package; its layout labels the rows and the modes (``ros2_schemas.modal_layout``).
+DiagnosticStatus key/values are strings: right for a status panel, not for plotting, so they
+carry the verdict on /diagnostics, not the time series.  MCAP log and publish times are the
+simulated time.  Run parameters go to the metadata record ``detune_sim`` (string values, JSON
+for non-strings); what a full replay needs (root locus, modes, unit, thresholds) to
+``detune_sim.results``.
+"""
+import json
+import math
+import signal
+import threading
+from contextlib import contextmanager, nullcontext
+from dataclasses import asdict, dataclass
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+
+from .ros2_schemas import (DIAGNOSTIC_ARRAY, ERROR, FLOAT64_MULTI_ARRAY, JOINT_STATE, OK, STALE,
+                           WARN, DiagnosticStatus, JointStateEncoder, QosProfile, Ros2Schema,
+                           encode_diagnostic_array, encode_float64_multiarray, modal_layout,
+                           qos_yaml)
+
+TOPIC_BLADES = "/blade_states"
+TOPIC_DAMPING = "/modal_damping"
+TOPIC_DAMPING_EIG = "/modal_damping_eig"
+TOPIC_DIAGNOSTICS = "/diagnostics"
+FRAME_ID = "rotor"
+HARDWARE_ID = "detune_sim/rotor"
+METADATA_PARAMS = "detune_sim"
+METADATA_RESULTS = "detune_sim.results"
+LIBRARY = f"detune_sim telemetry; {LIBRARY_IDENTIFIER}"
+
+STREAM_QOS = QosProfile()                                      # rclcpp default QoS(10)
+LATCHED_QOS = QosProfile(depth=1, durability="transient_local")
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    schema: Ros2Schema
+    qos: QosProfile
+
+
+TOPICS = {
+    TOPIC_BLADES: Topic(TOPIC_BLADES, JOINT_STATE, STREAM_QOS),
+    TOPIC_DAMPING: Topic(TOPIC_DAMPING, FLOAT64_MULTI_ARRAY, STREAM_QOS),
+    TOPIC_DAMPING_EIG: Topic(TOPIC_DAMPING_EIG, FLOAT64_MULTI_ARRAY, LATCHED_QOS),
+    TOPIC_DIAGNOSTICS: Topic(TOPIC_DIAGNOSTICS, DIAGNOSTIC_ARRAY, STREAM_QOS),
+}
+COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
+                "none": CompressionType.NONE}
+
+
+def blade_names(n_blades: int) -> list:
+    """Joint names blade_00 .. blade_NN (zero-padded to the width of the largest index)."""
+    width = max(2, len(str(n_blades - 1)))
+    return [f"blade_{i:0{width}d}" for i in range(n_blades)]
+
+
+def to_ns(time_s) -> np.ndarray:
+    """Simulated seconds -> int64 nanoseconds (MCAP log time and header stamp)."""
+    t = np.atleast_1d(np.asarray(time_s, dtype=float))
+    if not np.all(np.isfinite(t)) or np.any(t < 0):
+        raise ValueError("times must be finite and >= 0 s (MCAP times are unsigned)")
+    return np.rint(t * 1e9).astype(np.int64)
+
+
+def metadata_strings(values: dict) -> dict:
+    """MCAP metadata needs str -> str: strings as-is, anything else as JSON (NaN -> null)."""
+    return {str(k): v if isinstance(v, str) else json.dumps(_jsonable(v), allow_nan=False)
+            for k, v in values.items()}
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    return str(value)
+
+
+# ---------------------------------------------------------------- diagnostics policy
+
+@dataclass(frozen=True)
+class DampingThresholds:
+    """Levels from the least damping d (largest d; d > 0 unstable, the paper's eq. 8).
+
+    ERROR if d >= error_at, WARN if d > error_at - warn_margin, else OK.
+    """
+
+    error_at: float = 0.0
+    warn_margin: float = 0.005
+
+    @property
+    def warn_at(self) -> float:
+        return self.error_at - self.warn_margin
+
+    def level(self, d: float) -> int:
+        if not np.isfinite(d):
+            return STALE
+        if d >= self.error_at:
+            return ERROR
+        return WARN if d > self.warn_at else OK
+
+
+def assess_damping(source: str, labels, damping, frequency,
+                   thresholds: DampingThresholds = DampingThresholds()) -> DiagnosticStatus:
+    """DiagnosticStatus of one set of modes (``source`` e.g. 'identified' or 'eigen')."""
+    d = np.asarray(damping, dtype=float)
+    f = np.asarray(frequency, dtype=float)
+    name = f"{HARDWARE_ID}: modal damping ({source})"
+    finite = np.flatnonzero(np.isfinite(d))
+    common = [("error_at", f"{thresholds.error_at:.6g}"), ("warn_at", f"{thresholds.warn_at:.6g}")]
+    if finite.size == 0:
+        return DiagnosticStatus(STALE, name, "no finite damping estimate", HARDWARE_ID,
+                                tuple(common))
+    j = finite[np.argmax(d[finite])]
+    level = thresholds.level(d[j])
+    verdict = {OK: "stable", WARN: "low damping margin", ERROR: "UNSTABLE (flutter)"}[level]
+    values = [("least_damping", f"{d[j]:.6g}"), ("least_damped_mode", str(labels[j])),
+              ("least_damped_frequency", f"{f[j]:.6g}"), *common]
+    values += [(f"damping[{label}]", f"{x:.6g}") for label, x in zip(labels, d)]
+    return DiagnosticStatus(level, name, f"{verdict}: d = {d[j]:+.4g} ({labels[j]})",
+                            HARDWARE_ID, tuple(values))
+
+
+# ---------------------------------------------------------------- signals
+
+class _SignalFinisher:
+    """On SIGINT/SIGTERM finish the file at a safe point, then hand the signal on.
+
+    A signal arriving inside a write is deferred to the end of that write.  After finishing,
+    a Python handler that was installed before (SIGINT: KeyboardInterrupt) is called; for a
+    default action SystemExit(128 + signum) is raised so ``finally`` blocks still run.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, finish):
+        self._finish = finish
+        self._depth = 0
+        self._pending = None
+        self._previous = {}
+        if threading.current_thread() is not threading.main_thread():
+            return
+        for sig in self.SIGNALS:
+            previous = signal.getsignal(sig)
+            if previous in (signal.SIG_IGN, None):
+                continue
+            self._previous[sig] = previous
+            signal.signal(sig, self._handle)
+
+    def restore(self):
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+        self._previous = {}
+
+    @contextmanager
+    def busy(self):
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+            if self._depth == 0 and self._pending is not None:
+                pending, self._pending = self._pending, None
+                self._fire(*pending)
+
+    def _handle(self, signum, frame):
+        if self._depth:
+            self._pending = (signum, frame)
+        else:
+            self._fire(signum, frame)
+
+    def _fire(self, signum, frame):
+        previous = self._previous.get(signum, signal.SIG_DFL)
+        self.restore()
+        self._finish()
+        if callable(previous):
+            previous(signum, frame)
+        else:
+            raise SystemExit(128 + signum)
+
+
+# ---------------------------------------------------------------- writer
+
+class TelemetryWriter:
+    """Write a run to an MCAP file block by block; memory stays bounded by one chunk.
+
+    Use as a context manager (or call ``close()``).  The file is created exclusively:
+    ``FileExistsError`` if it exists unless ``overwrite=True``.  While open, SIGINT/SIGTERM
+    finish the file before the signal takes effect (``handle_signals=False`` to opt out).
+    ``thresholds`` (those used for the /diagnostics statuses) are recorded in the results
+    metadata so that a replay draws the same limits.
+    """
+
+    def __init__(self, path, n_blades: int, *, moment_unit: str, params: dict | None = None,
+                 overwrite: bool = False, compression: str = "zstd",
+                 chunk_size: int = 1 << 20, thresholds: DampingThresholds = DampingThresholds(),
+                 handle_signals: bool = True):
+        if compression not in COMPRESSION:
+            raise ValueError(f"compression must be one of {sorted(COMPRESSION)}")
+        self.path = Path(path)
+        self.names = blade_names(n_blades)
+        self._encoder = JointStateEncoder(self.names, FRAME_ID)
+        try:
+            self._file = open(self.path, "wb" if overwrite else "xb")
+        except FileExistsError:
+            raise FileExistsError(f"{self.path} exists; refusing to overwrite it "
+                                  "(pass overwrite=True to replace it)") from None
+        self._writer = Writer(self._file, chunk_size=chunk_size,
+                              compression=COMPRESSION[compression])
+        self._writer.start(profile="ros2", library=LIBRARY)
+        self._results = {"moment_unit": moment_unit, "n_blades": n_blades,
+                         "thresholds": asdict(thresholds)}
+        self._channels = {name: self._register(topic, moment_unit)
+                          for name, topic in TOPICS.items()}
+        self._sequence = dict.fromkeys(TOPICS, 0)
+        self._last_state_ns = -1
+        self.message_count = 0
+        self.closed = False
+        self._writer.add_metadata(METADATA_PARAMS, metadata_strings(params or {}))
+        self._signals = _SignalFinisher(self.close) if handle_signals else None
+
+    def _register(self, topic: Topic, moment_unit: str) -> int:
+        schema_id = self._writer.register_schema(topic.schema.name, "ros2msg",
+                                                 topic.schema.definition.encode())
+        metadata = {"offered_qos_profiles": qos_yaml([topic.qos]),
+                    "topic_type_hash": topic.schema.type_hash}
+        if topic.name == TOPIC_BLADES:
+            metadata["effort_unit"] = moment_unit
+        return self._writer.register_channel(topic.name, "cdr", schema_id, metadata)
+
+    @contextmanager
+    def _writing(self):
+        if self.closed:
+            raise RuntimeError(f"{self.path} is closed")
+        if self._signals is None:
+            yield
+        else:
+            with self._signals.busy():
+                yield
+
+    def _add(self, topic: str, t_ns: int, data):
+        self._writer.add_message(self._channels[topic], t_ns, data, t_ns, self._sequence[topic])
+        self._sequence[topic] += 1
+        self.message_count += 1
+
+    def write_states(self, time_s, angle, velocity, moment):
+        """One block of blade states: time (n,), angle/velocity/moment (n, n_blades)."""
+        t_ns = to_ns(time_s)
+        if np.any(np.diff(t_ns) < 0) or t_ns[0] < self._last_state_ns:
+            raise ValueError("blade-state times must not decrease")
+        shape = (t_ns.size, len(self.names))
+        arrays = [np.asarray(a, dtype=float) for a in (angle, velocity, moment)]
+        if any(a.shape != shape for a in arrays):
+            raise ValueError(f"angle, velocity and moment must have shape {shape}")
+        with self._writing():
+            data = memoryview(self._encoder.encode(t_ns, *arrays))
+            size = self._encoder.size
+            channel, seq = self._channels[TOPIC_BLADES], self._sequence[TOPIC_BLADES]
+            add = self._writer.add_message
+            for i, t in enumerate(t_ns.tolist()):
+                add(channel, t, data[i * size:(i + 1) * size], t, seq + i)
+            self._sequence[TOPIC_BLADES] += t_ns.size
+            self.message_count += t_ns.size
+            self._last_state_ns = int(t_ns[-1])
+
+    def write_damping(self, time_s: float, labels, damping, frequency, *, eig: bool = False):
+        """Modal damping d and frequency per mode on /modal_damping (or /modal_damping_eig)."""
+        d = np.asarray(damping, dtype=float).ravel()
+        f = np.asarray(frequency, dtype=float).ravel()
+        if not len(labels) == d.size == f.size:
+            raise ValueError("labels, damping and frequency must have the same length")
+        data = encode_float64_multiarray(modal_layout(labels), np.concatenate([d, f]))
+        with self._writing():
+            self._add(TOPIC_DAMPING_EIG if eig else TOPIC_DAMPING, int(to_ns(time_s)[0]), data)
+
+    def write_diagnostics(self, time_s: float, statuses):
+        """A DiagnosticArray of ``statuses`` (see ``assess_damping``) on /diagnostics."""
+        t_ns = int(to_ns(time_s)[0])
+        with self._writing():
+            self._add(TOPIC_DIAGNOSTICS, t_ns, encode_diagnostic_array(t_ns, FRAME_ID, statuses))
+
+    def set_results(self, **results):
+        """Results stored at close in metadata ``detune_sim.results`` (JSON values)."""
+        self._results.update(results)
+
+    def close(self):
+        """Finish the MCAP (summary, indexes, footer); idempotent."""
+        if self.closed:
+            return
+        with self._signals.busy() if self._signals else nullcontext():
+            self.closed = True
+            self._writer.add_metadata(METADATA_RESULTS, metadata_strings(self._results))
+            self._writer.finish()
+            self._file.close()
+        if self._signals is not None:
+            self._signals.restore()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+# ---------------------------------------------------------------- whole record
+
+def _events(record, writer: TelemetryWriter, thresholds: DampingThresholds) -> list:
+    """Low-rate messages of a record as (time_s, order, write call), sorted by time."""
+    t0, t1 = float(record.time_s[0]), float(record.time_s[-1])
+    eig = record.modes_eig
+    eig_args = ([m.label for m in eig], [m.damping for m in eig], [m.frequency for m in eig])
+    eig_status = [assess_damping("eigen", *eig_args, thresholds)] if eig else []
+    events = []
+    if eig:
+        events += [(t, 0, partial(writer.write_damping, t, *eig_args, eig=True)) for t in {t0, t1}]
+        events.append((t0, 1, partial(writer.write_diagnostics, t0, eig_status)))
+    if record.track is not None:
+        tr = record.track
+        windows = [(float(t), list(tr.labels), tr.damping[i], tr.frequency[i])
+                   for i, t in enumerate(np.asarray(tr.time_s, dtype=float))]
+    elif record.modes_identified:       # no track: the whole-run estimate at the end
+        ident = record.modes_identified
+        windows = [(t1, [m.label for m in ident], [m.damping for m in ident],
+                    [m.frequency for m in ident])]
+    else:
+        windows = []
+    for t, labels, d, f in windows:
+        status = assess_damping("identified", labels, d, f, thresholds)
+        events.append((t, 2, partial(writer.write_damping, t, labels, d, f)))
+        events.append((t, 3, partial(writer.write_diagnostics, t, [status, *eig_status])))
+    return sorted(events, key=lambda e: e[:2])
+
+
+def write_mcap(record, path, *, overwrite: bool = False, block: int = 10_000,
+               thresholds: DampingThresholds = DampingThresholds(), **writer_options) -> Path:
+    """Write a SimulationRecord to ``path``, all topics merged in time order.
+
+    /modal_damping gets the track windows, or without a track the whole-run identified modes
+    at the last time; /diagnostics an eigen status at t0 and [identified, eigen] per window.
+    """
+    t = np.asarray(record.time_s, dtype=float)
+    if t.size == 0:
+        raise ValueError("the record has no time steps")
+    with TelemetryWriter(path, record.n_blades, moment_unit=record.moment_unit,
+                         params=record.params, overwrite=overwrite, thresholds=thresholds,
+                         **writer_options) as writer:
+        writer.set_results(root_locus=record.root_locus,
+                           modes_eig=[asdict(m) for m in record.modes_eig],
+                           modes_identified=[asdict(m) for m in record.modes_identified])
+        events = _events(record, writer, thresholds)
+        positions = [int(np.searchsorted(t, e[0], "right")) for e in events]
+        k = start = 0
+        for stop in sorted(set(range(block, t.size, block)) | set(positions) | {t.size}):
+            while k < len(events) and positions[k] <= start:
+                events[k][2]()
+                k += 1
+            if stop > start:
+                writer.write_states(t[start:stop], record.angle[start:stop],
+                                    record.velocity[start:stop], record.moment[start:stop])
+                start = stop
+        for _, _, write in events[k:]:
+            write()
+    return writer.path

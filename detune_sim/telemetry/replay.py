@@ -1,0 +1,426 @@
+"""Read detune_sim MCAP files back: summary, conversion to Rerun, raw messages for ROS replay.
+
+Damaged files never surface as raw tracebacks: an unreadable file raises ``TelemetryFileError``
+(one line), a readable MCAP without the detune_sim layout ``TelemetryFormatError``; a truncated
+or partly corrupted file yields what is readable, and says so in ``ReplaySummary.problem`` and
+a ``TelemetryRecoveryWarning``.
+"""
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from mcap.exceptions import EndOfFile
+from mcap.reader import make_reader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap_ros2.decoder import DecoderFactory
+
+from .mcap_writer import (METADATA_PARAMS, METADATA_RESULTS, TOPIC_BLADES, TOPIC_DAMPING,
+                          TOPIC_DAMPING_EIG, TOPICS, DampingThresholds)
+from .ros2_schemas import decode_joint_states, modal_labels, parse_qos_yaml
+
+MAGIC = b"\x89MCAP0\r\n"
+
+
+class TelemetryFileError(Exception):
+    """The file cannot be read as MCAP at all."""
+
+
+class TelemetryFormatError(TelemetryFileError):
+    """A readable MCAP that lacks what detune_sim needs (topics, types, encodings)."""
+
+
+class TelemetryRecoveryWarning(UserWarning):
+    """Part of a damaged file was read; the message says what was lost."""
+
+
+def _describe(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or "no detail"
+    return f"{type(exc).__name__}: {text[:160]}"
+
+
+@dataclass
+class TopicInfo:
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    message_encoding: str
+    message_count: int
+    qos: list = field(default_factory=list)      # [ros2_schemas.QosProfile]
+    metadata: dict = field(default_factory=dict)
+
+
+@dataclass
+class ReplaySummary:
+    """What an MCAP holds; ``problem`` is None for an intact file."""
+
+    path: Path
+    topics: dict
+    message_count: int
+    start_ns: int | None
+    end_ns: int | None
+    params: dict          # metadata 'detune_sim' (strings)
+    results: dict         # metadata 'detune_sim.results' (strings, JSON)
+    problem: str | None = None
+
+    @property
+    def start_s(self):
+        return None if self.start_ns is None else self.start_ns * 1e-9
+
+    @property
+    def end_s(self):
+        return None if self.end_ns is None else self.end_ns * 1e-9
+
+    @property
+    def duration_s(self) -> float:
+        return 0.0 if self.start_ns is None else (self.end_ns - self.start_ns) * 1e-9
+
+    def layout_problems(self) -> list:
+        """Differences from the detune_sim topic layout (missing topics, other types)."""
+        problems = []
+        for name, topic in TOPICS.items():
+            info = self.topics.get(name)
+            if info is None:
+                problems.append(f"no {name} topic")
+            elif (info.schema_name, info.schema_encoding, info.message_encoding) != (
+                    topic.schema.name, "ros2msg", "cdr"):
+                problems.append(f"{name} is {info.schema_name} ({info.schema_encoding}/"
+                                f"{info.message_encoding}), expected {topic.schema.name} "
+                                "(ros2msg/cdr)")
+        return problems
+
+    def __str__(self):
+        lines = [f"{self.path}: {self.message_count} messages, "
+                 f"{self.duration_s:.6g} s simulated"]
+        for info in self.topics.values():
+            qos = info.qos[0] if info.qos else None
+            qos_text = (f"{qos.reliability}/{qos.durability}/{qos.history} {qos.depth}"
+                        if qos else "-")
+            lines.append(f"  {info.topic:<20} {info.schema_name:<38} {info.message_count:>9}  "
+                         f"{qos_text}")
+        lines += [f"  param {k} = {v}" for k, v in self.params.items()]
+        if self.problem:
+            lines.append(f"  PROBLEM: {self.problem}")
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class ReplayMessage:
+    """One raw CDR message with what a ROS publisher needs (``data`` is the serialized bytes)."""
+
+    topic: str
+    schema_name: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+    qos: tuple
+
+
+def _qos(channel: Channel) -> list:
+    try:
+        return parse_qos_yaml(channel.metadata.get("offered_qos_profiles", ""))
+    except (ValueError, KeyError, TypeError):
+        return []
+
+
+class _Source:
+    """One MCAP file: index-based reading when the summary is intact, else a linear scan."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise TelemetryFileError(f"{self.path}: no such file")
+        try:
+            size = self.path.stat().st_size
+            with open(self.path, "rb") as f:
+                head = f.read(len(MAGIC))
+                f.seek(max(0, size - len(MAGIC)))
+                tail = f.read(len(MAGIC))
+        except OSError as exc:
+            raise TelemetryFileError(f"{self.path}: cannot read ({exc.strerror})") from None
+        if size == 0:
+            raise TelemetryFileError(f"{self.path}: empty file")
+        if head != MAGIC:
+            raise TelemetryFileError(f"{self.path}: not an MCAP file (bad magic bytes)")
+        self.summary = self._read_summary() if tail == MAGIC and size > 2 * len(MAGIC) else None
+        self.damage = None
+        self.lost_chunks = []
+
+    @property
+    def problem(self) -> str | None:
+        notes = [] if self.summary else ["no summary section (unfinished or truncated file)"]
+        if self.lost_chunks:
+            notes.append(f"{len(self.lost_chunks)} damaged chunk(s) skipped "
+                         f"(first: {self.lost_chunks[0]})")
+        return "; ".join(notes + ([self.damage] if self.damage else [])) or None
+
+    def _read_summary(self):
+        try:
+            with open(self.path, "rb") as f:
+                summary = make_reader(f).get_summary()
+        except Exception:   # noqa: BLE001 - any parse failure means: scan linearly instead
+            return None
+        return summary if summary is not None and summary.statistics is not None else None
+
+    def _damaged(self, count: int, exc: BaseException):
+        reason = "the file ends inside a record" if isinstance(exc, EndOfFile) else _describe(exc)
+        self.damage = f"{count} messages readable, the rest is lost ({reason})"
+
+    def records(self):
+        """Schema, Channel, Message and Metadata records in file order.
+
+        A chunk whose data is damaged (CRC, decompression) is skipped; damage to the record
+        framing ends the readable part.
+        """
+        self.lost_chunks, count = [], 0
+        wanted = (Schema, Channel, Message, Metadata)
+        with open(self.path, "rb") as f:
+            try:
+                for record in StreamReader(f, emit_chunks=True).records:
+                    if isinstance(record, Chunk):
+                        try:
+                            inner = breakup_chunk(record, validate_crc=True)
+                        except Exception as exc:   # noqa: BLE001 - skip this chunk only
+                            self.lost_chunks.append(_describe(exc))
+                            continue
+                        for item in inner:
+                            count += isinstance(item, Message)
+                            yield item
+                    elif isinstance(record, wanted):
+                        count += isinstance(record, Message)
+                        yield record
+            except Exception as exc:   # noqa: BLE001 - a damaged tail ends the readable part
+                self._damaged(count, exc)
+
+    def messages(self, topics=None, *, ordered: bool = True):
+        """(channel, schema, message); log-time order via the index when ``ordered`` and the
+        summary is intact (stops at damage), else file order (skips damaged chunks)."""
+        if not ordered or self.summary is None or not self.summary.chunk_indexes:
+            yield from self._scanned_messages(topics)
+            return
+        count = 0
+        with open(self.path, "rb") as f:
+            try:
+                for schema, channel, message in make_reader(f).iter_messages(topics=topics):
+                    count += 1
+                    yield channel, schema, message
+            except Exception as exc:   # noqa: BLE001
+                self._damaged(count, exc)
+
+    def _scanned_messages(self, topics):
+        schemas, channels = {}, {}
+        for record in self.records():
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message) and record.channel_id in channels:
+                channel = channels[record.channel_id]
+                if topics is None or channel.topic in topics:
+                    yield channel, schemas.get(channel.schema_id), record
+
+    def indexed_metadata(self) -> dict | None:
+        """Metadata records via the summary's index; None if that fails."""
+        try:
+            with open(self.path, "rb") as f:
+                return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+        except Exception:   # noqa: BLE001 - the caller scans instead
+            return None
+
+
+def _topic_info(channel: Channel, schema, count: int) -> TopicInfo:
+    return TopicInfo(channel.topic, schema.name if schema else "",
+                     schema.encoding if schema else "", channel.message_encoding, count,
+                     _qos(channel), dict(channel.metadata))
+
+
+def replay_summary(path, *, verify: bool = False) -> ReplaySummary:
+    """Topics, message counts, time span and run parameters of an MCAP file.
+
+    Uses the file's summary section when intact; otherwise (or with ``verify=True``, which also
+    checks every chunk's CRC) scans the file and reports what was readable.
+    """
+    source = _Source(path)
+    meta = source.indexed_metadata() if source.summary is not None and not verify else None
+    if meta is not None:
+        s = source.summary
+        counts = s.statistics.channel_message_counts
+        topics = {c.topic: _topic_info(c, s.schemas.get(c.schema_id), counts.get(c.id, 0))
+                  for c in s.channels.values()}
+        total = s.statistics.message_count
+        span = (s.statistics.message_start_time, s.statistics.message_end_time) if total else None
+    else:
+        meta, schemas, channels, counts, span = {}, {}, {}, {}, None
+        for record in source.records():
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Metadata):
+                meta[record.name] = dict(record.metadata)
+            elif isinstance(record, Message):
+                counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+                t = record.log_time
+                span = (t, t) if span is None else (min(span[0], t), max(span[1], t))
+        topics = {c.topic: _topic_info(c, schemas.get(c.schema_id), counts.get(c.id, 0))
+                  for c in channels.values()}
+        total = sum(counts.values())
+    return ReplaySummary(source.path, topics, total, span[0] if span else None,
+                         span[1] if span else None, meta.get(METADATA_PARAMS, {}),
+                         meta.get(METADATA_RESULTS, {}), source.problem)
+
+
+def iter_replay(path, topics=None):
+    """Hook for ROS republishing: raw messages in log-time order with their offered QoS.
+
+    ros_node's ``republish`` creates publishers from ``schema_name``/``qos`` and publishes
+    ``data`` (already CDR) as serialized messages.  A damaged file ends early with a
+    ``TelemetryRecoveryWarning``.
+    """
+    source = _Source(path)
+    qos_cache = {}
+    for channel, schema, message in source.messages(topics):
+        if channel.id not in qos_cache:
+            qos_cache[channel.id] = tuple(_qos(channel))
+        yield ReplayMessage(channel.topic, schema.name if schema else "", message.log_time,
+                            message.publish_time, message.data, qos_cache[channel.id])
+    if source.problem:
+        warnings.warn(f"{source.path}: {source.problem}", TelemetryRecoveryWarning, stacklevel=2)
+
+
+# ---------------------------------------------------------------- MCAP -> Rerun
+
+def _json(results: dict, key: str, default=None):
+    try:
+        return json.loads(results[key])
+    except (KeyError, ValueError):
+        return default
+
+
+def _decoder(factory, schema):
+    try:
+        return factory.decoder_for("cdr", schema)
+    except Exception as exc:   # noqa: BLE001 - an unparsable schema text
+        raise TelemetryFormatError(f"schema {schema.name} cannot be parsed ({_describe(exc)})")
+
+
+def _check_blades(summary: ReplaySummary) -> TopicInfo:
+    blades = summary.topics.get(TOPIC_BLADES)
+    expected = TOPICS[TOPIC_BLADES].schema.name
+    if blades is None:
+        found = ", ".join(f"{t.topic} ({t.schema_name})" for t in summary.topics.values())
+        raise TelemetryFormatError(f"{summary.path}: no {TOPIC_BLADES} topic; "
+                                   f"found: {found or 'none'}")
+    if (blades.schema_name, blades.schema_encoding, blades.message_encoding) != (
+            expected, "ros2msg", "cdr"):
+        raise TelemetryFormatError(f"{summary.path}: {TOPIC_BLADES} is {blades.schema_name} "
+                                   f"({blades.schema_encoding}/{blades.message_encoding}), "
+                                   f"expected {expected} (ros2msg/cdr)")
+    if blades.message_count == 0:
+        raise TelemetryFormatError(f"{summary.path}: no readable {TOPIC_BLADES} messages"
+                                   + (f" ({summary.problem})" if summary.problem else ""))
+    return blades
+
+
+def mcap_to_rerun(path, rrd_out=None, *, spawn: bool = False, connect: str | None = None,
+                  overwrite: bool = False, options=None, block: int = 20_000) -> ReplaySummary:
+    """Convert a detune_sim MCAP to Rerun (.rrd file and/or a spawned/connected viewer).
+
+    Streams the file (memory bounded by ``block`` states); ``options``: rerun_log.RerunOptions.
+    Returns the summary; its ``problem`` says what could not be read from a damaged file.
+    """
+    from .rerun_log import RerunOptions, open_recording   # rerun only when converting
+    summary = replay_summary(path)
+    blades = _check_blades(summary)
+    stored = _json(summary.results, "thresholds", {})
+    known = set(DampingThresholds.__dataclass_fields__)
+    thresholds = DampingThresholds(**{k: float(v) for k, v in stored.items() if k in known}
+                                   if isinstance(stored, dict) else {})
+    unit = summary.results.get("moment_unit") or blades.metadata.get("effort_unit", "")
+    source = _Source(path)
+    factory = DecoderFactory()
+    with open_recording(rrd_out, spawn=spawn, connect=connect, overwrite=overwrite,
+                        name=summary.path.stem) as rec:
+        converter = _Converter(rec, summary, unit, options or RerunOptions(), thresholds)
+        for channel, schema, message in source.messages(ordered=False):
+            topic = TOPICS.get(channel.topic)
+            if (topic is None or schema is None or schema.name != topic.schema.name
+                    or schema.encoding != "ros2msg" or channel.message_encoding != "cdr"):
+                continue
+            decode = _decoder(factory, schema)
+            if channel.topic == TOPIC_BLADES:
+                converter.add_state(message.data, decode, block)
+            elif channel.topic in (TOPIC_DAMPING, TOPIC_DAMPING_EIG):
+                converter.add_modes(channel.topic, message, decode)
+        converter.finish(source.problem)
+    summary.problem = source.problem or summary.problem
+    if summary.problem:
+        warnings.warn(f"{summary.path}: {summary.problem}", TelemetryRecoveryWarning,
+                      stacklevel=2)
+    return summary
+
+
+class _Converter:
+    """Buffers decoded MCAP messages and feeds a RerunLogger."""
+
+    def __init__(self, rec, summary, unit, options, thresholds):
+        self.rec, self.summary, self.unit = rec, summary, unit
+        self.options, self.thresholds = options, thresholds
+        self.logger = None
+        self.states, self.decode = [], None
+        self.eig, self.tracks = None, {}
+
+    def add_state(self, data: bytes, decode, block: int):
+        self.states.append(data)
+        self.decode = decode
+        if len(self.states) >= block:
+            self._flush_states()
+
+    def add_modes(self, topic: str, message, decode):
+        try:
+            msg = decode(message.data)
+            labels = modal_labels([d.label for d in msg.layout.dim])
+            data = np.asarray(msg.data, float)
+        except Exception:   # noqa: BLE001 - a foreign layout: not ours to plot
+            return
+        if data.size != 2 * len(labels):
+            return
+        d, f = data[:len(labels)], data[len(labels):]
+        if topic == TOPIC_DAMPING_EIG:
+            self.eig = self.eig or (labels, d, f)
+        else:
+            self.tracks.setdefault(tuple(labels), []).append((message.log_time * 1e-9, d, f))
+
+    def _flush_states(self):
+        try:
+            t_ns, names, pos, _, effort = decode_joint_states(self.states, self.decode)
+        except Exception as exc:   # noqa: BLE001
+            raise TelemetryFormatError(f"{self.summary.path}: {TOPIC_BLADES} messages cannot "
+                                       f"be decoded ({_describe(exc)})") from None
+        self.states = []
+        if self.logger is not None and len(names) != len(self.logger.names):
+            raise TelemetryFormatError(f"{self.summary.path}: the number of joints changes "
+                                       f"({len(self.logger.names)} -> {len(names)})")
+        if self.logger is None:
+            from .rerun_log import RerunLogger
+            self.logger = RerunLogger(self.rec, len(names), moment_unit=self.unit,
+                                      options=self.options, thresholds=self.thresholds,
+                                      span_s=self.summary.duration_s or None)
+            self.logger.log_params(self.summary.params)
+            self.logger.log_root_locus(_json(self.summary.results, "root_locus"))
+        self.logger.log_states(t_ns * 1e-9, pos, effort)
+
+    def finish(self, problem: str | None):
+        if self.states:
+            self._flush_states()
+        if self.logger is None:
+            raise TelemetryFormatError(f"{self.summary.path}: no readable {TOPIC_BLADES} "
+                                       "messages" + (f" ({problem})" if problem else ""))
+        if self.eig is not None:
+            self.logger.log_eig(*self.eig)
+        for labels, rows in self.tracks.items():
+            t, d, f = zip(*rows)
+            self.logger.log_identified(np.array(t), list(labels), np.array(d), np.array(f))
+        self.logger.finish()
