@@ -12,6 +12,7 @@ from scipy.optimize import brentq, minimize_scalar
 
 from .aero.cascade import CascadeSolver, Discretisation
 from .aero.influence import rotor_matrix_from_phases, rotor_phases
+from .aero.resonance import resonance_crossings
 from .cases import CASES, DESIGN_K, N_BLADES, ModelParameters, build
 from .conventions import wave_direction
 from .stability import k_method, k_sweep, root_locus
@@ -98,6 +99,16 @@ def _design(structure, aero, k_full) -> DesignPoint:
                        wave_direction(np.radians(mode.ibpa_deg)), shape)
 
 
+def sweep_grid(cascade, k_range, dk, k_scale, n_blades=N_BLADES):
+    """Uniform grid of the paper's k plus every k where an allowed phase of the rotor sits on an
+    acoustic resonance (the aerodynamic damping has a narrow cusp there that a uniform grid would
+    step over)."""
+    base = np.arange(k_range[0], k_range[1] + 0.5 * dk, dk)
+    cross = [k / k_scale for k, _, _ in resonance_crossings(cascade, n_blades, k_scale * k_range[0],
+                                                             k_scale * k_range[1])]
+    return np.unique(np.round(np.concatenate([base, cross]), 10))
+
+
 def analyse_case(number, structure, aero, k_grid, k_scale) -> CaseResult:
     """Sweep, design point, interval edges (brentq) and worst damping for one case."""
     sweep = k_sweep(structure, aero, k_scale * k_grid)
@@ -137,12 +148,12 @@ def reproduce(params: ModelParameters, k_range=K_RANGE, dk=0.01, n_blades=N_BLAD
         raise ValueError(f"dk must be > 0, got {dk}")
     if not k_range[0] < k_range[1] or k_range[0] <= 0:
         raise ValueError(f"k range must satisfy 0 < k_min < k_max, got {k_range}")
-    k_grid = np.round(np.arange(k_range[0], k_range[1] + 0.5 * dk, dk), 10)
     tables = {} if tables is None else tables
     out = []
     for j, number in enumerate(sorted(CASES)):
         cascade, structure = build(number, params, n_blades)
         aero = tables.setdefault(cascade, RotorAero(cascade, n_blades, disc))
+        k_grid = sweep_grid(cascade, k_range, dk, params.k_scale, n_blades)
         out.append(analyse_case(number, structure, aero, k_grid, params.k_scale))
         if progress:
             progress(j + 1, len(CASES))

@@ -55,3 +55,27 @@ def resonance_warnings(cascade: Cascade, k: float, phases, period=None, tol_deg=
     return [f"phase {np.degrees(p):.2f} deg is {d:.2f} deg from an acoustic resonance "
             f"({np.degrees(res.plus):.2f}, {np.degrees(res.minus):.2f} deg)"
             for p, d in zip(np.atleast_1d(phases), dist) if d < tol_deg]
+
+
+def resonance_crossings(cascade: Cascade, n_blades: int, k_min: float, k_max: float) -> list:
+    """(k, phase_deg, family) where one of the rotor's allowed phases sits on a resonance.
+
+    The resonance phases are linear in k, phi = -k c (mod 2 pi), so the crossings are solved
+    exactly: k = (phi_r + 2 pi j) / (-c) for each allowed phi_r."""
+    p = cascade.period
+    m = n_blades // p
+    r1 = resonance_phases(cascade, 1.0, p)
+    out = []
+    for family, rate in (("+", r1.plus), ("-", r1.minus)):
+        w = Wavenumbers.of(cascade.mach, 1.0)
+        da, dy = cascade.offset(p)
+        root = w.nu * np.sqrt(da * da - (w.beta * dy) ** 2)
+        c = w.mu * da - (root if family == "+" else -root)   # phi = -c k (unwrapped)
+        for r in range(m):
+            phi = 2 * np.pi * r / m
+            j = np.arange(np.floor((-c * k_max - phi) / (2 * np.pi)) - 1,
+                          np.ceil((-c * k_min - phi) / (2 * np.pi)) + 2)
+            ks = -(phi + 2 * np.pi * j) / c
+            for k in ks[(ks >= k_min) & (ks <= k_max)]:
+                out.append((float(k), float(np.degrees(np.angle(np.exp(1j * phi)))), family))
+    return sorted(out)
