@@ -35,6 +35,10 @@ def _aero_parser(sub):
     p.add_argument("--isolated", action="store_true", help="single flat plate, analytic")
     p.add_argument("--cells", type=int, default=100, help="cells on the chord (accuracy: README)")
     p.add_argument("--periods", type=int, default=80, help="periods summed before the far-field tail")
+    p.add_argument("--influence", type=int, metavar="N",
+                   help="also give the influence coefficients of an N-blade rotor (eq. 4)")
+    p.add_argument("--pressure", action="store_true",
+                   help="also give the chordwise Cp on both surfaces of each reference blade")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.set_defaults(func=cmd_aero)
 
@@ -75,12 +79,48 @@ def cmd_aero(args):
                    for b, m, l in zip(beta, r.cm_matrix, r.cl_matrix)]
         warnings = resonance_warnings(cascade, k, np.radians(beta))
         res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
+    extra = {}
+    if not args.isolated and args.influence is not None:
+        extra["influence"] = _influence(solver, args.influence)
+    if not args.isolated and args.pressure:
+        phases = ibpa if cascade.period == 1 else beta
+        extra["pressure"] = [_pressure_json(solver, float(a)) for a in phases]
     if args.json:
         print(json.dumps({"conventions": conventions.SUMMARY, "resonance_deg": res_deg,
-                          "warnings": warnings, "results": results}, indent=1))
+                          "warnings": warnings, "results": results, **extra}, indent=1))
         return 0
     _print_aero_table(cascade, k, results, res_deg, warnings, args.isolated)
+    if "influence" in extra:
+        inf = extra["influence"]
+        print(f"# influence coefficients of the {inf['n_blades']}-blade rotor "
+              f"(moment on the reference blade due to unit motion of blade/pair m alone)")
+        for m, c in zip(inf["offsets"], inf["cm"]):
+            print(f"m = {m:+3d}  {c}")
+    if "pressure" in extra:
+        print("# surface pressures: use --json (chordwise cell averages per phase and blade)")
     return 0
+
+
+def _influence(solver, n_blades):
+    from .aero.influence import influence_coefficients
+    if n_blades < 2 or n_blades % solver.types:
+        raise ValueError(f"--influence: N must be >= 2 (even for alternate spacing), got {n_blades}")
+    ic = influence_coefficients(solver, n_blades // solver.types)
+    cm = ic.cm.tolist() if solver.types == 1 else ic.cm.tolist()
+    to_pairs = lambda v: _pair(v) if np.isscalar(v) or isinstance(v, complex) else [to_pairs(x) for x in v]
+    return {"n_blades": n_blades, "offsets": ic.offsets.tolist(), "cm": [to_pairs(c) for c in cm],
+            "note": "offset m: blade m (uniform) or pair m (alternate, 2x2 rows odd/even blade, "
+                    "columns odd/even set); C_M(phase) = sum_m cm[m] exp(i m phase) at the rotor's phases"}
+
+
+def _pressure_json(solver, phase_deg):
+    names = ["reference"] if solver.types == 1 else ["odd", "even"]
+    out = {"phase_deg": phase_deg, "blades": []}
+    for name, sp in zip(names, solver.surface_pressure(np.radians(phase_deg))):
+        out["blades"].append({"blade": name, "x_edges": sp.x.round(6).tolist(),
+                              "cp_upper": [_pair(v) for v in sp.cp_upper],
+                              "cp_lower": [_pair(v) for v in sp.cp_lower]})
+    return out
 
 
 def _print_aero_table(cascade, k, results, res_deg, warnings, isolated):
