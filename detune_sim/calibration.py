@@ -102,7 +102,8 @@ def scan(gaps, staggers, x0s, k_scales, methods, k_paper, n_blades=12,
             edges = _edges(k_paper, f, evaluate)
             unstable = intervals_from_edges(k_paper, f, edges)
             i1 = int(np.argmin(np.abs(k_paper - PAPER_CASE1["design_k"])))
-            params = {"gap": gap, "stagger_deg": stagger, "x0": x0, "k_scale": k_scale, "method": method}
+            params = {"gap": float(gap), "stagger_deg": float(stagger), "x0": float(x0),
+                      "k_scale": float(k_scale), "method": method}
             tb = TunedBoundary(params, k_paper.copy(), f.copy(), grid[:, ix, 1].copy(), unstable)
             tb.score = score(unstable, grid[i1, ix, 1], grid[i1, ix, 0], np.max(np.abs(f)))
             results.append(tb)

@@ -79,7 +79,14 @@ DEFAULTS = ModelParameters(
     "documented defaults",
     provenance="PHYSICS.md working default geometry; mu, r_alpha from a 4 % titanium plate; g = 0")
 
-CALIBRATED = None   # set below once the case-1 scan has found a reproducing combination
+CALIBRATED = None
+"""A parameter set that reproduces case 1; none of the scanned combinations does (README)."""
+
+CLOSEST = ModelParameters(
+    "closest to case 1 (does NOT reproduce it)", gap=0.82, stagger_deg=61.53, x0=0.2, k_scale=2.0,
+    provenance="best score of `detune-sim calibrate` (gap 0.72-0.87, stagger 57.5-61.5 deg, "
+               "x0 0-1, k on full chord or semichord, infinite cascade or 6 blades without tail): "
+               "unstable 0.89-0.99 against the paper's 1.0-1.3")
 
 
 def get_case(number) -> PaperCase:

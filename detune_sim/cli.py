@@ -202,22 +202,28 @@ def cmd_reproduce(args):
         raise ValueError(f"--dk must be in (0, 0.1], got {args.dk}")
     over = dict(narrow=args.narrow, mass_ratio=args.mu, r_alpha=args.r_alpha, damping_g=args.g)
     sets = [cases.with_overrides(cases.DEFAULTS, **over)]
-    if cases.CALIBRATED is not None and not args.defaults:
-        sets.insert(0, cases.with_overrides(cases.CALIBRATED, **over))
+    if not args.defaults:
+        alt = cases.CALIBRATED if cases.CALIBRATED is not None else cases.CLOSEST
+        sets.append(cases.with_overrides(alt, **over))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tables = {}
     reps = [reproduce(p, k_range, args.dk, progress=_progress(p.label), tables=tables) for p in sets]
-    header = ("Calibrated parameters (found by the case-1 scan, README) are used first; "
-              "the documented defaults follow." if len(sets) > 1 else
-              "Documented defaults (no calibrated set in use).")
+    if args.defaults:
+        header = "Documented defaults only (--defaults)."
+    elif cases.CALIBRATED is not None:
+        header = "Calibrated on case 1 (scan, README) and documented defaults, both below."
+    else:
+        header = ("No scanned combination reproduces the paper's case 1 (README, 'Reproducing the "
+                  "paper'): the documented defaults are the reproduction; the closest scanned set "
+                  "follows, labelled, for comparison.")
     written = report.write(reps, out, header)
     if args.sensitivity:
         written += _sensitivity(reps[0].params, k_range, args.dk, tables, out)
     if not args.no_plots:
         from . import plots
         for rep in reps:
-            tag = "calibrated" if rep.params is not cases.DEFAULTS and len(sets) > 1 and rep is reps[0] else "defaults"
+            tag = "defaults" if rep is reps[0] else ("calibrated" if cases.CALIBRATED else "closest")
             written += plots.figures(rep, out, tag)
             written.append(plots.pressure_figure(
                 {c.case: design_pressures(c, rep.params) for c in rep.cases if c.case <= 3}, out, tag))
@@ -250,6 +256,44 @@ def _sensitivity(base, k_range, dk, tables, out):
     return [path]
 
 
+def _calibrate_parser(sub):
+    p = sub.add_parser("calibrate", help="scan the unknowns against the paper's case 1 (slow)")
+    p.add_argument("--gaps", default="0.72,0.7889,0.86")
+    p.add_argument("--staggers", default="57.53,59.53,61.53")
+    p.add_argument("--x0", default="0:1:0.1")
+    p.add_argument("--k-scales", default="1,2", help="full chord (1) and/or semichord (2) reading of k")
+    p.add_argument("--methods", default="infinite,stack:6",
+                   help="'infinite' and/or 'stack:N' (N periods below, no tail)")
+    p.add_argument("--dk", type=float, default=0.05)
+    p.add_argument("--out", default="logs")
+    p.set_defaults(func=cmd_calibrate)
+
+
+def cmd_calibrate(args):
+    from pathlib import Path
+
+    from .calibration import scan
+
+    methods = [m.strip() for m in args.methods.split(",")]
+    for m in methods:
+        if m != "infinite" and not (m.startswith("stack:") and m[6:].isdigit() and int(m[6:]) >= 4):
+            raise ValueError(f"--methods: '{m}' is not 'infinite' or 'stack:N' with N >= 4")
+    if not 0 < args.dk <= 0.2:
+        raise ValueError(f"--dk must be in (0, 0.2], got {args.dk}")
+    k_paper = np.round(np.arange(0.5, 1.6 + 1e-9, args.dk), 6)
+    res = scan(parse_values(args.gaps, "--gaps"), parse_values(args.staggers, "--staggers"),
+               parse_values(args.x0, "--x0"), parse_values(args.k_scales, "--k-scales"), methods,
+               k_paper, progress=_progress("calibrate"))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "calibration.json"
+    path.write_text(json.dumps([r.summary() for r in res], indent=1, default=float))
+    for r in res[:10]:
+        print(f"score {r.score:6.3f}  {r.params}  unstable {r.unstable}")
+    print(f"written: {path}")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -260,6 +304,7 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _aero_parser(sub)
     _reproduce_parser(sub)
+    _calibrate_parser(sub)
     return parser
 
 
