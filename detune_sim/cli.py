@@ -294,6 +294,104 @@ def cmd_calibrate(args):
     return 0
 
 
+def _run_parser(sub):
+    from .run import EXCITATIONS
+    p = sub.add_parser("run", help="time-domain simulation of a paper case, with telemetry")
+    p.add_argument("--case", type=int, default=5, help="paper case 1-5")
+    p.add_argument("--k", type=float, default=1.0, help="reference reduced frequency omega_0 c/U")
+    p.add_argument("--duration", type=float, default=400.0, help="length in tau = U t / c")
+    p.add_argument("--dt", type=float, default=0.05, help="time step in tau")
+    p.add_argument("--excitation", choices=EXCITATIONS, default="pluck")
+    p.add_argument("--blade", type=int, default=0, help="blade plucked or kicked")
+    p.add_argument("--amplitude", type=float, default=0.01,
+                   help="rad (pluck, wave, random), C_M tau (kick), C_M (eo)")
+    p.add_argument("--ibpa", type=float, default=60.0, help="travelling wave phase, deg (wave)")
+    p.add_argument("--noise", type=float, default=1e-6, help="white-noise moment intensity (noise)")
+    p.add_argument("--engine-order", type=int, default=3)
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--chord", type=float, default=1.0, help="chord, m (for seconds)")
+    p.add_argument("--speed", type=float, default=1.0, help="relative speed, m/s (for seconds)")
+    p.add_argument("--density", type=float, help="air density, kg/m^3 (moments in N m/m)")
+    p.add_argument("--out", default="logs/run", help="output prefix: PREFIX.npz, .mcap, .rrd")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_run)
+
+
+def cmd_run(args):
+    from .run import RunConfig, run, save, summary
+    from .timedomain import Scales
+
+    cfg = RunConfig(args.case, args.k, args.duration, args.dt, args.excitation, args.blade,
+                    args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
+                    scales=Scales(args.chord, args.speed, args.density))
+    from .run import output_paths
+    if not args.overwrite:
+        existing = [str(p) for p in output_paths(args.out).values() if p.exists()]
+        if existing:
+            raise FileExistsError(f"{', '.join(existing)} exist(s); pass --overwrite to replace")
+    rec = run(cfg)
+    written = save(rec, args.out, overwrite=args.overwrite)
+    out = summary(rec, written)
+    if args.json:
+        print(json.dumps(out, default=float))
+        return 0
+    print(f"case {args.case}, k = {args.k}, {args.excitation}: {rec.tau.size} samples, "
+          f"rational fit max error {out['fit_max_rel_error']:.2e}")
+    print(f"{'mode':14} {'d (eig)':>11} {'nu (eig)':>9} {'d (ident.)':>11} {'+-':>9} {'nu (ident.)':>11}")
+    for m in out["modes"]:
+        di = "" if m["damping_identified"] is None else f"{m['damping_identified']:+11.3e}"
+        sd = "" if m["damping_identified_std"] is None else f"{m['damping_identified_std']:9.1e}"
+        fi = "" if m["frequency_identified"] is None else f"{m['frequency_identified']:11.5f}"
+        print(f"{m['label']:14} {m['damping_eig']:+11.3e} {m['frequency_eig']:9.5f} {di:>11} {sd:>9} {fi:>11}")
+    for p in written:
+        print(f"written: {p}")
+    return 0
+
+
+def _replay_parser(sub):
+    p = sub.add_parser("replay", help="summarise an MCAP log and turn it into a Rerun recording")
+    p.add_argument("log", help="a detune_sim .mcap file")
+    p.add_argument("--rrd", help="write this .rrd (default: LOG with .rrd, if it does not exist)")
+    p.add_argument("--spawn", action="store_true", help="stream to a newly spawned Rerun viewer")
+    p.add_argument("--connect", help="stream to a running viewer at this address")
+    p.add_argument("--ros", action="store_true", help="republish on ROS 2 topics with the original timing")
+    p.add_argument("--rate", type=float, default=1.0, help="replay rate factor (with --ros)")
+    p.add_argument("--summary-only", action="store_true")
+    p.add_argument("--overwrite", action="store_true")
+    p.set_defaults(func=cmd_replay)
+
+
+def cmd_replay(args):
+    from pathlib import Path
+
+    from .telemetry.replay import TelemetryFileError, mcap_to_rerun, replay_summary
+
+    if not (np.isfinite(args.rate) and args.rate > 0):
+        raise ValueError(f"--rate must be > 0, got {args.rate}")
+    try:
+        summ = replay_summary(args.log)
+        print(summ)
+        if args.ros:
+            try:
+                from ros_node.replay_ros import republish
+            except ImportError as exc:
+                raise ValueError(f"--ros needs rclpy (pip install -e '.[ros]'): {exc}") from None
+            republish(args.log, rate=args.rate)
+            return 0
+        if args.summary_only:
+            return 0
+        rrd = args.rrd
+        if rrd is None and not (args.spawn or args.connect):
+            rrd = str(Path(args.log).with_suffix(".replay.rrd"))
+        mcap_to_rerun(args.log, rrd, spawn=args.spawn, connect=args.connect, overwrite=args.overwrite)
+        if rrd:
+            print(f"written: {rrd}  (open with: rerun {rrd})")
+    except TelemetryFileError as exc:
+        raise ValueError(str(exc)) from None
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -305,6 +403,8 @@ def build_parser():
     _aero_parser(sub)
     _reproduce_parser(sub)
     _calibrate_parser(sub)
+    _run_parser(sub)
+    _replay_parser(sub)
     return parser
 
 
