@@ -419,6 +419,9 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f"detune-sim {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:          # output piped into e.g. head
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":
