@@ -11,7 +11,12 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/detune-sim reproduce
+	$(VENV)/bin/detune-sim reproduce --sensitivity
+	for c in 1 2 3 4 5; do \
+	  $(VENV)/bin/detune-sim run --case $$c --k 1.0 --duration 400 --excitation pluck \
+	    --out logs/case$$c --overwrite || exit 1; \
+	done
+	$(VENV)/bin/detune-sim logs logs
 
 test: $(STAMP)
 	$(VENV)/bin/python -m pytest -q

@@ -392,6 +392,33 @@ def cmd_replay(args):
     return 0
 
 
+def _logs_parser(sub):
+    p = sub.add_parser("logs", help="list the logs of a folder with the command that opens each")
+    p.add_argument("folder", nargs="?", default="logs")
+    p.set_defaults(func=cmd_logs)
+
+
+OPENERS = {".mcap": "foxglove-studio / lichtblick: open the file; ros2 bag play {p}; "
+                    "detune-sim replay {p}",
+           ".rrd": "rerun {p}", ".png": "any image viewer: {p}", ".md": "any Markdown viewer: {p}",
+           ".json": "python -m json.tool {p}", ".npz": "python -c \"import numpy; "
+                    "print(dict(numpy.load('{p}')))\""}
+
+
+def cmd_logs(args):
+    from pathlib import Path
+
+    folder = Path(args.folder)
+    if not folder.is_dir():
+        raise ValueError(f"folder: {folder} is not a directory")
+    files = sorted(p for p in folder.iterdir() if p.suffix in OPENERS)
+    for p in files:
+        print(f"{str(p):42s} {OPENERS[p.suffix].format(p=p)}")
+    if not files:
+        print(f"no logs in {folder}")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -405,6 +432,7 @@ def build_parser():
     _calibrate_parser(sub)
     _run_parser(sub)
     _replay_parser(sub)
+    _logs_parser(sub)
     return parser
 
 
