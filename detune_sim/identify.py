@@ -1,0 +1,312 @@
+"""Modal damping and frequency from blade angles alone (paper eq. 8: i omega/omega_0 = d + i nu).
+
+Blade angles alpha (n_t, N), sampled every dt_tau (tau = U t / c), are projected onto modal
+coordinates: travelling waves ``q_m = (1/N) sum_n alpha_n exp(-i n sigma_m)``, sigma_m = 2 pi m/N
+(alpha_n ~ exp(i n sigma), sigma > 0 forward), with the waves a rotor of period P couples
+(sigma_m, sigma_m + 2 pi/P, ...; P = 2 gives the pair-phase groups of the paper) analysed
+together; or onto given mode shapes (a modal filter, one coordinate per mode).  The coordinates
+are decimated by block means to about SAMPLES_PER_PERIOD samples per reference period (an FIR
+filter, which leaves the poles unchanged) and fitted as sums of complex exponentials with a
+multichannel matrix pencil (shift invariance of the dominant row space of a block-Hankel
+matrix).  In a group of G coordinates the G poles with positive frequency and the largest energy
+are the modes (the conjugate modes appear at negative frequency; poles with |Re s| >= Im s are
+not taken as modes), labelled in order of frequency; a mode's pole s (1/tau) gives
+p = s / k_ref = d + i nu.
+
+* ``identify_decay``: free decays (initial conditions, kicks); the pencil's poles are refined by
+  nonlinear least squares and damping_std is their 1-sigma error from the fit's residual
+  (Gauss-Newton linearisation, white measurement noise).
+* ``identify_noise``: responses to broadband (white-noise) moments; the pencil is applied to the
+  correlation functions R(l) = <q(t + l) q(t)^H>, l >= 1, which decay like free responses with
+  the same poles (covariance-driven identification).  damping_std is the standard error from the
+  scatter over n_segments sub-records; the 95 % confidence band is
+  d +- t_{0.975, n_segments - 1} damping_std (+- 2.36 damping_std for 8 segments).
+* ``damping_track``: either method on sliding windows (DampingTrack).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.fft import next_fast_len
+from scipy.optimize import linear_sum_assignment
+
+from .conventions import wrap_deg
+from .record import DampingTrack, ModeEstimate
+
+SAMPLES_PER_PERIOD = 10     # after decimation, per reference period 2 pi / k_ref (tau)
+HANKEL_COLUMNS = 60         # target width (block rows x channels) of the pencil's Hankel matrix
+EXTRA_ORDER = 4             # poles beyond 2 per mode, to absorb aerodynamic lag modes and noise
+LAG_PERIODS = 24            # default correlation lags, reference periods (white-noise method)
+REFINE_STEPS = 5            # Gauss-Newton steps on the pencil's poles (free-decay method)
+MAX_GROWTH = 300.0          # largest Re(s) t over a record accepted in a refinement step
+
+
+def ibpa_deg(n_blades: int) -> np.ndarray:
+    """Interblade phase angles sigma_m = 360 m / N (deg) wrapped to (-180, 180], m = 0..N-1."""
+    return wrap_deg(360.0 * np.arange(n_blades) / n_blades)
+
+
+def wave_label(sigma_deg: float) -> str:
+    return f"sigma={sigma_deg:+.4g}"
+
+
+@dataclass(frozen=True)
+class ModalBasis:
+    """Coordinates q = transform @ alpha (M, N complex) analysed in groups (index arrays);
+    labels: per group, the labels its modes take in order of increasing frequency."""
+
+    transform: np.ndarray
+    groups: tuple
+    labels: tuple
+
+    @property
+    def all_labels(self) -> list:
+        return [lab for group in self.labels for lab in group]
+
+    @classmethod
+    def travelling_waves(cls, n_blades: int, period: int = 1) -> "ModalBasis":
+        """DFT over the blades.  Period 1: one wave per group, label 'sigma=+30'.  Period P: the
+        waves sigma_m, sigma_m + 2 pi/P, ... form the group of phase beta = P sigma_m between
+        repeating cells of P blades (the paper's pair phase for P = 2), labels 'beta=+60/1' ..
+        'beta=+60/P' by increasing frequency.  Groups sorted by beta."""
+        if int(period) != period or period < 1 or n_blades % period:
+            raise ValueError(f"period must be a positive divisor of n_blades = {n_blades}, "
+                             f"got {period}")
+        p, n_cells = int(period), n_blades // int(period)
+        beta = wrap_deg(360.0 * np.arange(n_cells) / n_cells)
+        rows, groups, labels = [], [], []
+        for r in np.argsort(beta, kind="stable"):
+            members = r + n_cells * np.arange(p)
+            groups.append(np.arange(len(rows), len(rows) + p))
+            rows += list(members)
+            labels.append((wave_label(beta[r]),) if p == 1 else
+                          tuple(f"beta={beta[r]:+.4g}/{i + 1}" for i in range(p)))
+        transform = np.exp(-2j * np.pi * np.outer(rows, np.arange(n_blades)) / n_blades) / n_blades
+        return cls(transform, tuple(groups), tuple(labels))
+
+    @classmethod
+    def from_shapes(cls, shapes, labels) -> "ModalBasis":
+        """Modal filter q = pinv(shapes) alpha for mode shapes (N, M) (e.g. Modes.shapes), one
+        coordinate per group: its positive-frequency content is that mode alone."""
+        shapes = np.asarray(shapes, dtype=complex)
+        if shapes.ndim != 2 or len(labels) != shapes.shape[1]:
+            raise ValueError(f"shapes must be (N, M) with M labels, got {shapes.shape} and "
+                             f"{len(labels)} labels")
+        return cls(np.linalg.pinv(shapes), tuple(np.arange(shapes.shape[1])[:, None]),
+                   tuple((lab,) for lab in labels))
+
+
+def label_modes(shapes: np.ndarray, frequency: np.ndarray, period: int = 1):
+    """Labels of ModalBasis.travelling_waves(N, period) for N mode shapes (N, N) with their
+    frequencies: modes are assigned to the groups (P each) holding most of them, then ranked by
+    frequency.  Returns (labels, order that sorts the modes as the basis does)."""
+    basis = ModalBasis.travelling_waves(shapes.shape[0], period)
+    c = np.abs(basis.transform @ shapes) ** 2
+    share = np.array([c[g].sum(axis=0) for g in basis.groups])          # (n_groups, n_modes)
+    slot_group = np.repeat(np.arange(len(basis.groups)), len(basis.groups[0]))
+    modes, slots = linear_sum_assignment(-np.log(share[slot_group] + 1e-300).T)
+    group_of = slot_group[slots[np.argsort(modes)]]
+    labels, rank = [None] * shapes.shape[1], {lab: j for j, lab in enumerate(basis.all_labels)}
+    for g, names in enumerate(basis.labels):
+        members = np.flatnonzero(group_of == g)
+        for i, name in zip(members[np.argsort(frequency[members])], names):
+            labels[i] = name
+    return labels, np.argsort([rank[lab] for lab in labels])
+
+
+@dataclass(frozen=True)
+class _Poles:
+    """Selected modal poles of one group: s (1/tau) and the variance of Re s (= of Im s)."""
+
+    s: np.ndarray
+    var: np.ndarray
+
+
+def identify_decay(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None = None,
+                   extra_order: int = EXTRA_ORDER) -> list:
+    """Modes of a free decay (or growth) record alpha (n_t, N) -> [ModeEstimate] in basis order."""
+    q, dt, basis = _coordinates(angle, dt_tau, k_ref, basis)
+    out = []
+    for g, group in enumerate(basis.groups):
+        poles = _fit_exponentials(q[:, group], dt, len(group), extra_order, refine=True)
+        out += _estimates(poles, g, basis, k_ref)
+    return _in_basis_order(out, basis)
+
+
+def identify_noise(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None = None,
+                   max_lag_tau: float | None = None, n_segments: int = 8,
+                   extra_order: int = EXTRA_ORDER) -> list:
+    """Modes of a response to white-noise moments alpha (n_t, N) -> [ModeEstimate].
+
+    max_lag_tau: correlation lags used, default LAG_PERIODS reference periods 2 pi / k_ref (at
+    most record / (2 n_segments)); much longer windows add mostly estimation noise and bias d
+    towards zero.  Std: scatter over n_segments sub-records.  Measured on the model rotors
+    (120 estimates per case, 1e5-4e5 samples): the t band d +- 2.36 std covers the true d in
+    88-94 % of cases (the std is ~15 % optimistic); rms error 2.9e-3 at 1e5 samples (5000 tau),
+    1.5e-3 at 4e5.
+    """
+    q, dt, basis = _coordinates(angle, dt_tau, k_ref, basis)
+    if int(n_segments) != n_segments or n_segments < 2:
+        raise ValueError(f"n_segments must be an integer >= 2, got {n_segments}")
+    n_seg = int(n_segments)
+    n_max = q.shape[0] // (2 * n_seg)
+    if max_lag_tau is None:
+        max_lag_tau = min(LAG_PERIODS * 2 * np.pi / k_ref, n_max * dt)
+    n_lag = int(round(max_lag_tau / dt))
+    if not 4 * (2 + extra_order) <= n_lag <= n_max:
+        raise ValueError(f"max_lag_tau = {n_lag * dt:g} must be in "
+                         f"[{4 * (2 + extra_order) * dt:g}, record / (2 n_segments) = "
+                         f"{n_max * dt:g}] tau")
+
+    def modes(x):
+        res = []
+        for g, group in enumerate(basis.groups):
+            poles = _fit_exponentials(_correlations(x[:, group], n_lag), dt, len(group),
+                                      extra_order)
+            res += _estimates(poles, g, basis, k_ref)
+        return {m.label: m for m in res}
+
+    full = modes(q)
+    seg_len = q.shape[0] // n_seg
+    segs = [modes(q[i * seg_len:(i + 1) * seg_len]) for i in range(n_seg)]
+    for label, m in full.items():
+        m.damping_std = float(np.std([s[label].damping for s in segs], ddof=1) / np.sqrt(n_seg))
+        m.frequency_std = float(np.std([s[label].frequency for s in segs], ddof=1) / np.sqrt(n_seg))
+    return _in_basis_order(list(full.values()), basis)
+
+
+def damping_track(angle, dt_tau: float, k_ref: float, window_tau: float,
+                  step_tau: float | None = None, method: str = "decay",
+                  basis: ModalBasis | None = None, seconds_per_tau: float = 1.0, tau0: float = 0.0,
+                  **options) -> DampingTrack:
+    """Identify on windows of window_tau every step_tau (default window_tau / 2).
+
+    time_s = (tau0 + tau at the window's last sample) * seconds_per_tau (c / U).  Columns follow
+    basis.all_labels.  options go to the identification method.
+    """
+    methods = {"decay": identify_decay, "noise": identify_noise}
+    if method not in methods:
+        raise ValueError(f"method must be one of {sorted(methods)}, got {method!r}")
+    angle = np.asarray(angle, dtype=float)
+    step_tau = window_tau / 2.0 if step_tau is None else step_tau
+    for name, v in (("window_tau", window_tau), ("step_tau", step_tau), ("dt_tau", dt_tau)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {v}")
+    n_win, n_step = int(round(window_tau / dt_tau)), max(1, int(round(step_tau / dt_tau)))
+    if n_win > angle.shape[0]:
+        raise ValueError(f"window_tau = {window_tau:g} exceeds the record "
+                         f"({angle.shape[0] * dt_tau:g} tau)")
+    basis = basis or ModalBasis.travelling_waves(angle.shape[1])
+    starts = np.arange(0, angle.shape[0] - n_win + 1, n_step)
+    found = [methods[method](angle[i0:i0 + n_win], dt_tau, k_ref, basis, **options)
+             for i0 in starts]
+    damping = np.array([[m.damping for m in modes] for modes in found])
+    frequency = np.array([[m.frequency for m in modes] for modes in found])
+    time_s = (tau0 + (starts + n_win - 1) * dt_tau) * seconds_per_tau
+    return DampingTrack(time_s, basis.all_labels, damping, frequency)
+
+
+def _coordinates(angle, dt_tau, k_ref, basis):
+    """Modal coordinates decimated by block means: (n_d, M) complex, their step (tau), basis."""
+    angle = np.asarray(angle, dtype=float)
+    if angle.ndim != 2:
+        raise ValueError(f"angle must be (n_t, n_blades), got shape {angle.shape}")
+    if not np.all(np.isfinite(angle)):
+        raise ValueError("angle contains NaN or inf")
+    for name, v in (("dt_tau", dt_tau), ("k_ref", k_ref)):
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be finite and > 0, got {v}")
+    basis = basis or ModalBasis.travelling_waves(angle.shape[1])
+    if basis.transform.shape[1] != angle.shape[1]:
+        raise ValueError(f"basis is for {basis.transform.shape[1]} blades, angle has "
+                         f"{angle.shape[1]}")
+    factor = max(1, int(round(2 * np.pi / (SAMPLES_PER_PERIOD * k_ref * dt_tau))))
+    n_d = angle.shape[0] // factor
+    means = angle[:n_d * factor].reshape(n_d, factor, -1).mean(axis=1)
+    return means @ basis.transform.T, factor * dt_tau, basis
+
+
+def _correlations(y, n_lag):
+    """R(l)[a, b] = mean_t y_a(t + l) conj(y_b(t)), l = 1..n_lag, as (n_lag, G*G)."""
+    y = y - y.mean(axis=0)
+    n, g = y.shape
+    f = np.fft.fft(y, next_fast_len(2 * n), axis=0)
+    r = np.fft.ifft(f[:, :, None] * f[:, None, :].conj(), axis=0)[1:n_lag + 1]
+    return (r / (n - np.arange(1, n_lag + 1))[:, None, None]).reshape(n_lag, g * g)
+
+
+def _fit_exponentials(y, dt, n_modes, extra_order, refine=False) -> _Poles:
+    """Matrix pencil on y (n, ch) ~ sum_i R_i exp(s_i dt t); keep the n_modes poles of largest
+    energy among the oscillating ones of positive frequency (|Re s| < Im s).
+
+    refine: Gauss-Newton steps on those poles (the others fixed, all amplitudes projected out:
+    variable projection) while the residual falls; the final linearisation gives their variance
+    from the residual (white measurement noise).
+    """
+    n, ch = y.shape
+    order = 2 * n_modes + extra_order
+    rows = min(n // 2, max(-(-order // ch) + 2, -(-HANKEL_COLUMNS // ch)))
+    # block-Hankel rows [y_t, ..., y_{t+rows-1}] every `stride` samples: overlapping rows still
+    # use every sample while the QR (then an SVD of its small R) stays cheap and accurate
+    stride = max(1, min(rows // 4, (n - rows + 1) // (rows * ch)))
+    windows = sliding_window_view(y, rows, axis=0)[::stride]
+    if (rows - 1) * ch < order or windows.shape[0] < order:
+        raise ValueError(f"record too short: {n} decimated samples cannot resolve {order} poles")
+    r = np.linalg.qr(windows.transpose(0, 2, 1).reshape(windows.shape[0], -1), mode="r")
+    w = np.linalg.svd(r)[2][:order].T
+    s = np.log(np.linalg.eigvals(np.linalg.lstsq(w[:-ch], w[ch:], rcond=None)[0])) / dt
+    t = np.arange(n) * dt
+    v = np.exp(np.outer(t, s))
+    gram_inv = np.linalg.pinv(v.conj().T @ v)
+    # energy a pole explains alone: the rise of the residual if it were dropped from the fit
+    energy = np.linalg.norm(gram_inv @ (v.conj().T @ y), axis=1) ** 2 / gram_inv.diagonal().real
+    energy[np.abs(s.real) >= s.imag] = -1.0      # not an oscillating mode of positive frequency
+    pick = np.argsort(energy)[::-1][:n_modes]
+    if np.any(energy[pick] <= 0):
+        raise ValueError(f"found {np.sum(energy[pick] > 0)} oscillating modes, expected {n_modes}")
+    if not refine:
+        return _Poles(s[pick], np.full(n_modes, np.nan))
+    err, jac = _linearise(y, t, s, pick)
+    for _ in range(REFINE_STEPS):
+        trial = s.copy()
+        trial[pick] += _lstsq(jac, err.ravel())
+        if np.any(trial.real * t[-1] > MAX_GROWTH):
+            break
+        err_t, jac_t = _linearise(y, t, trial, pick)
+        if not np.linalg.norm(err_t) < np.linalg.norm(err):
+            break
+        s, err, jac = trial, err_t, jac_t
+    sigma2 = np.linalg.norm(err) ** 2 / max(n * ch - order * (ch + 1), 1)
+    try:
+        var = sigma2 * np.linalg.inv(jac.conj().T @ jac).diagonal().real / 2.0
+    except np.linalg.LinAlgError:
+        var = np.full(n_modes, np.inf)
+    return _Poles(s[pick], var)
+
+
+def _linearise(y, t, s, pick):
+    """Residual of the best amplitudes for poles s, and its Jacobian (n ch, len(pick)) with
+    respect to s[pick] with the amplitudes projected out (Kaufman's variable projection)."""
+    v = np.exp(np.outer(t, s))
+    amp = _lstsq(v, y)
+    tv = t[:, None] * v[:, pick]
+    tv -= v @ _lstsq(v, tv)
+    jac = (tv[:, None, :] * amp[pick].T[None, :, :]).reshape(-1, pick.size)
+    return y - v @ amp, jac
+
+
+def _lstsq(a, b):
+    return np.linalg.lstsq(a, b, rcond=None)[0]
+
+
+def _estimates(poles: _Poles, g: int, basis: ModalBasis, k_ref: float) -> list:
+    """ModeEstimates for group g's poles, labelled in order of increasing frequency."""
+    p = poles.s / k_ref
+    std = np.sqrt(poles.var) / k_ref
+    return [ModeEstimate(name, float(p[i].real), float(p[i].imag), float(std[i]), float(std[i]))
+            for i, name in zip(np.argsort(p.imag), basis.labels[g])]
+
+
+def _in_basis_order(estimates, basis) -> list:
+    rank = {lab: j for j, lab in enumerate(basis.all_labels)}
+    return sorted(estimates, key=lambda m: rank[m.label])

@@ -1,0 +1,101 @@
+"""Initial conditions and external moments for the time-domain rotor (tau = U t / c units).
+
+Angles in rad (positive leading edge up), rates d alpha / d tau in rad per unit tau, external
+moments as C_M on 1/2 rho U^2 c^2 (the aerodynamic normalisation), kicks as moment impulses
+int C_M dtau.  Blade n of a travelling wave sigma moves as cos(omega t + n sigma) (sigma > 0
+forward, see conventions).
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from .checks import blade_index, finite, non_negative, positive
+
+
+@dataclass(frozen=True)
+class BladeState:
+    """Blade angles (rad) and rates (rad per unit tau), (N,) each; aerodynamic lags at rest."""
+
+    angle: np.ndarray
+    rate: np.ndarray
+
+    def __post_init__(self):
+        for name in ("angle", "rate"):
+            a = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
+            if a.ndim != 1 or not np.all(np.isfinite(a)):
+                raise ValueError(f"initial {name} must be a finite 1-D array, got {a!r}")
+            object.__setattr__(self, name, a)
+        if self.angle.size != self.rate.size:
+            raise ValueError(f"initial angle has {self.angle.size} blades, rate {self.rate.size}")
+
+    @property
+    def n_blades(self) -> int:
+        return self.angle.size
+
+
+def pluck(n_blades: int, blade: int, amplitude: float) -> BladeState:
+    """Blade `blade` displaced by `amplitude` rad and released from rest (excites every wave)."""
+    angle = np.zeros(n_blades)
+    angle[blade_index(blade, n_blades)] = finite("amplitude", amplitude)
+    return BladeState(angle, np.zeros(n_blades))
+
+
+def travelling_wave(n_blades: int, sigma_deg: float, amplitude: float, k_ref: float) -> BladeState:
+    """alpha_n = amplitude cos(k_ref tau + n sigma) at tau = 0 (angles and rates)."""
+    phase = np.deg2rad(finite("sigma_deg", sigma_deg)) * np.arange(n_blades)
+    a = finite("amplitude", amplitude)
+    return BladeState(a * np.cos(phase), -a * positive("k_ref", k_ref) * np.sin(phase))
+
+
+def random_state(n_blades: int, amplitude: float, seed: int | None = None,
+                 k_ref: float = 1.0) -> BladeState:
+    """Independent normal angles (std amplitude, rad) and rates (std amplitude k_ref), seeded."""
+    rng = np.random.default_rng(seed)
+    a = finite("amplitude", amplitude)
+    return BladeState(a * rng.standard_normal(n_blades),
+                      a * positive("k_ref", k_ref) * rng.standard_normal(n_blades))
+
+
+@dataclass(frozen=True)
+class Kick:
+    """Impulsive moment int C_M dtau = amplitude on one blade at time tau (rounded to a step)."""
+
+    tau: float
+    blade: int
+    amplitude: float
+
+
+@dataclass(frozen=True)
+class EngineOrderForcing:
+    """Moment C_M = amplitude cos(frequency k_ref tau + n sigma_EO) on blade n.
+
+    A pattern fixed in the absolute frame with `engine_order` lobes, seen by blades numbered
+    against the rotation, gives sigma_EO = -2 pi EO / N (a backward wave); frequency is
+    omega / omega_0 (EO times the shaft speed over the reference blade frequency).
+    """
+
+    engine_order: int
+    amplitude: float
+    frequency: float = 1.0
+
+    def __post_init__(self):
+        if int(self.engine_order) != self.engine_order:
+            raise ValueError(f"engine_order must be an integer, got {self.engine_order}")
+        finite("amplitude", self.amplitude)
+        positive("forcing frequency (omega/omega_0)", self.frequency)
+
+    def ibpa(self, n_blades: int) -> float:
+        return -2.0 * np.pi * self.engine_order / n_blades
+
+    def moment(self, tau: np.ndarray, n_blades: int, k_ref: float) -> np.ndarray:
+        """(len(tau), N) moments at times tau."""
+        phase = self.ibpa(n_blades) * np.arange(n_blades)
+        return self.amplitude * np.cos(self.frequency * k_ref * np.asarray(tau)[:, None] + phase)
+
+
+def white_noise(rng: np.random.Generator, n_steps: int, n_blades: int, intensity: float,
+                dt_tau: float) -> np.ndarray:
+    """Held moments (n_steps, N) of variance intensity/dt: white noise of two-sided intensity S,
+    E[w(tau) w(tau')] = S delta(tau - tau') per blade (C_M^2 tau), independent blades."""
+    non_negative("noise_intensity", intensity)
+    return np.sqrt(intensity / dt_tau) * rng.standard_normal((n_steps, n_blades))

@@ -1,0 +1,201 @@
+"""Streaming rotor simulator (for live use) and a batch run returning a SimulationRecord.
+
+Internally everything is nondimensional: time tau = U t / c, angles rad, rates d alpha/d tau,
+moments C_M on 1/2 rho U^2 c^2.  For a chord c (m) and speed U (m/s): t = tau c / U seconds,
+rates times U / c give rad/s, omega_0 = k_ref U / c rad/s, and moments times 1/2 rho U^2 c^2
+give N m per metre span (with a density).  The default Scales (c = 1 m, U = 1 m/s) make seconds
+equal tau units.
+"""
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..record import SimulationRecord
+from ..rotor import RotorStructure
+from .checks import blade_index, finite, positive
+from .excitation import BladeState, EngineOrderForcing, white_noise
+from .integrate import Stepper, check_time_step
+from .rfa import RationalFit, fit_rational
+from .statespace import build_state_space
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Dimensional scales of a run: chord (m), relative speed (m/s), density (kg/m^3) or None."""
+
+    chord_m: float = 1.0
+    speed_m_s: float = 1.0
+    density_kg_m3: float | None = None
+
+    def __post_init__(self):
+        optional = () if self.density_kg_m3 is None else ("density_kg_m3",)
+        for name in ("chord_m", "speed_m_s") + optional:
+            positive(name, getattr(self, name))
+
+    @property
+    def seconds_per_tau(self) -> float:
+        return self.chord_m / self.speed_m_s
+
+    @property
+    def moment_unit(self) -> str:
+        return "C_M" if self.density_kg_m3 is None else "N m/m"
+
+    @property
+    def moment_factor(self) -> float:
+        if self.density_kg_m3 is None:
+            return 1.0
+        return 0.5 * self.density_kg_m3 * self.speed_m_s ** 2 * self.chord_m ** 2
+
+
+@dataclass(frozen=True)
+class StateBlock:
+    """Samples at the end of each step: tau (n,); angle rad, velocity rad per unit tau and
+    aerodynamic moment C_M (n, N)."""
+
+    tau: np.ndarray
+    angle: np.ndarray
+    velocity: np.ndarray
+    moment: np.ndarray
+
+
+class Simulator:
+    """Rotor in the time domain, stepped in blocks.
+
+    aero: callable k -> (N, N) complex moment matrix (fitted on `band`, default
+    [0.5 min, 1.5 max] of the blade frequencies k_ref freq_ratio) or a ready RationalFit.
+    forcing: optional EngineOrderForcing applied on every step; seed: for white noise.
+    """
+
+    def __init__(self, structure: RotorStructure, aero, k_ref: float, dt_tau: float, band=None,
+                 n_lags: int = 4, forcing: EngineOrderForcing | None = None, seed=None):
+        kappa = structure.freq_ratio * positive("k_ref", k_ref)
+        if isinstance(aero, RationalFit):
+            self.fit = aero
+        else:
+            band = (0.5 * kappa.min(), 1.5 * kappa.max()) if band is None else band
+            self.fit = fit_rational(aero, band, n_lags)
+        lo, hi = self.fit.band
+        if kappa.min() < lo or kappa.max() > hi:
+            raise ValueError(f"band must contain the blade frequencies k = {kappa.min():.4g}.."
+                             f"{kappa.max():.4g}, got [{lo:.4g}, {hi:.4g}]")
+        self.structure = structure
+        self.model = build_state_space(structure, self.fit, k_ref)
+        if forcing is not None:
+            check_time_step(dt_tau, forcing.frequency * self.model.k_ref, "engine-order forcing")
+        self.stepper = Stepper.from_model(self.model, dt_tau)
+        self.forcing = forcing
+        self.rng = np.random.default_rng(seed)
+        self.modes = self.model.modes()
+        self.reset()
+
+    @property
+    def n_blades(self) -> int:
+        return self.model.n_blades
+
+    @property
+    def dt_tau(self) -> float:
+        return self.stepper.dt
+
+    @property
+    def tau(self) -> float:
+        return self.steps * self.dt_tau
+
+    def reset(self, initial_state: BladeState | None = None) -> None:
+        """Start at tau = 0 from blade angles and rates (default rest), aerodynamic lags at rest."""
+        n = self.n_blades
+        self.state = np.zeros(self.model.a.shape[0])
+        if initial_state is not None:
+            if initial_state.n_blades != n:
+                raise ValueError(f"initial_state has {initial_state.n_blades} blades, "
+                                 f"the rotor {n}")
+            self.state[:n], self.state[n:2 * n] = initial_state.angle, initial_state.rate
+        self.steps = 0
+
+    def kick(self, blade: int, amplitude: float) -> None:
+        """Impulsive moment int C_M dtau = amplitude on `blade`, now."""
+        column = self.model.b[:, blade_index(blade, self.n_blades)]
+        self.state = self.state + column * finite("kick amplitude", amplitude)
+
+    def step(self, n_steps: int, noise_intensity: float = 0.0,
+             rng: np.random.Generator | None = None) -> StateBlock:
+        """Advance n_steps; white-noise moments of intensity S (C_M^2 tau, two-sided) from rng
+        (default the simulator's seeded generator), plus the engine-order forcing if set
+        (sampled at mid-step)."""
+        if int(n_steps) != n_steps or n_steps < 1:
+            raise ValueError(f"n_steps must be an integer >= 1, got {n_steps}")
+        n_steps, n, dt = int(n_steps), self.n_blades, self.dt_tau
+        u = None
+        if self.forcing is not None:
+            mid = (self.steps + np.arange(n_steps) + 0.5) * dt
+            u = self.forcing.moment(mid, n, self.model.k_ref)
+        if noise_intensity:
+            w = white_noise(rng or self.rng, n_steps, n, noise_intensity, dt)
+            u = w if u is None else u + w
+        y, self.state = self.stepper.run(self.state, u, n_steps)
+        tau = (self.steps + np.arange(1, n_steps + 1)) * dt
+        self.steps += n_steps
+        return StateBlock(tau, y[:, :n], y[:, n:2 * n], y[:, 2 * n:])
+
+    def output(self) -> np.ndarray:
+        """Angle, rate and aerodynamic moment now (3N,), without external moments."""
+        return self.model.c @ self.state
+
+    def eigen_modes(self) -> list:
+        """[ModeEstimate] of the model (d + i nu = s / k_ref), sorted by travelling-wave label."""
+        return self.modes.estimates()
+
+
+def simulate(structure: RotorStructure, aero, k_ref: float, dt_tau: float, duration_tau: float,
+             *, initial: BladeState | None = None, kicks=(), noise_intensity: float = 0.0,
+             forcing: EngineOrderForcing | None = None, seed=None, band=None, n_lags: int = 4,
+             scales: Scales = Scales()) -> SimulationRecord:
+    """A whole run from tau = 0 to duration_tau (samples every dt_tau, the initial one included;
+    its moment is the aerodynamic one of the initial state).
+
+    kicks: Kick events, applied at the step nearest to their tau (0 <= tau < duration_tau).
+    Arguments as for Simulator; modes_eig holds the model's modes (modes_identified is left to
+    detune_sim.identify).
+    """
+    positive("duration_tau", duration_tau)
+    sim = Simulator(structure, aero, k_ref, dt_tau, band, n_lags, forcing, seed)
+    n_steps = int(round(duration_tau / sim.dt_tau))
+    if n_steps < 1:
+        raise ValueError(f"duration_tau = {duration_tau:g} is shorter than dt_tau = {dt_tau:g}")
+    at = {}
+    for k in kicks:
+        if not 0 <= k.tau < duration_tau:
+            raise ValueError(f"kick tau must be in [0, {duration_tau:g}), got {k.tau}")
+        blade_index(k.blade, sim.n_blades)
+        at.setdefault(min(int(round(k.tau / sim.dt_tau)), n_steps - 1), []).append(k)
+    sim.reset(initial)
+    first = sim.output()
+    blocks, done = [], 0
+    for stop in sorted(at) + [n_steps]:
+        if stop > done:
+            blocks.append(sim.step(stop - done, noise_intensity))
+            done = stop
+        for k in at.get(stop, ()):
+            sim.kick(k.blade, k.amplitude)
+    n = sim.n_blades
+    tau = np.concatenate([[0.0]] + [b.tau for b in blocks])
+    angle, velocity, moment = (np.concatenate([first[None, i * n:(i + 1) * n]]
+                                              + [getattr(b, f) for b in blocks])
+                               for i, f in enumerate(("angle", "velocity", "moment")))
+    to_s = scales.seconds_per_tau
+    params = {
+        "k_ref": float(k_ref), "dt_tau": sim.dt_tau, "duration_tau": n_steps * sim.dt_tau,
+        "omega_0_rad_s": float(k_ref) / to_s, "period": sim.model.period,
+        "band": list(sim.fit.band), "lag_roots": sim.fit.lag_roots.tolist(),
+        "fit_max_rel_error": sim.fit.max_rel_error,
+        "structure": {f: getattr(structure, f).tolist()
+                      for f in ("mass_ratio", "r_alpha", "freq_ratio", "damping")},
+        "initial": None if initial is None else {"angle": initial.angle.tolist(),
+                                                  "rate": initial.rate.tolist()},
+        "kicks": [asdict(k) for k in kicks], "noise_intensity": float(noise_intensity),
+        "forcing": None if forcing is None else asdict(forcing), "seed": seed,
+        "scales": asdict(scales), "seconds_per_tau": to_s,
+        "structural_damping": "equivalent viscous 2 g kappa alpha' (exact at the blade frequency)",
+    }
+    return SimulationRecord(time_s=tau * to_s, tau=tau, angle=angle, velocity=velocity / to_s,
+                            moment=moment * scales.moment_factor, moment_unit=scales.moment_unit,
+                            params=params, modes_eig=sim.eigen_modes())
