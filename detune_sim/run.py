@@ -13,7 +13,8 @@ import numpy as np
 from . import __version__
 from .cases import DEFAULTS, ModelParameters, build, get_case
 from .identify import ModalBasis, damping_track, identify_decay, identify_noise
-from .reproduce import RotorAero
+from .aero.cascade import Discretisation
+from .reproduce import SWEEP_DISC, RotorAero
 from .stability import root_locus
 from .timedomain import EngineOrderForcing, Kick, Scales, pluck, random_state, simulate, travelling_wave
 
@@ -39,6 +40,7 @@ class RunConfig:
     window: float | None = None
     scales: Scales = field(default_factory=Scales)
     params: ModelParameters = DEFAULTS
+    disc: Discretisation = SWEEP_DISC
 
     def __post_init__(self):
         get_case(self.case)
@@ -74,7 +76,7 @@ def run(cfg: RunConfig, tables=None):
     cascade, structure = build(cfg.case, cfg.params)
     n = structure.n_blades
     tables = {} if tables is None else tables
-    aero = tables.setdefault(cascade, RotorAero(cascade, n))
+    aero = tables.setdefault(cascade, RotorAero(cascade, n, cfg.disc))
     k_ref = cfg.params.k_scale * cfg.k
     init, kicks, noise, forcing = _excite(cfg, n, k_ref)
     rec = simulate(structure, aero, k_ref, cfg.dt, cfg.duration, initial=init, kicks=kicks,
