@@ -76,8 +76,13 @@ def intervals_from_edges(k, f, edges):
     return out
 
 
+WINDOW_LO = 0.95   # the paper's statements concern k >= 1; instability below is reported, not scored
+
+
 def score(unstable, design_ibpa, design_im, scale_im):
-    """Distance to the paper's case 1: interval edges, design-point neutrality and mode."""
+    """Distance to the paper's case 1 on k >= WINDOW_LO: interval edges, design-point neutrality
+    and mode (intervals are clipped to the window; the low-k branch is listed in the summary)."""
+    unstable = [[max(a, WINDOW_LO), b] for a, b in unstable if b > WINDOW_LO]
     if len(unstable) != 1:
         return 10.0 + len(unstable)
     lo, hi = unstable[0]

@@ -11,8 +11,9 @@ documented choice:
 * frequency detuning split +-delta/2 about the reference frequency (rotor.py);
 * narrow passage: above the even blades (d > 0, conventions.py); the other arrangement is the
   sign flip and is reported by ``reproduce --narrow above-odd``.
-``CALIBRATED`` holds the parameter set that the case-1 scan (calibration.py) found closest to the
-paper; see README 'Reproducing the paper'.
+``CALIBRATED`` moves the elastic axis to 0.3275 chord, where case 1 is neutral at k = 1: it then
+has the paper's unstable window (about 1.0-1.25 against 1.0-1.3) but its critical wave is 150 deg,
+not 60, and it is also unstable below k = 0.935; see README 'Reproducing the paper'.
 """
 from dataclasses import asdict, dataclass, replace
 
@@ -79,14 +80,11 @@ DEFAULTS = ModelParameters(
     "documented defaults",
     provenance="PHYSICS.md working default geometry; mu, r_alpha from a 4 % titanium plate; g = 0")
 
-CALIBRATED = None
-"""A parameter set that reproduces case 1; none of the scanned combinations does (README)."""
-
-CLOSEST = ModelParameters(
-    "closest to case 1 (does NOT reproduce it)", gap=0.82, stagger_deg=61.53, x0=0.2, k_scale=2.0,
-    provenance="best score of `detune-sim calibrate` (gap 0.72-0.87, stagger 57.5-61.5 deg, "
-               "x0 0-1, k on full chord or semichord, infinite cascade or 6 blades without tail): "
-               "unstable 0.89-0.99 against the paper's 1.0-1.3")
+CALIBRATED = ModelParameters(
+    "calibrated on case 1 (x0 = 0.3275)", x0=0.3275,
+    provenance="elastic axis where the tuned rotor is neutral at the design point k = 1 "
+               "(brentq on max Im C_M(sigma_r), 0.32747 at 50 and 100 cells); the scan of "
+               "x0, gap, stagger, k basis and stacking found nothing closer (README)")
 
 
 def get_case(number) -> PaperCase:

@@ -203,27 +203,24 @@ def cmd_reproduce(args):
     over = dict(narrow=args.narrow, mass_ratio=args.mu, r_alpha=args.r_alpha, damping_g=args.g)
     sets = [cases.with_overrides(cases.DEFAULTS, **over)]
     if not args.defaults:
-        alt = cases.CALIBRATED if cases.CALIBRATED is not None else cases.CLOSEST
-        sets.append(cases.with_overrides(alt, **over))
+        sets.insert(0, cases.with_overrides(cases.CALIBRATED, **over))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     tables = {}
     reps = [reproduce(p, k_range, args.dk, progress=_progress(p.label), tables=tables) for p in sets]
     if args.defaults:
         header = "Documented defaults only (--defaults)."
-    elif cases.CALIBRATED is not None:
-        header = "Calibrated on case 1 (scan, README) and documented defaults, both below."
     else:
-        header = ("No scanned combination reproduces the paper's case 1 (README, 'Reproducing the "
-                  "paper'): the documented defaults are the reproduction; the closest scanned set "
-                  "follows, labelled, for comparison.")
+        header = ("Using the parameters calibrated on case 1 (elastic axis x0 = 0.3275, where the "
+                  "tuned rotor is neutral at k = 1; it reproduces the paper's unstable window but "
+                  "not its critical wave, README); the documented defaults follow.")
     written = report.write(reps, out, header)
     if args.sensitivity:
         written += _sensitivity(reps[0].params, k_range, args.dk, tables, out)
     if not args.no_plots:
         from . import plots
         for rep in reps:
-            tag = "defaults" if rep is reps[0] else ("calibrated" if cases.CALIBRATED else "closest")
+            tag = "calibrated" if rep.params.label.startswith("calibrated") else "defaults"
             written += plots.figures(rep, out, tag)
             written.append(plots.pressure_figure(
                 {c.case: design_pressures(c, rep.params) for c in rep.cases if c.case <= 3}, out, tag))

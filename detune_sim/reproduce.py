@@ -109,6 +109,19 @@ def sweep_grid(cascade, k_range, dk, k_scale, n_blades=N_BLADES):
     return np.unique(np.round(np.concatenate([base, cross]), 10))
 
 
+MERGE_GAP = 2e-3   # stable gaps narrower than this (a resonance cusp dipping below zero) are merged
+
+
+def _merge(intervals):
+    out = []
+    for a, b in intervals:
+        if out and a - out[-1][1] < MERGE_GAP:
+            out[-1][1] = b
+        else:
+            out.append([a, b])
+    return out
+
+
 def analyse_case(number, structure, aero, k_grid, k_scale) -> CaseResult:
     """Sweep, design point, interval edges (brentq) and worst damping for one case."""
     sweep = k_sweep(structure, aero, k_scale * k_grid)
@@ -118,7 +131,7 @@ def analyse_case(number, structure, aero, k_grid, k_scale) -> CaseResult:
     edges = [brentq(f, k_grid[i], k_grid[i + 1], xtol=EDGE_XTOL)
              for i in range(k_grid.size - 1) if np.sign(d[i]) != np.sign(d[i + 1])]
     pts = [float(k_grid[0])] + edges + [float(k_grid[-1])]
-    unstable = [[a, b] for a, b in zip(pts[:-1], pts[1:]) if f(0.5 * (a + b)) > 0]
+    unstable = _merge([[a, b] for a, b in zip(pts[:-1], pts[1:]) if f(0.5 * (a + b)) > 0])
     i = int(np.argmax(d))
     lo, hi = k_grid[max(i - 1, 0)], k_grid[min(i + 1, k_grid.size - 1)]
     res = minimize_scalar(lambda kp: -f(kp), bounds=(lo, hi), method="bounded",
