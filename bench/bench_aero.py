@@ -20,6 +20,7 @@ REFERENCE = Discretisation(cells=400, periods=160)
 
 
 def timed(fn):
+    fn()                     # warm-up: first-call imports and caches are not part of the figure
     times, out = [], None
     for _ in range(REPEATS):
         t = time.perf_counter()
