@@ -1,0 +1,197 @@
+"""The rotor node's model: the paper's case at the node's parameters, fitted and discretised live.
+
+Geometry and structural defaults come from cases.py (its calibrated set once there is one); a
+case's detunings are only defaults, the node's parameters override them.
+
+Building the rational fit is the slow part with the cascade solver (one solve per k sample,
+about 1 s each): the samples are computed in worker processes, so the node keeps publishing on
+its old model while a new one is planned.  Timing changes only re-discretise (the fit is kept).
+
+Time step: one published message every ``real_time_factor / publish_rate_hz`` simulated seconds,
+split into equal steps no coarser than STEPS_PER_PERIOD per blade period, so the messages sample
+the simulation uniformly in simulated time.
+"""
+import math
+import multiprocessing
+import signal
+from concurrent.futures import ProcessPoolExecutor, wait
+from dataclasses import dataclass
+
+import numpy as np
+
+from detune_sim import cases
+from detune_sim.geometry import Cascade
+from detune_sim.rotor import RotorStructure
+from detune_sim.timedomain.excitation import BladeState, pluck
+from detune_sim.timedomain.rfa import RationalFit, fit_rational_samples
+from detune_sim.timedomain.simulator import Scales, Simulator, StateBlock
+
+N_K_FIT = 6                   # k samples of the rational fit (plus 5 held-out midpoints)
+BAND = (0.8, 1.2)             # fit band, times the lowest and highest blade frequency
+LAG_ROOTS = (0.3, 1.0, 3.0)  # fixed lag roots, times k: optimised ones cluster on the cascade
+                              # data and make the state space too ill-conditioned to discretise
+STEPS_PER_PERIOD = 40         # at least, per period of the stiffest blade
+PLUCK_RAD = 0.01              # excitation=pluck: blade 0 released from this angle
+KICK_IMPULSE = 0.2            # ~/kick: moment impulse int C_M dtau on blade 0 (~0.01 rad swing)
+SCALES = Scales()             # c = 1 m, U = 1 m/s: simulated seconds equal tau, as in the MCAP log
+BASE = cases.CALIBRATED or cases.DEFAULTS   # geometry and structure the parameters start from
+NARROW_SIGN = 1.0 if BASE.narrow == "above-even" else -1.0
+
+
+def case_defaults(case: int) -> dict:
+    """Detuning parameter defaults of a paper case (cases.py)."""
+    c = cases.get_case(case)
+    return {"freq_detuning": cases.FREQ_DETUNING if c.frequency else 0.0,
+            "spacing_detuning": NARROW_SIGN * cases.SPACING_DETUNING if c.spacing else 0.0}
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """What the model fields of RotorParams define: geometry, structure and aerodynamics."""
+
+    case: int
+    mach: float
+    k: float
+    spacing_detuning: float
+    freq_detuning: float
+    mass_ratio: float
+    r_alpha: float
+    damping_g: float
+    aero_model: str
+
+    def structure(self) -> RotorStructure:
+        return RotorStructure.alternate(cases.N_BLADES, self.freq_detuning,
+                                        cases.get_case(self.case).high, self.mass_ratio,
+                                        self.r_alpha, self.damping_g)
+
+    def cascade(self) -> Cascade:
+        """BASE geometry; spacing_detuning > 0 narrows the passages above even blades."""
+        return Cascade(self.mach, BASE.stagger_deg, BASE.gap, BASE.x0, self.spacing_detuning)
+
+    def band(self) -> tuple:
+        """Fit band around the blade frequencies: narrower than the Simulator's default
+        (0.5-1.5): the cascade's resonance cusps limit a wide Roger fit."""
+        kappa = self.structure().freq_ratio * self.k
+        return BAND[0] * kappa.min(), BAND[1] * kappa.max()
+
+    def aero(self, k: float) -> np.ndarray:
+        """(N, N) moment matrix at k (picklable: runs in worker processes)."""
+        if self.aero_model == "synthetic":
+            from detune_sim.timedomain.synthetic import demo_aero
+            return demo_aero(cases.N_BLADES, period=self.cascade().period)(k)
+        from detune_sim.aero.influence import rotor_moment_matrix
+        return rotor_moment_matrix(self.cascade(), k, cases.N_BLADES)
+
+
+def case_spec(params) -> CaseSpec:
+    return CaseSpec(**{f: getattr(params, f) for f in CaseSpec.__dataclass_fields__})
+
+
+def fit_samples(spec: CaseSpec, k_all, a_all) -> RationalFit:
+    """Roger fit on every other sample, the rest held out to measure the error."""
+    a_all = np.asarray(a_all)
+    return fit_rational_samples(k_all[::2], a_all[::2], len(LAG_ROOTS),
+                                spec.k * np.array(LAG_ROOTS), optimize=False,
+                                k_check=k_all[1::2], a_check=a_all[1::2])
+
+
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C reaches the node, not its workers
+
+
+class Planner:
+    """Rational fits by CaseSpec: cascade samples computed in worker processes, cached.
+
+    ``request`` starts a fit without blocking; ``fit`` returns it when ready (None while
+    pending, raises the build's error if it failed).
+    """
+
+    def __init__(self, workers: int = 2):
+        self.workers = workers
+        self._pool = None
+        self._jobs = {}       # spec -> (k_all, [Future]) while sampling
+        self._fits = {}       # spec -> RationalFit
+
+    def request(self, spec: CaseSpec) -> None:
+        if spec in self._fits or spec in self._jobs:
+            return
+        k_all = np.linspace(*spec.band(), 2 * N_K_FIT - 1)
+        if spec.aero_model == "synthetic":            # cheap: no worker start-up
+            self._fits[spec] = fit_samples(spec, k_all, [spec.aero(k) for k in k_all])
+            return
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(self.workers, multiprocessing.get_context("spawn"),
+                                             initializer=_ignore_sigint)
+        self._jobs[spec] = (k_all, [self._pool.submit(spec.aero, k) for k in k_all])
+
+    def fit(self, spec: CaseSpec, timeout: float | None = 0.0) -> RationalFit | None:
+        """The fit for spec, waiting up to timeout s (None: until done) for its samples."""
+        self.request(spec)
+        if spec in self._jobs:
+            k_all, futures = self._jobs[spec]
+            if wait(futures, timeout)[1]:
+                return None
+            del self._jobs[spec]                      # a failed sample raises here, once
+            self._fits[spec] = fit_samples(spec, k_all, [f.result() for f in futures])
+        return self._fits[spec]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+class LiveRotor:
+    """A Simulator advanced one published sample at a time, with the node's excitation."""
+
+    def __init__(self, params, fit: RationalFit, carry: BladeState | None = None):
+        self.params = params
+        self.spec = case_spec(params)
+        self.fit = fit
+        structure = self.spec.structure()
+        self.sample_s = params.real_time_factor / params.publish_rate_hz
+        self.sample_tau = self.sample_s / SCALES.seconds_per_tau
+        dt_max = 2 * math.pi / (STEPS_PER_PERIOD * params.k * structure.freq_ratio.max())
+        self.substeps = max(1, math.ceil(self.sample_tau / dt_max - 1e-9))
+        self.sim = Simulator(structure, fit, params.k, self.sample_tau / self.substeps)
+        self.modes = self.sim.eigen_modes()
+        if carry is None:
+            self.reset()
+        else:
+            self.sim.reset(carry)
+
+    @property
+    def n_blades(self) -> int:
+        return self.sim.n_blades
+
+    def reset(self) -> None:
+        """Rest, or blade 0 plucked (excitation=pluck)."""
+        initial = pluck(self.n_blades, 0, PLUCK_RAD) if self.params.excitation == "pluck" else None
+        self.sim.reset(initial)
+
+    def kick(self) -> None:
+        self.sim.kick(0, KICK_IMPULSE)
+
+    def blade_state(self) -> BladeState:
+        n = self.n_blades
+        y = self.sim.output()
+        return BladeState(y[:n], y[n:2 * n])
+
+    def advance(self) -> StateBlock:
+        """One sample interval; returns the last step's sample (arrays (1, N))."""
+        noise = self.params.noise_intensity if self.params.excitation == "noise" else 0.0
+        b = self.sim.step(self.substeps, noise_intensity=noise)
+        return StateBlock(b.tau[-1:], b.angle[-1:], b.velocity[-1:] / SCALES.seconds_per_tau,
+                          b.moment[-1:] * SCALES.moment_factor)
+
+    def describe(self) -> dict:
+        """Derived run configuration for /rotor_config."""
+        return {"n_blades": self.n_blades, "k_ref": self.params.k, "dt_tau": self.sim.dt_tau,
+                "substeps_per_sample": self.substeps, "sample_interval_s": self.sample_s,
+                "seconds_per_tau": SCALES.seconds_per_tau,
+                "moment_unit": SCALES.moment_unit, "period": self.sim.model.period,
+                "fit_band": list(self.fit.band), "fit_max_rel_error": self.fit.max_rel_error,
+                "structure": {f: getattr(self.sim.structure, f).tolist()
+                              for f in ("mass_ratio", "r_alpha", "freq_ratio", "damping")},
+                "pluck_rad": PLUCK_RAD, "kick_impulse": KICK_IMPULSE,
+                "modes_eig": [{"label": m.label, "damping": m.damping, "frequency": m.frequency}
+                              for m in self.modes]}

@@ -1,0 +1,155 @@
+"""detune_monitor: flutter monitoring from blade angles alone.
+
+Run: ``python -m ros_node.monitor_node`` or ``detune-monitor-node``.  Subscribes only to
+/blade_states (live rotor node or a replayed MCAP log), keeps the last ``window_s`` simulated
+seconds (by header stamp), and every ``update_period_s`` wall seconds identifies the modal damping
+on that window (detune_sim.identify).
+
+Publishes:
+  ~/modal_damping  std_msgs/msg/Float64MultiArray, reliable, keep last 10 (/detune_monitor/...):
+                   identified d and omega/omega_0 per mode, layout as /modal_damping in the log
+  /diagnostics     diagnostic_msgs/msg/DiagnosticArray, reliable, keep last 10, hardware_id
+                   detune_sim/monitor: OK, WARN once the least damping is within warn_margin
+                   of the flutter boundary (d > -warn_margin), ERROR past it (d >= 0), STALE
+                   without a usable window
+Parameters: DESCRIPTIONS below.
+"""
+import time
+from collections import deque
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from detune_sim.identify import ModalBasis, identify_decay, identify_noise
+from detune_sim.telemetry.mcap_writer import (FRAME_ID, TOPIC_BLADES, TOPIC_DIAGNOSTICS,
+                                              DampingThresholds, assess_damping)
+from detune_sim.telemetry.ros2_schemas import (STALE, DiagnosticStatus, encode_diagnostic_array,
+                                               encode_float64_multiarray, modal_layout)
+
+from .common import SENSOR_QUEUE, STREAM, run
+
+NODE_NAME = "detune_monitor"
+HARDWARE_ID = "detune_sim/monitor"
+MAX_GAP = 1.5             # a stamp step beyond this many sample intervals restarts the window
+SILENT_UPDATES = 3        # STALE after this many update periods without /blade_states
+METHODS = {"decay": identify_decay, "noise": identify_noise}
+DESCRIPTIONS = {
+    "k": "reduced frequency k_ref = omega_0 c / U of the monitored rotor (> 0)",
+    "seconds_per_tau": "c / U in s (> 0; 1 for the rotor node and the MCAP logs)",
+    "window_s": "simulated seconds per identification window (> 0)",
+    "update_period_s": "wall-clock seconds between estimates (> 0)",
+    "method": "decay (plucks, kicks) | noise (white-noise excitation)",
+    "period": "1 | 2: waves coupled by alternate detuning are analysed together with 2",
+    "warn_margin": "WARN when the least damping d > -warn_margin (> 0)",
+}
+
+
+@dataclass(frozen=True)
+class MonitorParams:
+    k: float = 1.0
+    seconds_per_tau: float = 1.0
+    window_s: float = 400.0
+    update_period_s: float = 1.0
+    method: str = "decay"
+    period: int = 2
+    warn_margin: float = DampingThresholds().warn_margin
+
+    def validate(self) -> "MonitorParams":
+        for name in ("k", "seconds_per_tau", "window_s", "update_period_s", "warn_margin"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {'|'.join(METHODS)}, got {self.method!r}")
+        if self.period not in (1, 2):
+            raise ValueError(f"period must be 1 or 2, got {self.period}")
+        return self
+
+
+class MonitorNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        self.params = MonitorParams(**{
+            f.name: self.declare_parameter(f.name, f.default, ParameterDescriptor(
+                description=DESCRIPTIONS[f.name])).value
+            for f in fields(MonitorParams)}).validate()
+        self.add_on_set_parameters_callback(self._validate)
+        self.samples = deque()          # (stamp ns, angles (N,))
+        self.received_at = time.monotonic()
+        self.create_subscription(JointState, TOPIC_BLADES, self._on_state, SENSOR_QUEUE)
+        self.pub_damping = self.create_publisher(Float64MultiArray, "~/modal_damping", STREAM)
+        self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, STREAM)
+        self.timer = self.create_timer(self.params.update_period_s, self._update)
+
+    def _validate(self, parameters) -> SetParametersResult:
+        known = {f.name for f in fields(MonitorParams)}
+        try:
+            new = replace(self.params, **{p.name: p.value for p in parameters
+                                          if p.name in known}).validate()
+        except (TypeError, ValueError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        if new.update_period_s != self.params.update_period_s:
+            self.timer.timer_period_ns = int(round(new.update_period_s * 1e9))
+        self.params = new
+        return SetParametersResult(successful=True)
+
+    def _on_state(self, msg: JointState) -> None:
+        t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        if self.samples and t <= self.samples[-1][0]:
+            self.samples.clear()        # time went back: a new run or a replay
+        self.samples.append((t, np.array(msg.position)))
+        self.received_at = time.monotonic()
+        horizon = t - int(self.params.window_s * 1e9)
+        while self.samples[0][0] < horizon:
+            self.samples.popleft()
+
+    def _window(self):
+        """Angles since the last gap (lost messages) if they span the window, their sample
+        interval (tau) and the last stamp; ValueError saying why not."""
+        silent = time.monotonic() - self.received_at
+        if silent > SILENT_UPDATES * self.params.update_period_s:
+            raise ValueError(f"no {TOPIC_BLADES} for {silent:.1f} s")
+        t = np.array([s[0] for s in self.samples], dtype=float) * 1e-9
+        step = np.diff(t)
+        dt = float(np.median(step)) if step.size else 0.0
+        gaps = np.flatnonzero(step > MAX_GAP * dt)
+        first = gaps[-1] + 1 if gaps.size else 0
+        span = t[-1] - t[first] if t.size else 0.0
+        if t.size - first < 3 or span < 0.95 * self.params.window_s:
+            raise ValueError(f"filling the window: {span:.4g} of {self.params.window_s:g} s"
+                             + (" since a gap" if gaps.size else ""))
+        angle = np.stack([s[1] for s in list(self.samples)[first:]])
+        return angle, dt / self.params.seconds_per_tau, self.samples[-1][0]
+
+    def _update(self) -> None:
+        p = self.params
+        stamp = self.samples[-1][0] if self.samples else 0
+        try:
+            angle, dt_tau, stamp = self._window()
+            basis = ModalBasis.travelling_waves(angle.shape[1], p.period)
+            modes = METHODS[p.method](angle, dt_tau, p.k, basis)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            status = DiagnosticStatus(STALE, f"{HARDWARE_ID}: modal damping (identified)",
+                                      f"no estimate: {exc}", HARDWARE_ID)
+        else:
+            labels = [m.label for m in modes]
+            damping, frequency = [m.damping for m in modes], [m.frequency for m in modes]
+            self.pub_damping.publish(encode_float64_multiarray(modal_layout(labels),
+                                                               damping + frequency))
+            status = assess_damping("identified", labels, damping, frequency,
+                                    DampingThresholds(warn_margin=p.warn_margin))
+            status = replace(status, hardware_id=HARDWARE_ID,
+                             name=status.name.replace(status.hardware_id, HARDWARE_ID))
+        self.pub_diag.publish(encode_diagnostic_array(stamp, FRAME_ID, [status]))
+
+def main(args=None) -> int:
+    return run(MonitorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,143 @@
+"""Play a detune_sim MCAP log onto ROS 2 topics with its original timing (like ``ros2 bag play``).
+
+``republish(path, rate=1.0)`` publishes every message of the log's topics (/blade_states,
+/modal_damping, /modal_damping_eig, /diagnostics) as recorded: the CDR bytes unchanged, spaced
+by their log times divided by ``rate``, with the QoS recorded in the channel metadata.  A log
+whose topics or schemas are not detune_sim's is rejected before anything is published
+(ReplayError, logged).  Standalone: ``python -m ros_node.replay_ros LOG.mcap [--rate 2]``.
+"""
+import argparse
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from detune_sim.telemetry.mcap_writer import TOPIC_BLADES, TOPICS
+from detune_sim.telemetry.replay import TelemetryFileError, iter_replay, replay_summary
+
+from .common import CLOCK_QOS, to_rclpy_qos
+
+NODE_NAME = "detune_replay"
+MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState,
+                 "std_msgs/msg/Float64MultiArray": Float64MultiArray,
+                 "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray}
+MAX_SLEEP_S = 0.1          # sleep in slices so a shutdown is noticed promptly
+
+
+class ReplayError(ValueError):
+    """The file is not a detune_sim MCAP log that can be replayed."""
+
+
+@dataclass
+class ReplayStats:
+    published: dict = field(default_factory=dict)      # topic -> messages
+    duration_s: float = 0.0                            # wall clock
+    interrupted: bool = False
+    problem: str | None = None                         # what a damaged file lost
+
+
+def check_log(path):
+    """The log's ReplaySummary; ReplayError (logged) if it is not a detune_sim log."""
+    try:
+        summary = replay_summary(path)
+        problems = summary.layout_problems() + ([] if summary.message_count else ["no messages"])
+        if problems:
+            raise ReplayError(f"{path}: not a detune_sim log: {'; '.join(problems)}")
+    except (TelemetryFileError, ReplayError) as exc:
+        rclpy.logging.get_logger(NODE_NAME).error(f"replay rejected: {exc}")
+        raise ReplayError(str(exc)) from None
+    return summary
+
+
+def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscribers: int = 0,
+              wait_timeout_s: float = 10.0) -> ReplayStats:
+    """Publish the log at `path` at `rate` times its recorded speed; returns what was sent.
+
+    clock: also publish the log time on /clock.  wait_for_subscribers: before starting, wait
+    (up to wait_timeout_s) until /blade_states has that many subscribers.  Ctrl-C stops the
+    replay (stats.interrupted).  Uses the default rclpy context, initialising it if needed.
+    Topics other than detune_sim's are not played.
+    """
+    if not 0 < rate < float("inf"):
+        raise ReplayError(f"rate must be finite and > 0, got {rate}")
+    summary = check_log(path)
+    own_context = not rclpy.ok()
+    if own_context:
+        rclpy.init()
+    node = rclpy.create_node(NODE_NAME)
+    stats = ReplayStats()
+    try:
+        pubs = {}
+        for topic, info in summary.topics.items():
+            if topic in TOPICS:
+                qos = to_rclpy_qos(info.qos[0] if info.qos else TOPICS[topic].qos)
+                pubs[topic] = node.create_publisher(MESSAGE_TYPES[info.schema_name], topic, qos)
+        _wait_for(node, pubs[TOPIC_BLADES], wait_for_subscribers, wait_timeout_s)
+        pub_clock = node.create_publisher(Clock, "/clock", CLOCK_QOS) if clock else None
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            _play(iter_replay(path, topics=list(pubs)), pubs, pub_clock, rate, stats)
+        stats.problem = "; ".join(str(w.message) for w in caught) or None
+    except KeyboardInterrupt:
+        stats.interrupted = True
+    finally:
+        node.destroy_node()
+        if own_context:
+            rclpy.try_shutdown()
+    logger = rclpy.logging.get_logger(NODE_NAME)
+    logger.info(f"replayed {sum(stats.published.values())} messages from {path} in "
+                f"{stats.duration_s:.2f} s" + (" (interrupted)" if stats.interrupted else ""))
+    if stats.problem:
+        logger.warn(stats.problem)
+    return stats
+
+
+def _wait_for(node, pub, count, timeout_s):
+    deadline = time.monotonic() + timeout_s
+    while pub.get_subscription_count() < count and rclpy.ok():
+        if time.monotonic() > deadline:
+            node.get_logger().warn(f"{pub.get_subscription_count()} of {count} subscribers "
+                                   f"after {timeout_s:g} s; replaying anyway")
+            return
+        time.sleep(MAX_SLEEP_S)
+
+
+def _play(messages, pubs, pub_clock, rate, stats):
+    start, first = time.monotonic(), None
+    for m in messages:
+        first = m.log_time_ns if first is None else first
+        due = start + (m.log_time_ns - first) * 1e-9 / rate
+        while (wait := due - time.monotonic()) > 0:
+            if not rclpy.ok():
+                stats.interrupted = True
+                return
+            time.sleep(min(wait, MAX_SLEEP_S))
+        pubs[m.topic].publish(m.data)
+        if pub_clock is not None:
+            sec, nanosec = divmod(m.log_time_ns, 1_000_000_000)
+            pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+        stats.published[m.topic] = stats.published.get(m.topic, 0) + 1
+        stats.duration_s = time.monotonic() - start
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="Play a detune_sim MCAP log onto ROS 2 topics.")
+    ap.add_argument("log", help="MCAP file written by detune-sim")
+    ap.add_argument("--rate", type=float, default=1.0, help="speed factor (2 = twice as fast)")
+    ap.add_argument("--clock", action="store_true", help="publish the log time on /clock")
+    args = ap.parse_args(argv)
+    try:
+        republish(args.log, args.rate, clock=args.clock)
+    except ReplayError:
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

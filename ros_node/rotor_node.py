@@ -1,0 +1,280 @@
+"""detune_rotor: the paper's rotor simulated live on ROS 2.
+
+Run: ``python -m ros_node [--ros-args -p case:=5 -p real_time_factor:=20.0]`` or
+``detune-rotor-node``.  A timer publishes one sample of the simulation per tick (a late tick
+catches up, so the rate holds on average); stamps are the simulated time (s since start, as in
+the MCAP log), which /clock carries when publish_clock is true.
+
+Topics (layouts as in the MCAP log, detune_sim.telemetry):
+  /blade_states       sensor_msgs/msg/JointState, sensor-data QoS (best effort, keep last 5):
+                      blade_00.., position rad, velocity rad/s, effort = aerodynamic moment C_M
+  /modal_damping_eig  std_msgs/msg/Float64MultiArray, reliable, transient local, depth 1: the
+                      model's eigenvalues, data = [d per mode..., omega/omega_0 per mode...],
+                      mode labels in layout.dim[1].label; on every re-plan and at 1 Hz
+  /diagnostics        diagnostic_msgs/msg/DiagnosticArray, reliable, keep last 10, 1 Hz:
+                      flutter margin of the model (OK / WARN / ERROR from the least damping),
+                      real time (WARN when the requested rate is not kept), model (re-planning,
+                      ERROR if a re-plan failed); hardware_id detune_sim/rotor
+  /rotor_config       std_msgs/msg/String, reliable, transient local, depth 1: JSON with the
+                      parameters and the derived model (time step, fit, structure, eigenvalues)
+  /clock              rosgraph_msgs/msg/Clock, best effort, depth 1 (publish_clock:=true)
+
+Services:
+  ~/reset  std_srvs/srv/Trigger  back to rest; with excitation=pluck blade 0 released from
+                                 model.PLUCK_RAD
+  ~/kick   std_srvs/srv/Trigger  moment impulse model.KICK_IMPULSE (int C_M dtau) on blade 0
+  ~/pause  std_srvs/srv/SetBool  data=true pauses (nothing is published), false resumes
+
+Parameters: params.DESCRIPTIONS.  A bad value is rejected with its reason and the node runs on.
+Changing ``case`` also sets the detunings to that case's values unless they are set with it.
+A model change is planned in worker processes while the node keeps publishing the old model; the
+blade angles and rates carry over to the new one.
+"""
+import json
+import time
+from dataclasses import fields, replace
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import SetBool, Trigger
+
+from detune_sim.cases import CASES
+from detune_sim.telemetry.mcap_writer import (FRAME_ID, HARDWARE_ID, TOPIC_BLADES,
+                                              TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS,
+                                              assess_damping, blade_names)
+from detune_sim.telemetry.ros2_schemas import (ERROR, OK, WARN, DiagnosticStatus,
+                                               JointStateEncoder, encode_diagnostic_array,
+                                               encode_float64_multiarray, modal_layout)
+
+from .common import CLOCK_QOS, LATCHED, SENSOR_QOS, STREAM, run
+from .model import LiveRotor, Planner, case_defaults, case_spec
+from .params import DESCRIPTIONS, RotorParams
+
+NODE_NAME = "detune_rotor"
+TOPIC_CONFIG = "/rotor_config"
+DIAGNOSTICS_PERIOD_S = 1.0
+KEEP_UP = 0.9            # WARN below this fraction of the requested publish rate
+MAX_ANGLE_RAD = 1.0      # a fluttering rotor past this (far outside the linear model) is reset
+MAX_BURST = 10           # samples one tick may publish to catch up with the wall clock
+
+
+class RotorNode(Node):
+    def __init__(self, planner: Planner):
+        super().__init__(NODE_NAME)
+        self.planner = planner
+        params = self._declare_parameters()
+        spec = case_spec(params)
+        self.get_logger().info(f"planning case {params.case} ({params.aero_model} aerodynamics)")
+        while (fit := planner.fit(spec, timeout=0.5)) is None:
+            if not rclpy.ok():
+                raise ExternalShutdownException()
+        self.live = LiveRotor(params, fit)
+        self.target = params            # accepted parameters; the timer re-plans towards them
+        self.failed = {}                # RotorParams -> reason its re-plan failed
+        self.paused = False
+        self.sim_time_s = 0.0           # monotone across resets and re-plans
+        self.encoder = JointStateEncoder(blade_names(self.live.n_blades), FRAME_ID)
+        self.pub_states = self.create_publisher(JointState, TOPIC_BLADES, SENSOR_QOS)
+        self.pub_eig = self.create_publisher(Float64MultiArray, TOPIC_DAMPING_EIG, LATCHED)
+        self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, STREAM)
+        self.pub_config = self.create_publisher(String, TOPIC_CONFIG, LATCHED)
+        self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(Trigger, "~/kick", self._on_kick)
+        self.create_service(SetBool, "~/pause", self._on_pause)
+        self.add_pre_set_parameters_callback(self._with_case_defaults)
+        self.add_on_set_parameters_callback(self._validate)
+        self.timer = self.create_timer(1.0 / params.publish_rate_hz, self._tick)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnose)
+        self._restart_schedule()
+        self._publish_model()
+        self.get_logger().info(
+            f"publishing {params.publish_rate_hz:g} Hz at real-time factor "
+            f"{params.real_time_factor:g}; fit error {fit.max_rel_error:.2g}")
+
+    # ------------------------------------------------------------------ parameters
+
+    def _declare_parameters(self) -> RotorParams:
+        """Declare every field; the detunings default to the requested case's values."""
+        def declare(name, default):
+            return self.declare_parameter(
+                name, default, ParameterDescriptor(description=DESCRIPTIONS[name])).value
+
+        case = declare("case", RotorParams.case)
+        base = replace(RotorParams(), **case_defaults(case)) if case in CASES else RotorParams()
+        values = {f.name: declare(f.name, getattr(base, f.name))
+                  for f in fields(RotorParams) if f.name != "case"}
+        return RotorParams(case=case, **values).validate()
+
+    def _with_case_defaults(self, parameters):
+        names = {p.name for p in parameters}
+        for p in list(parameters):
+            if p.name == "case" and p.type_ == Parameter.Type.INTEGER and p.value in CASES:
+                parameters += [Parameter(n, value=v) for n, v in case_defaults(p.value).items()
+                               if n not in names]
+        return parameters
+
+    def _validate(self, parameters) -> SetParametersResult:
+        known = {f.name for f in fields(RotorParams)}
+        try:
+            new = self.target.update({p.name: p.value for p in parameters if p.name in known})
+        except ValueError as exc:
+            self.get_logger().warn(f"rejected parameters: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        if self.target.replan(new) == "model":
+            self.planner.request(case_spec(new))       # start sampling now
+        if self.live.params.replan(new) is None:       # excitation, noise, clock: at once
+            self.live.params = new
+        self.target = new
+        return SetParametersResult(successful=True)
+
+    def _replan(self) -> None:
+        """Move the running model towards the accepted parameters once their fit is ready."""
+        target, live = self.target, self.live
+        if target == live.params or target in self.failed:
+            return
+        try:
+            spec = case_spec(target)
+            fit = live.fit if spec == live.spec else self.planner.fit(spec)
+            if fit is None:
+                return                                   # still sampling: keep the old model
+            self.live = LiveRotor(target, fit, carry=live.blade_state())
+        except (ValueError, ArithmeticError) as exc:
+            self.failed[target] = str(exc)
+            self.get_logger().error(f"re-plan failed, running on the previous model: {exc}")
+            return
+        self.timer.timer_period_ns = int(round(1e9 / target.publish_rate_hz))
+        self._restart_schedule()
+        self._publish_model()
+        self.get_logger().info(f"re-planned: case {target.case}, mach {target.mach:g}, "
+                               f"k {target.k:g}, dt_tau {self.live.sim.dt_tau:.4g}")
+
+    # ------------------------------------------------------------------ services
+
+    def _on_reset(self, request, response):
+        self.live.reset()
+        response.success, response.message = True, f"reset ({self.live.params.excitation})"
+        return response
+
+    def _on_kick(self, request, response):
+        self.live.kick()
+        response.success, response.message = True, "kicked blade 0"
+        return response
+
+    def _on_pause(self, request, response):
+        self.paused = bool(request.data)
+        self._restart_schedule()
+        response.success, response.message = True, "paused" if self.paused else "running"
+        return response
+
+    # ------------------------------------------------------------------ publishing
+
+    def _tick(self) -> None:
+        """Publish the samples due by the wall clock: one per tick, a few more after a late
+        tick (so the rate holds on average), at most MAX_BURST (then the backlog is dropped)."""
+        self._replan()
+        if self.paused:
+            return
+        start = time.perf_counter()
+        period = 1.0 / self.live.params.publish_rate_hz
+        due = round((start - self._due) / period) + 1       # +- half a period of timer jitter
+        for _ in range(min(due, MAX_BURST)):
+            self._publish_sample()
+        self._due = start + period if due > MAX_BURST else self._due + max(due, 0) * period
+        self._window["busy_s"] += time.perf_counter() - start
+
+    def _publish_sample(self) -> None:
+        sample = self.live.advance()
+        if abs(sample.angle).max() > MAX_ANGLE_RAD:
+            self.get_logger().warn(f"blade angle beyond {MAX_ANGLE_RAD} rad (flutter): reset")
+            self.live.reset()
+        self.sim_time_s += self.live.sample_s
+        t_ns = self._stamp_ns()
+        self.pub_states.publish(self.encoder.encode([t_ns], sample.angle, sample.velocity,
+                                                    sample.moment))
+        if self.live.params.publish_clock:
+            sec, nanosec = divmod(t_ns, 1_000_000_000)
+            self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
+        self._window["samples"] += 1
+
+    def _stamp_ns(self) -> int:
+        return int(round(self.sim_time_s * 1e9))
+
+    def _publish_model(self) -> None:
+        self._publish_eig()
+        config = {"node": self.get_fully_qualified_name(), "params": self.live.params.as_dict(),
+                  "model": self.live.describe()}
+        self.pub_config.publish(String(data=json.dumps(config)))
+
+    def _publish_eig(self) -> None:
+        modes = self.live.modes
+        labels = [m.label for m in modes]
+        data = [m.damping for m in modes] + [m.frequency for m in modes]
+        self.pub_eig.publish(encode_float64_multiarray(modal_layout(labels), data))
+
+    def _restart_window(self) -> None:
+        self._window = {"start": time.perf_counter(), "samples": 0, "busy_s": 0.0}
+
+    def _restart_schedule(self) -> None:
+        self._due = time.perf_counter()          # wall time the next sample is due
+        self._restart_window()
+
+    def _diagnose(self) -> None:
+        modes = self.live.modes
+        statuses = [assess_damping("eigen", [m.label for m in modes], [m.damping for m in modes],
+                                   [m.frequency for m in modes]),
+                    self._real_time_status(), self._model_status()]
+        self.pub_diag.publish(encode_diagnostic_array(self._stamp_ns(), FRAME_ID, statuses))
+        self._publish_eig()
+        self._restart_window()
+
+    def _real_time_status(self) -> DiagnosticStatus:
+        p = self.live.params
+        elapsed = time.perf_counter() - self._window["start"]
+        rate = self._window["samples"] / elapsed
+        achieved_rtf = rate * self.live.sample_s
+        if self.paused:
+            level, message = OK, "paused"
+        elif rate >= KEEP_UP * p.publish_rate_hz:
+            level, message = OK, f"keeping up: {rate:.1f} Hz"
+        else:
+            level, message = WARN, (f"cannot keep up: {rate:.1f} of {p.publish_rate_hz:g} Hz "
+                                    f"requested (real-time factor {achieved_rtf:.3g} of "
+                                    f"{p.real_time_factor:g})")
+        values = (("publish_rate_hz", f"{rate:.4g}"),
+                  ("requested_rate_hz", f"{p.publish_rate_hz:g}"),
+                  ("real_time_factor", f"{achieved_rtf:.4g}"),
+                  ("requested_real_time_factor", f"{p.real_time_factor:g}"),
+                  ("load", f"{self._window['busy_s'] / elapsed:.3f}"),
+                  ("sim_time_s", f"{self.sim_time_s:.6g}"))
+        return DiagnosticStatus(level, f"{HARDWARE_ID}: real time", message, HARDWARE_ID, values)
+
+    def _model_status(self) -> DiagnosticStatus:
+        p = self.live.params
+        values = tuple((name, str(value)) for name, value in p.as_dict().items())
+        if self.target in self.failed:
+            level, message = ERROR, f"re-plan failed: {self.failed[self.target]}"
+        elif self.target != p:
+            level, message = OK, "re-planning (running on the previous model)"
+        else:
+            level, message = OK, f"case {p.case}, {p.aero_model} aerodynamics"
+        return DiagnosticStatus(level, f"{HARDWARE_ID}: model", message, HARDWARE_ID, values)
+
+def main(args=None) -> int:
+    planner = Planner()
+    try:
+        return run(lambda: RotorNode(planner), args)
+    finally:
+        planner.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
