@@ -16,7 +16,7 @@ from .identify import ModalBasis, damping_track, identify_decay, identify_noise
 from .aero.cascade import Discretisation
 from .reproduce import SWEEP_DISC, RotorAero
 from .stability import root_locus
-from .timedomain import EngineOrderForcing, Kick, Scales, pluck, random_state, simulate, travelling_wave
+from .timedomain import MAX_OMEGA_DT, EngineOrderForcing, Kick, Scales, pluck, random_state, simulate, travelling_wave
 
 EXCITATIONS = ("pluck", "wave", "random", "kick", "noise", "eo")
 
@@ -52,6 +52,10 @@ class RunConfig:
                 raise ValueError(f"{name} must be finite and > 0, got {v}")
         if self.dt >= self.duration:
             raise ValueError(f"dt = {self.dt} must be smaller than duration = {self.duration}")
+        omega = self.k * self.params.k_scale * 1.1   # highest blade frequency (1.04) with margin
+        if omega * self.dt > MAX_OMEGA_DT:
+            raise ValueError(f"dt = {self.dt} is too coarse for the highest mode (omega dt must be "
+                             f"<= {MAX_OMEGA_DT}): use dt <= {MAX_OMEGA_DT / omega:.3g}")
 
 
 def _excite(cfg: RunConfig, n: int, k_ref: float):
