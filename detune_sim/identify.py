@@ -13,9 +13,10 @@ are the modes (the conjugate modes appear at negative frequency; poles with |Re 
 not taken as modes), labelled in order of frequency; a mode's pole s (1/tau) gives
 p = s / k_ref = d + i nu.
 
-* ``identify_decay``: free decays (initial conditions, kicks); the pencil's poles are refined by
-  nonlinear least squares and damping_std is their 1-sigma error from the fit's residual
-  (Gauss-Newton linearisation, white measurement noise).
+* ``identify_decay``: free decays (initial conditions, kicks); all the pencil's poles (modes,
+  aerodynamic lag modes, the conjugate waves) are refined together by nonlinear least squares
+  (Levenberg-Marquardt, amplitudes projected out) and damping_std is the modes' 1-sigma error
+  from the fit's residual (linearisation at the optimum, white measurement noise).
 * ``identify_noise``: responses to broadband (white-noise) moments; the pencil is applied to the
   correlation functions R(l) = <q(t + l) q(t)^H>, l >= 1, which decay like free responses with
   the same poles (covariance-driven identification).  damping_std is the standard error from the
@@ -37,7 +38,8 @@ SAMPLES_PER_PERIOD = 10     # after decimation, per reference period 2 pi / k_re
 HANKEL_COLUMNS = 60         # target width (block rows x channels) of the pencil's Hankel matrix
 EXTRA_ORDER = 4             # poles beyond 2 per mode, to absorb aerodynamic lag modes and noise
 LAG_PERIODS = 24            # default correlation lags, reference periods (white-noise method)
-REFINE_STEPS = 5            # Gauss-Newton steps on the pencil's poles (free-decay method)
+REFINE_STEPS = 100          # Levenberg-Marquardt trials on the pencil's poles (free-decay method)
+LM_DAMPING = 1e-6           # initial Levenberg-Marquardt damping (relative to J^H J's diagonal)
 MAX_GROWTH = 300.0          # largest Re(s) t over a record accepted in a refinement step
 
 
@@ -128,7 +130,7 @@ def identify_decay(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None 
     q, dt, basis = _coordinates(angle, dt_tau, k_ref, basis)
     out = []
     for g, group in enumerate(basis.groups):
-        poles = _fit_exponentials(q[:, group], dt, len(group), extra_order, refine=True)
+        poles = _fit_group(q[:, group], dt, len(group), extra_order, basis.labels[g], True)
         out += _estimates(poles, g, basis, k_ref)
     return _in_basis_order(out, basis)
 
@@ -161,8 +163,8 @@ def identify_noise(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None 
     def modes(x):
         res = []
         for g, group in enumerate(basis.groups):
-            poles = _fit_exponentials(_correlations(x[:, group], n_lag), dt, len(group),
-                                      extra_order)
+            poles = _fit_group(_correlations(x[:, group], n_lag), dt, len(group),
+                               extra_order, basis.labels[g])
             res += _estimates(poles, g, basis, k_ref)
         return {m.label: m for m in res}
 
@@ -235,16 +237,32 @@ def _correlations(y, n_lag):
     return (r / (n - np.arange(1, n_lag + 1))[:, None, None]).reshape(n_lag, g * g)
 
 
+def _fit_group(y, dt, n_modes, extra_order, labels, refine=False) -> _Poles:
+    """_fit_exponentials for the coordinates of one group; a failure of the linear algebra
+    (which only a record that is no sum of exponentials should cause) as a ValueError."""
+    try:
+        return _fit_exponentials(y, dt, n_modes, extra_order, refine)
+    except np.linalg.LinAlgError as e:
+        raise ValueError(f"identification of {', '.join(labels)} failed ({e}): the record is "
+                         f"not a sum of {2 * n_modes + extra_order} exponentials") from e
+
+
 def _fit_exponentials(y, dt, n_modes, extra_order, refine=False) -> _Poles:
     """Matrix pencil on y (n, ch) ~ sum_i R_i exp(s_i dt t); keep the n_modes poles of largest
     energy among the oscillating ones of positive frequency (|Re s| < Im s).
 
-    refine: Gauss-Newton steps on those poles (the others fixed, all amplitudes projected out:
-    variable projection) while the residual falls; the final linearisation gives their variance
-    from the residual (white measurement noise).
+    refine: Levenberg-Marquardt steps on all the pencil's poles together (all amplitudes
+    projected out: variable projection) while the residual falls; the final linearisation gives
+    the kept poles' variance from the residual (white measurement noise).  The other poles are
+    refined too: a mode's pole is only as good as the fit of what else the record holds (e.g.
+    heavily damped aerodynamic lag modes, which the pencil resolves poorly), and the variance
+    counts their uncertainty.
     """
     n, ch = y.shape
     order = 2 * n_modes + extra_order
+    peak = np.abs(y).max()
+    if peak > 0:
+        y = y / peak                             # the poles do not depend on the scale
     rows = min(n // 2, max(-(-order // ch) + 2, -(-HANKEL_COLUMNS // ch)))
     # block-Hankel rows [y_t, ..., y_{t+rows-1}] every `stride` samples: overlapping rows still
     # use every sample while the QR (then an SVD of its small R) stays cheap and accurate
@@ -252,46 +270,80 @@ def _fit_exponentials(y, dt, n_modes, extra_order, refine=False) -> _Poles:
     windows = sliding_window_view(y, rows, axis=0)[::stride]
     if (rows - 1) * ch < order or windows.shape[0] < order:
         raise ValueError(f"record too short: {n} decimated samples cannot resolve {order} poles")
+    if not peak > 0:
+        raise ValueError("the record is identically zero: no modes to identify")
     r = np.linalg.qr(windows.transpose(0, 2, 1).reshape(windows.shape[0], -1), mode="r")
     w = np.linalg.svd(r)[2][:order].T
-    s = np.log(np.linalg.eigvals(np.linalg.lstsq(w[:-ch], w[ch:], rcond=None)[0])) / dt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.log(np.linalg.eigvals(_lstsq(w[:-ch], w[ch:]))) / dt
+    s = s[np.isfinite(s)]                        # a zero eigenvalue is no exponential
     t = np.arange(n) * dt
-    v = np.exp(np.outer(t, s))
+    v = _exponentials(t, s)
     gram_inv = np.linalg.pinv(v.conj().T @ v)
     # energy a pole explains alone: the rise of the residual if it were dropped from the fit
-    energy = np.linalg.norm(gram_inv @ (v.conj().T @ y), axis=1) ** 2 / gram_inv.diagonal().real
+    with np.errstate(divide="ignore", invalid="ignore"):
+        energy = (np.linalg.norm(gram_inv @ (v.conj().T @ y), axis=1) ** 2
+                  / gram_inv.diagonal().real)
+    energy[~np.isfinite(energy)] = -1.0          # a column the fit cannot use
     energy[np.abs(s.real) >= s.imag] = -1.0      # not an oscillating mode of positive frequency
     pick = np.argsort(energy)[::-1][:n_modes]
-    if np.any(energy[pick] <= 0):
+    if pick.size < n_modes or np.any(energy[pick] <= 0):
         raise ValueError(f"found {np.sum(energy[pick] > 0)} oscillating modes, expected {n_modes}")
     if not refine:
         return _Poles(s[pick], np.full(n_modes, np.nan))
-    err, jac = _linearise(y, t, s, pick)
-    for _ in range(REFINE_STEPS):
-        trial = s.copy()
-        trial[pick] += _lstsq(jac, err.ravel())
-        if np.any(trial.real * t[-1] > MAX_GROWTH):
-            break
-        err_t, jac_t = _linearise(y, t, trial, pick)
-        if not np.linalg.norm(err_t) < np.linalg.norm(err):
-            break
-        s, err, jac = trial, err_t, jac_t
-    sigma2 = np.linalg.norm(err) ** 2 / max(n * ch - order * (ch + 1), 1)
-    try:
-        var = sigma2 * np.linalg.inv(jac.conj().T @ jac).diagonal().real / 2.0
-    except np.linalg.LinAlgError:
-        var = np.full(n_modes, np.inf)
+    s, err, jac = _refine(y, t, s)
+    sigma2 = np.linalg.norm(err) ** 2 / max(n * ch - s.size * (ch + 1), 1)
+    var = sigma2 * np.linalg.pinv(jac.conj().T @ jac).diagonal().real[pick] / 2.0
     return _Poles(s[pick], var)
 
 
-def _linearise(y, t, s, pick):
-    """Residual of the best amplitudes for poles s, and its Jacobian (n ch, len(pick)) with
-    respect to s[pick] with the amplitudes projected out (Kaufman's variable projection)."""
-    v = np.exp(np.outer(t, s))
+def _refine(y, t, s):
+    """Levenberg-Marquardt on all poles s (Nielsen's damping update): steps are accepted when
+    they lower the residual and keep every Re(s) t[-1] <= MAX_GROWTH.  Returns (poles,
+    residual, Jacobian)."""
+    err, jac = _linearise(y, t, s)
+    cost, damping, raise_by = np.linalg.norm(err), LM_DAMPING, 2.0
+    for _ in range(REFINE_STEPS):
+        scale = np.sqrt(damping) * np.linalg.norm(jac, axis=0)
+        step = _lstsq(np.concatenate([jac, np.diag(scale)]),
+                      np.concatenate([err.ravel(), np.zeros(s.size)]))
+        if not np.abs(step).max() > 1e-14 * np.abs(s).max():
+            break                                # converged to rounding
+        trial, accepted = s + step, False
+        if np.all(np.isfinite(trial)) and np.all(trial.real * t[-1] <= MAX_GROWTH):
+            try:
+                err_t, jac_t = _linearise(y, t, trial)
+                accepted = np.linalg.norm(err_t) < cost
+            except np.linalg.LinAlgError:
+                pass
+        if accepted:
+            gain = cost - np.linalg.norm(err_t)
+            s, err, jac, cost = trial, err_t, jac_t, np.linalg.norm(err_t)
+            damping, raise_by = max(damping / 3.0, 1e-15), 2.0
+            if gain <= 1e-10 * cost:              # at the noise (or rounding) floor
+                break
+        else:
+            damping, raise_by = damping * raise_by, raise_by * 2.0
+            if damping > 1e8:                    # no descent direction left
+                break
+    return s, err, jac
+
+
+def _exponentials(t, s):
+    """exp(s (t - t_ref)) (n, len(s)), t_ref the first sample for decaying poles and the last
+    for growing ones: every column peaks at modulus 1 (no overflow for any pole)."""
+    ref = np.where(s.real > 0, t[-1], t[0])
+    return np.exp((t[:, None] - ref) * s)
+
+
+def _linearise(y, t, s):
+    """Residual of the best amplitudes for poles s, and its Jacobian (n ch, len(s)) with
+    respect to s with the amplitudes projected out (Kaufman's variable projection)."""
+    v = _exponentials(t, s)
     amp = _lstsq(v, y)
-    tv = t[:, None] * v[:, pick]
+    tv = t[:, None] * v
     tv -= v @ _lstsq(v, tv)
-    jac = (tv[:, None, :] * amp[pick].T[None, :, :]).reshape(-1, pick.size)
+    jac = (tv[:, None, :] * amp.T[None, :, :]).reshape(-1, s.size)
     return y - v @ amp, jac
 
 

@@ -7,6 +7,7 @@ from numpy.testing import assert_allclose
 from detune_sim.identify import (ModalBasis, damping_track, identify_decay, identify_noise,
                                  label_modes)
 from detune_sim.rotor import RotorStructure
+from detune_sim.stability import AERO_FACTOR
 from detune_sim.timedomain import Simulator, fit_rational, pluck
 from detune_sim.timedomain.synthetic import demo_aero
 
@@ -127,3 +128,50 @@ def test_rejects_bad_input():
         damping_track(angle, DT, 1.0, 10.0, method="fft")
     with pytest.raises(ValueError, match="window_tau"):
         damping_track(angle, DT, 1.0, 1e4)
+
+
+def test_clustered_lag_roots_like_the_cascade_fit():
+    """Roger fit with clustered lag roots, as variable projection finds on cascade data (there
+    1.216, 1.220, 1.267, 1.311): lag coefficients ~1e6 cancelling to an O(1) moment.  In the
+    parallel realisation x_l = s/(s + b_l) alpha the state matrix had norm 1e5 and the rounding
+    of the stepper's matrix powers moved the simulated poles by ~1 % of d (3-8 % on the cascade),
+    which identification faithfully reported.  Every wave coordinate holds its mode and the
+    conjugate of the opposite wave's mode at nearly the same |frequency| and amplitude."""
+    fit = fit_rational(demo_aero(N), (0.5, 1.5), n_lags=4, lag_roots=[1.2, 1.2005, 1.21, 1.3],
+                       optimize=False)
+    assert np.abs(fit.coeffs[3:]).max() > 1e6
+    structure = RotorStructure.tuned(N)
+    sim = Simulator(structure, fit, 1.0, DT)
+    assert np.linalg.norm(sim.model.a, 2) < 100 and np.linalg.norm(sim.stepper.powers[-1], 2) < 100
+    # the model's eigenvalues are roots of the fit's own characteristic equation per wave
+    inertia = structure.inertia[0]
+    for mode in sim.modes.estimates():
+        s, sigma = complex(mode.damping, mode.frequency), np.deg2rad(float(mode.label[6:]))
+        wave = np.exp(1j * sigma * np.arange(N))
+        f = lambda z: inertia * (z * z + 1.0) - AERO_FACTOR * fit(z)[0] @ wave
+        assert abs(f(s)) < 1e-9 * abs(f(s + 1e-3) - f(s)) / 1e-3
+    # the simulated free decay is the model's exact modal solution
+    sim.reset(pluck(N, 0, 0.01))
+    angle = np.concatenate([[sim.output()[:N]], sim.step(8000).angle])
+    lam, vec = np.linalg.eig(sim.model.a)
+    x0 = np.zeros(lam.size)
+    x0[0] = 0.01
+    exact = (np.exp(np.outer(DT * np.arange(8001), lam)) * np.linalg.solve(vec, x0)) @ vec[:N].T
+    assert_allclose(angle, exact.real, rtol=0, atol=1e-12)
+    found = identify_decay(angle, DT, 1.0)
+    assert_close_to_model(found, sim.eigen_modes(), rel=1e-6, floor=1e-9)
+
+
+def test_no_overflow_or_linalg_error_on_spurious_poles():
+    """Poles growing by far more than e^709 over the record (a fast non-oscillating growth, a
+    lone spike) used to overflow exp(s t) and end in numpy's LinAlgError."""
+    t = np.arange(3000) * 0.1
+    decay = 0.01 * np.exp(-0.002 * t)[:, None] * np.cos(t[:, None] + 0.5 * np.arange(N))
+    found = identify_decay(decay + 1e-3 * np.exp(3.0 * (t - t[-1]))[:, None], 0.1, 1.0)
+    assert max(abs(m.damping + 0.002) for m in found) < 1e-6
+    spike = np.zeros((3000, N))
+    spike[0], spike[-1] = 1e-3, 1.0
+    with pytest.raises(ValueError, match="oscillating modes"):
+        identify_decay(spike, 0.1, 1.0)
+    with pytest.raises(ValueError, match="identically zero"):
+        identify_decay(np.zeros((3000, N)), 0.1, 1.0)

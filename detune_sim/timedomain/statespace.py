@@ -10,9 +10,16 @@ kappa_j = freq_ratio_j k_ref (omega_j c / U), M_aero = A(s) alpha from the Roger
 (stiffness times 1 + 2 i g) is replaced by the equivalent viscous damping 2 g kappa_j alpha'
 (equal at the blade's own frequency; both shift d by -g freq_ratio_j to first order).
 
-States: x = [alpha (N), alpha' (N), lag states x_l (N each)], x_l' = alpha' - b_l x_l, so that
-x_l = s/(s + b_l) alpha.  Outputs y = C x + D u: angle (rad), rate dalpha/dtau (rad per unit
-tau) and aerodynamic moment C_M.  An eigenvalue s (1/tau) gives the paper's eq. (8) as
+States: x = [alpha (N), alpha' (N), lag states w_1 .. w_L (N each)] in a chain (Newton form):
+w_1' = alpha' - b_1 w_1, w_k' = w_(k-1) - b_k w_k, so that w_k = s / prod_(j<=k) (s + b_j) alpha.
+The Roger lag terms are sum_l A_lag,l s/(s + b_l) = sum_k D_k w_k with
+D_k = sum_(l>=k) A_lag,l prod_(j<k) (b_j - b_l): the same transfer function as the parallel
+form x_l = s/(s + b_l) alpha, but well conditioned.  With clustered lag roots (fits of cascade
+data give e.g. b = 1.216, 1.220, 1.267, 1.311) the A_lag,l are ~1e6 and cancel to an O(1) sum;
+the parallel form's state matrix is then so non-normal (norm 3e5, ||expm(a dt)^32|| ~ 3e5) that
+the rounding of the stepper's matrix powers moves the simulated poles by several % of d, while
+the chain form keeps both norms O(10).  Outputs y = C x + D u: angle (rad), rate dalpha/dtau
+(rad per unit tau) and aerodynamic moment C_M.  An eigenvalue s (1/tau) gives eq. (8) as
 p = s / k_ref = d + i nu (i omega/omega_0; d > 0 unstable).
 """
 from dataclasses import dataclass
@@ -96,18 +103,29 @@ def build_state_space(structure: RotorStructure, fit: RationalFit, k_ref: float)
     a[n:2 * n, :n] = inv @ (AERO_FACTOR * a0 - np.diag(inertia * kappa ** 2))
     a[n:2 * n, n:2 * n] = inv @ (AERO_FACTOR * a1
                                  - np.diag(inertia * 2 * structure.damping * kappa))
-    for l in range(n_lag):
-        sl = slice((2 + l) * n, (3 + l) * n)
-        a[n:2 * n, sl] = AERO_FACTOR * inv @ lags[l]
-        a[sl, n:2 * n] = eye
-        a[sl, sl] = -fit.lag_roots[l] * eye
+    chain = _chain_coefficients(fit.lag_roots, lags)
+    for k in range(n_lag):
+        sl = slice((2 + k) * n, (3 + k) * n)
+        a[n:2 * n, sl] = AERO_FACTOR * inv @ chain[k]
+        a[sl, (1 + k) * n:(2 + k) * n] = eye          # driven by alpha' (k = 0) or w_(k-1)
+        a[sl, sl] = -fit.lag_roots[k] * eye
     b = np.zeros((dim, n))
     b[n:2 * n] = AERO_FACTOR * inv
-    # moment = A0 alpha + A1 alpha' + sum A_l x_l + A2 alpha'', alpha'' = a[n:2n] x + b[n:2n] u
-    c_moment = np.concatenate([a0, a1, *lags], axis=1) + a2 @ a[n:2 * n]
+    # moment = A0 alpha + A1 alpha' + sum D_k w_k + A2 alpha'', alpha'' = a[n:2n] x + b[n:2n] u
+    c_moment = np.concatenate([a0, a1, *chain], axis=1) + a2 @ a[n:2 * n]
     c = np.concatenate([np.eye(2 * n, dim), c_moment])
     d = np.concatenate([np.zeros((2 * n, n)), a2 @ b[n:2 * n]])
     return StateSpaceModel(a, b, c, d, n, k_ref, _period(structure, fit))
+
+
+def _chain_coefficients(roots: np.ndarray, lags: np.ndarray) -> np.ndarray:
+    """D_k (L, N, N) with sum_l A_lag,l s/(s + b_l) = sum_k D_k s / prod_(j<=k) (s + b_j):
+    s/(s + b_l) = sum_(k<=l) prod_(j<k) (b_j - b_l) s / prod_(j<=k) (s + b_j)."""
+    n_lag = roots.size
+    weight = np.zeros((n_lag, n_lag))              # [l, k] = prod_(j<k) (b_j - b_l), k <= l
+    for l in range(n_lag):
+        weight[l, :l + 1] = np.cumprod(np.concatenate([[1.0], roots[:l] - roots[l]]))
+    return np.tensordot(weight.T, lags, 1)
 
 
 def _period(structure: RotorStructure, fit: RationalFit) -> int:
