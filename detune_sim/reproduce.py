@@ -8,7 +8,7 @@ least damping reached over the k range, i.e. the largest least-stable d (the wor
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import brentq
 
 from .aero.cascade import CascadeSolver, Discretisation
 from .aero.influence import rotor_matrix_from_phases, rotor_phases
@@ -109,6 +109,24 @@ def sweep_grid(cascade, k_range, dk, k_scale, n_blades=N_BLADES):
     return np.unique(np.round(np.concatenate([base, cross]), 10))
 
 
+def _segment_sign(k, d, a, b):
+    inside = np.flatnonzero((k >= a) & (k <= b))
+    return d[inside[len(inside) // 2]]
+
+
+def _parabolic_max(k, d):
+    """Largest d and its k: the grid maximum refined by the parabola through its neighbours."""
+    i = int(np.argmax(d))
+    if 0 < i < k.size - 1:
+        x, y = k[i - 1:i + 2], d[i - 1:i + 2]
+        c = np.polyfit(x - x[1], y, 2)
+        if c[0] < 0:
+            xv = -c[1] / (2 * c[0])
+            if abs(xv) <= max(x[2] - x[1], x[1] - x[0]):
+                return float(np.polyval(c, xv)), float(x[1] + xv)
+    return float(d[i]), float(k[i])
+
+
 MERGE_GAP = 2e-3   # stable gaps narrower than this (a resonance cusp dipping below zero) are merged
 
 
@@ -131,12 +149,9 @@ def analyse_case(number, structure, aero, k_grid, k_scale) -> CaseResult:
     edges = [brentq(f, k_grid[i], k_grid[i + 1], xtol=EDGE_XTOL)
              for i in range(k_grid.size - 1) if np.sign(d[i]) != np.sign(d[i + 1])]
     pts = [float(k_grid[0])] + edges + [float(k_grid[-1])]
-    unstable = _merge([[a, b] for a, b in zip(pts[:-1], pts[1:]) if f(0.5 * (a + b)) > 0])
-    i = int(np.argmax(d))
-    lo, hi = k_grid[max(i - 1, 0)], k_grid[min(i + 1, k_grid.size - 1)]
-    res = minimize_scalar(lambda kp: -f(kp), bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-3})
-    worst, worst_k = (-res.fun, res.x) if -res.fun > d[i] else (d[i], k_grid[i])
+    # between consecutive edges the sign is constant: read it from a grid point in the segment
+    unstable = _merge([[a, b] for a, b in zip(pts[:-1], pts[1:]) if _segment_sign(k_grid, d, a, b) > 0])
+    worst, worst_k = _parabolic_max(k_grid, d)
     return CaseResult(number, CASES[number].title, k_grid, d, ibpa, unstable,
                       _design(structure, aero, k_scale * DESIGN_K), float(worst), float(worst_k),
                       root_locus(structure, aero, k_scale * DESIGN_K))
