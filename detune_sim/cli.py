@@ -311,17 +311,21 @@ def _run_parser(sub):
     p.add_argument("--density", type=float, help="air density, kg/m^3 (moments in N m/m)")
     p.add_argument("--out", default="logs/run", help="output prefix: PREFIX.npz, .mcap, .rrd")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--defaults", action="store_true",
+                   help="documented defaults instead of the parameters calibrated on case 1")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.set_defaults(func=cmd_run)
 
 
 def cmd_run(args):
+    from . import cases
     from .run import RunConfig, run, save, summary
     from .timedomain import Scales
 
     cfg = RunConfig(args.case, args.k, args.duration, args.dt, args.excitation, args.blade,
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
-                    scales=Scales(args.chord, args.speed, args.density))
+                    scales=Scales(args.chord, args.speed, args.density),
+                    params=cases.DEFAULTS if args.defaults else cases.CALIBRATED)
     from .run import output_paths
     if not args.overwrite:
         existing = [str(p) for p in output_paths(args.out).values() if p.exists()]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .cases import DEFAULTS, ModelParameters, build, get_case
+from .cases import CALIBRATED, ModelParameters, build, get_case
 from .identify import ModalBasis, damping_track, identify_decay, identify_noise
 from .aero.cascade import Discretisation
 from .reproduce import SWEEP_DISC, RotorAero
@@ -24,7 +24,8 @@ EXCITATIONS = ("pluck", "wave", "random", "kick", "noise", "eo")
 @dataclass(frozen=True)
 class RunConfig:
     """case 1-5; k: reference reduced frequency (paper's k, full chord); duration and dt in tau
-    = U t / c; excitation one of EXCITATIONS with blade / amplitude / ibpa_deg / noise / eo."""
+    = U t / c; excitation one of EXCITATIONS with blade / amplitude / ibpa_deg / noise / eo;
+    params: the model's unknowns (default: the set calibrated on case 1, as in reproduce)."""
 
     case: int = 5
     k: float = 1.0
@@ -39,7 +40,7 @@ class RunConfig:
     seed: int = 1
     window: float | None = None
     scales: Scales = field(default_factory=Scales)
-    params: ModelParameters = DEFAULTS
+    params: ModelParameters = CALIBRATED
     disc: Discretisation = SWEEP_DISC
 
     def __post_init__(self):
