@@ -8,20 +8,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .checks import finite
+
 DEFAULT_MACH = 1.15
 DEFAULT_STAGGER_DEG = 59.53
 DEFAULT_GAP = 0.7889
 DEFAULT_X0 = 0.5
-
-
-def _finite(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number, got {value!r}") from None
-    if not np.isfinite(v):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -43,11 +35,11 @@ class Cascade:
     beta: float = field(init=False)
 
     def __post_init__(self):
-        m = _finite("mach", self.mach)
-        xi = _finite("stagger_deg", self.stagger_deg)
-        s = _finite("gap", self.gap)
-        _finite("x0", self.x0)
-        d = _finite("spacing_detuning", self.spacing_detuning)
+        m = finite("mach", self.mach)
+        xi = finite("stagger_deg", self.stagger_deg)
+        s = finite("gap", self.gap)
+        finite("x0", self.x0)
+        d = finite("spacing_detuning", self.spacing_detuning)
         if m <= 1.0:
             raise ValueError(f"mach must be > 1 (supersonic relative flow), got {m}")
         if not 0.0 < xi < 90.0:
@@ -84,7 +76,7 @@ class Cascade:
 
 
 def validate_k(k) -> float:
-    v = _finite("k", k)
+    v = finite("k", k)
     if v < 0.0:
         raise ValueError(f"reduced frequency k must be >= 0, got {v}")
     return v

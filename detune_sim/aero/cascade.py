@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
-from ..geometry import Cascade, _finite, validate_k
+from ..checks import finite
+from ..geometry import Cascade, validate_k
 from .tail import WaveTail
 from .kernels import UGrid, Wavenumbers, antiderivatives, pressure_kernel, velocity_kernel
 
@@ -253,7 +254,7 @@ class CascadeSolver:
         if self.types != 1:
             raise ValueError("tuned() needs spacing_detuning = 0; use pair() for alternate spacing")
         sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
-        rhs = self._rhs if x0 is None else self._motion_rhs(_finite("x0", x0))
+        rhs = self._rhs if x0 is None else self._motion_rhs(finite("x0", x0))
         d = self._solve(sigma, rhs[:, None])[:, :, 0]
         cl, cm = self._loads(d, x0)
         return TunedResult(sigma, cm, cl)

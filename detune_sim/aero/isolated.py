@@ -9,7 +9,8 @@ quadrature (the integrands are entire, so 64 points give machine precision for w
 import numpy as np
 from scipy.special import j0
 
-from ..geometry import _finite, validate_k
+from ..checks import finite
+from ..geometry import validate_k
 
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(64)
 
@@ -25,11 +26,11 @@ def schwarz_functions(mach: float, k: float, n_max: int = 3) -> np.ndarray:
 
 def isolated_coefficients(mach: float, k: float, x0: float):
     """(C_L, C_M) per radian of pitch about x0 for a single flat plate (conventions.py)."""
-    mach = _finite("mach", mach)
+    mach = finite("mach", mach)
     if mach <= 1.0:
         raise ValueError(f"mach must be > 1, got {mach}")
     k = validate_k(k)
-    x0 = _finite("x0", x0)
+    x0 = finite("x0", x0)
     beta = np.sqrt(mach * mach - 1.0)
     f0, f1, f2, f3 = schwarz_functions(mach, k)
     v0 = -(1.0 - 1j * k * x0)          # V = v0 + v1 x per unit alpha

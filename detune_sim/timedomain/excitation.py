@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .checks import blade_index, finite, non_negative, positive
+from ..checks import blade_index, finite, non_negative, positive
 
 
 @dataclass(frozen=True)

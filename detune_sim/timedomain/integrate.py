@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-from .checks import positive
+from ..checks import positive
 from .statespace import StateSpaceModel
 
 MAX_OMEGA_DT = 0.5    # rad per step for the highest modal frequency: >= 12.6 samples per period

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..record import SimulationRecord
 from ..rotor import RotorStructure
-from .checks import blade_index, finite, positive
+from ..checks import blade_index, finite, positive
 from .excitation import BladeState, EngineOrderForcing, white_noise
 from .integrate import Stepper, check_time_step
 from .rfa import RationalFit, fit_rational

@@ -30,7 +30,7 @@ from ..identify import label_modes
 from ..record import ModeEstimate
 from ..rotor import RotorStructure
 from ..stability import AERO_FACTOR
-from .checks import positive
+from ..checks import positive
 from .rfa import RationalFit
 
 

@@ -1,4 +1,4 @@
-"""Argument checks of the time-domain modules: ValueError naming the parameter and its range."""
+"""Argument checks shared by the modules: ValueError naming the parameter and its range."""
 import numpy as np
 
 
