@@ -195,7 +195,7 @@ def cmd_reproduce(args):
     from pathlib import Path
 
     from . import cases, report
-    from .reproduce import design_pressures, reproduce
+    from .reproduce import design_pressures, prepare_tables, reproduce
 
     k_range = _k_range(args.k_range)
     if not 0 < args.dk <= 0.1:
@@ -206,7 +206,7 @@ def cmd_reproduce(args):
         sets.insert(0, cases.with_overrides(cases.CALIBRATED, **over))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    tables = {}
+    tables = prepare_tables(sets)
     reps = [reproduce(p, k_range, args.dk, progress=_progress(p.label), tables=tables) for p in sets]
     if args.defaults:
         header = "Documented defaults only (--defaults)."

@@ -3,9 +3,10 @@
 k in this module is the paper's k; the aerodynamics and eq. (7) use k_full = k_scale * k
 (ModelParameters.k_scale = 1: the paper's k is on the full chord, its stated definition).
 Damping is the paper's d (eq. 8, d > 0 unstable) of the least-stable mode.  ``min_damping`` is the
-least damping reached over the k range, i.e. the largest least-stable d (the worst case).
+least damping reached over the k range, i.e. the largest least-stable d (the worst case), on the
+sweep grid (step dk plus every resonance crossing).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import brentq
@@ -33,11 +34,27 @@ NEUTRAL_TOL = 2e-4    # |d| below which a design point counts as neutral (~10 % 
 
 
 class RotorAero:
-    """A(k_full) of one cascade for an N-blade rotor, cached per k (callable for stability.py)."""
+    """A(k_full) of one cascade for an N-blade rotor, cached per k (callable for stability.py).
 
-    def __init__(self, cascade, n_blades, disc=SWEEP_DISC):
+    ``x0s``: further elastic axes to compute with the same solver at every k (the kernels do not
+    depend on x0), so that parameter sets differing only in x0 share the expensive set-up; their
+    matrices are handed to the RotorAero views in ``self.siblings`` (see ``for_x0``)."""
+
+    def __init__(self, cascade, n_blades, disc=SWEEP_DISC, x0s=()):
         self.cascade, self.n_blades, self.disc = cascade, n_blades, disc
         self.cache = {}
+        self.siblings = {cascade.x0: self}
+        for x0 in x0s:
+            self.for_x0(x0)
+
+    def for_x0(self, x0):
+        """The RotorAero of the same geometry with elastic axis x0, sharing the solves."""
+        if x0 not in self.siblings:
+            other = RotorAero.__new__(RotorAero)
+            other.cascade, other.n_blades, other.disc = replace(self.cascade, x0=x0), self.n_blades, self.disc
+            other.cache, other.siblings = {}, self.siblings
+            self.siblings[x0] = other
+        return self.siblings[x0]
 
     def solver(self, k):
         return CascadeSolver(self.cascade, k, self.disc)
@@ -47,8 +64,9 @@ class RotorAero:
         if key not in self.cache:
             s = self.solver(key)
             phi = rotor_phases(self.n_blades, s.types)
-            resp = s.tuned(phi).cm if s.types == 1 else s.pair(phi).cm_matrix
-            self.cache[key] = rotor_matrix_from_phases(resp, self.n_blades, s.types)
+            for x0, view in self.siblings.items():
+                resp = s.tuned(phi, x0=x0).cm if s.types == 1 else s.pair(phi, x0=x0).cm_matrix
+                view.cache[key] = rotor_matrix_from_phases(resp, self.n_blades, s.types)
         return self.cache[key]
 
 
@@ -114,19 +132,6 @@ def _segment_sign(k, d, a, b):
     return d[inside[len(inside) // 2]]
 
 
-def _parabolic_max(k, d):
-    """Largest d and its k: the grid maximum refined by the parabola through its neighbours."""
-    i = int(np.argmax(d))
-    if 0 < i < k.size - 1:
-        x, y = k[i - 1:i + 2], d[i - 1:i + 2]
-        c = np.polyfit(x - x[1], y, 2)
-        if c[0] < 0:
-            xv = -c[1] / (2 * c[0])
-            if abs(xv) <= max(x[2] - x[1], x[1] - x[0]):
-                return float(np.polyval(c, xv)), float(x[1] + xv)
-    return float(d[i]), float(k[i])
-
-
 MERGE_GAP = 2e-3   # stable gaps narrower than this (a resonance cusp dipping below zero) are merged
 
 
@@ -151,7 +156,8 @@ def analyse_case(number, structure, aero, k_grid, k_scale) -> CaseResult:
     pts = [float(k_grid[0])] + edges + [float(k_grid[-1])]
     # between consecutive edges the sign is constant: read it from a grid point in the segment
     unstable = _merge([[a, b] for a, b in zip(pts[:-1], pts[1:]) if _segment_sign(k_grid, d, a, b) > 0])
-    worst, worst_k = _parabolic_max(k_grid, d)
+    i = int(np.argmax(d))          # on the grid: it holds every resonance crossing, whose cusps
+    worst, worst_k = d[i], k_grid[i]   # a local interpolant would overshoot
     return CaseResult(number, CASES[number].title, k_grid, d, ibpa, unstable,
                       _design(structure, aero, k_scale * DESIGN_K), float(worst), float(worst_k),
                       root_locus(structure, aero, k_scale * DESIGN_K))
@@ -171,21 +177,39 @@ class Reproduction:
 def reproduce(params: ModelParameters, k_range=K_RANGE, dk=0.01, n_blades=N_BLADES,
               disc=SWEEP_DISC, progress=None, tables=None) -> Reproduction:
     """All five cases; cases sharing a geometry share one cached aerodynamic table (``tables``,
-    keyed by Cascade, may be passed in to share it between parameter sets)."""
+    keyed by the Cascade without its elastic axis, may be passed in to share it between parameter
+    sets: register their x0 first with ``prepare_tables``)."""
     if not dk > 0:
         raise ValueError(f"dk must be > 0, got {dk}")
     if not k_range[0] < k_range[1] or k_range[0] <= 0:
         raise ValueError(f"k range must satisfy 0 < k_min < k_max, got {k_range}")
     tables = {} if tables is None else tables
     out = []
+    x0_free = lambda c: replace(c, x0=0.0)
     for j, number in enumerate(sorted(CASES)):
         cascade, structure = build(number, params, n_blades)
-        aero = tables.setdefault(cascade, RotorAero(cascade, n_blades, disc))
+        base = tables.setdefault(x0_free(cascade), RotorAero(cascade, n_blades, disc))
+        aero = base.for_x0(cascade.x0)
         k_grid = sweep_grid(cascade, k_range, dk, params.k_scale, n_blades)
         out.append(analyse_case(number, structure, aero, k_grid, params.k_scale))
         if progress:
             progress(j + 1, len(CASES))
     return Reproduction(params, out, compare(out))
+
+
+def prepare_tables(param_sets, n_blades=N_BLADES, disc=SWEEP_DISC) -> dict:
+    """Shared aerodynamic tables for several parameter sets: one solver per geometry and k,
+    every set's elastic axis computed from it."""
+    tables = {}
+    for p in param_sets:
+        for number in CASES:
+            cascade, _ = build(number, p, n_blades)
+            key = replace(cascade, x0=0.0)
+            if key in tables:
+                tables[key].for_x0(cascade.x0)
+            else:
+                tables[key] = RotorAero(cascade, n_blades, disc)
+    return tables
 
 
 def _interval_verdict(model, paper):

@@ -81,7 +81,7 @@ def run(cfg: RunConfig, tables=None):
     cascade, structure = build(cfg.case, cfg.params)
     n = structure.n_blades
     tables = {} if tables is None else tables
-    aero = tables.setdefault(cascade, RotorAero(cascade, n, cfg.disc))
+    aero = tables.setdefault(cascade, RotorAero(cascade, n, cfg.disc))  # keyed by the full cascade
     k_ref = cfg.params.k_scale * cfg.k
     init, kicks, noise, forcing = _excite(cfg, n, k_ref)
     rec = simulate(structure, aero, k_ref, cfg.dt, cfg.duration, initial=init, kicks=kicks,

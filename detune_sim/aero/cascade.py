@@ -259,21 +259,24 @@ class CascadeSolver:
         cl, cm = self._loads(d, x0)
         return TunedResult(sigma, cm, cl)
 
-    def pair(self, beta) -> PairResult:
-        """2x2 moment/lift matrices per pair phase beta (rad); works for d = 0 too."""
+    def pair(self, beta, x0=None) -> PairResult:
+        """2x2 moment/lift matrices per pair phase beta (rad); works for d = 0 too.
+
+        x0: elastic axis override (chords)."""
         beta = np.atleast_1d(np.asarray(beta, dtype=float))
         if self.types == 1:
-            return _pair_from_tuned(self, beta)
+            return _pair_from_tuned(self, beta, x0)
         nc = self.edges.size - 1
+        motion = self._rhs if x0 is None else self._motion_rhs(finite("x0", x0))
         rhs = np.zeros((2 * nc, 2), complex)
-        rhs[ODD * nc:(ODD + 1) * nc, ODD] = self._rhs
-        rhs[EVEN * nc:(EVEN + 1) * nc, EVEN] = self._rhs
+        rhs[ODD * nc:(ODD + 1) * nc, ODD] = motion
+        rhs[EVEN * nc:(EVEN + 1) * nc, EVEN] = motion
         d = self._solve(beta, rhs)                     # (nb, 2nc, 2)
         cm = np.zeros((beta.size, 2, 2), complex)
         cl = np.zeros_like(cm)
         for t in (ODD, EVEN):
             dt = np.swapaxes(d[:, t * nc:(t + 1) * nc, :], 1, 2)   # (nb, set, nc)
-            cl[:, t, :], cm[:, t, :] = self._loads(dt)
+            cl[:, t, :], cm[:, t, :] = self._loads(dt, x0)
         return PairResult(beta, cm, cl)
 
     def finite_stack(self, moving: int, above: int = 12) -> dict:
@@ -428,10 +431,10 @@ def _cell_avg_exp(edges, a):
     return (np.exp(1j * a * q) - np.exp(1j * a * p)) / (1j * a * (q - p))
 
 
-def _pair_from_tuned(solver: CascadeSolver, beta):
+def _pair_from_tuned(solver: CascadeSolver, beta, x0=None):
     """For d = 0: the 2x2 matrices from C_M at sigma and sigma + pi, 2 sigma = beta."""
     sig = 0.5 * beta
-    r0, r1 = solver.tuned(sig), solver.tuned(sig + np.pi)
+    r0, r1 = solver.tuned(sig, x0), solver.tuned(sig + np.pi, x0)
     # eigenvectors: (a_odd, a_even) = (exp(i sigma), 1) with C_M(sigma), (-exp(i sigma), 1) with C_M(sigma+pi)
     cm = np.zeros((beta.size, 2, 2), complex)
     cl = np.zeros_like(cm)
