@@ -11,6 +11,9 @@ import time
 
 import numpy as np
 
+import detune_sim  # noqa: F401  (one BLAS thread)
+
+from detune_sim.aero import cascade as cascade_module
 from detune_sim.aero.cascade import CascadeSolver, Discretisation
 from detune_sim.aero.influence import rotor_phases
 from detune_sim.geometry import Cascade
@@ -19,10 +22,14 @@ REPEATS = 5
 REFERENCE = Discretisation(cells=400, periods=160)
 
 
-def timed(fn):
-    fn()                     # warm-up: first-call imports and caches are not part of the figure
+def timed(fn, cold):
+    """Median wall time; cold: the geometry's layout (cells, shifts, Galerkin map) is rebuilt
+    every time, as for the first k of a geometry; warm: it is reused, as in a k sweep."""
+    fn()                     # warm-up: first-call imports are not part of the figure
     times, out = [], None
     for _ in range(REPEATS):
+        if cold:
+            cascade_module._LAYOUTS.clear()
         t = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t)
@@ -38,11 +45,13 @@ def main():
         ref = ref.cm if method == "tuned" else ref.cm_matrix
         for disc in (Discretisation(cells=25, periods=30), Discretisation(cells=50, periods=40),
                      Discretisation(cells=100, periods=80)):
-            t, r = timed(lambda: getattr(CascadeSolver(cascade, 1.0, disc), method)(phases))
+            run = lambda: getattr(CascadeSolver(cascade, 1.0, disc), method)(phases)
+            cold, r = timed(run, True)
+            warm, _ = timed(run, False)
             val = r.cm if method == "tuned" else r.cm_matrix
             err = np.abs(val - ref).max() / np.abs(ref).max()
-            print(f"{name:26s} cells={disc.cells:4d} periods={disc.periods:3d}: median {t * 1e3:7.1f} ms, "
-                  f"max error {err:.1e} of max|C_M|")
+            print(f"{name:26s} cells={disc.cells:4d} periods={disc.periods:3d}: median {cold * 1e3:6.1f} ms "
+                  f"cold, {warm * 1e3:6.1f} ms warm, max error {err:.1e} of max|C_M|")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak resident memory (incl. the reference runs): {peak:.0f} MB")
     print("reproduce: .venv/bin/python bench/bench_aero.py")

@@ -48,7 +48,11 @@ class Discretisation:
             raise ValueError(f"periods must be >= 4, got {self.periods}")
 
 
-@dataclass
+_LAYOUTS = {}          # geometry-only parts of recent solvers (CascadeSolver._layout)
+_LAYOUT_CACHE = 8
+
+
+@dataclass(frozen=True)
 class _Source:
     target: int      # reference-blade type of the target (0 for P = 1)
     kind: int        # type of the source blade
@@ -108,25 +112,34 @@ class CascadeSolver:
         self.types = cascade.period if period is None else int(period)
         if self.types not in (1, 2) or self.types < cascade.period:
             raise ValueError(f"period must be {cascade.period} or 2 for this cascade, got {period}")
-        self.sources = self._enumerate_sources()
-        self.edges = self._cell_edges()
-        grid_jumps = sorted({s.shift for s in self.sources})
-        self.grid = UGrid.build(disc.du, grid_jumps)
+        key = (cascade.mach, cascade.stagger_deg, cascade.gap, cascade.spacing_detuning, disc,
+               interference, self.types)
+        if key not in _LAYOUTS:
+            if len(_LAYOUTS) >= _LAYOUT_CACHE:
+                _LAYOUTS.pop(next(iter(_LAYOUTS)))
+            _LAYOUTS[key] = self._layout()
+        (self.sources, self.edges, self.jump_points, self.grid, self._galerkin,
+         self._shift_mats) = _LAYOUTS[key]
         g = [antiderivatives(self.grid, s.shift, s.dx,
                              lambda x, s=s: velocity_kernel(x, s.y, self.waves)) for s in self.sources]
         self._g1 = np.array([a for a, _ in g])
         self._g2 = np.array([b for _, b in g])
         self._pressure = None
-        self._galerkin = _GalerkinMap(self.grid, self.edges)
-        self._shift_mats = {}
-        for i, s in enumerate(self.sources):
-            if abs(s.shift) < 1.0:
-                self._shift_mats[i] = _overlap_matrix(self.edges, s.shift)
         self._rhs = self._motion_rhs()
         self._groups = self._group_sources()
         self._tails = self._fit_tails(self._g1, self._g2) if disc.tail else {}
 
     # ----------------------------------------------------------------- geometry of the sum
+    def _layout(self):
+        """What depends on the geometry and discretisation only (not on k): the sources, cell
+        edges, jump points, kernel grid, Galerkin map and shift matrices (cached in _LAYOUTS)."""
+        sources = self._enumerate_sources()
+        edges, jumps = self._cell_edges(sources)
+        grid = UGrid.build(self.disc.du, sorted({s.shift for s in sources}))
+        shift_mats = {i: _overlap_matrix(edges, s.shift) for i, s in enumerate(sources)
+                      if abs(s.shift) < 1.0}
+        return sources, edges, jumps, grid, _GalerkinMap(grid, edges), shift_mats
+
     def _enumerate_sources(self):
         c, w = self.cascade, self.waves
         beta = c.beta
@@ -145,8 +158,9 @@ class CascadeSolver:
                 out.append(_Source(target, kind, pair, float(dx), abs(ys), ys, shift))
         return out
 
-    def _cell_edges(self):
-        shifts = [(s.target, s.kind, s.shift) for s in self.sources if 0 < abs(s.shift) < 1.0]
+    def _cell_edges(self, sources):
+        """Cell edges (uniform cells plus every jump point of D) and the jump points."""
+        shifts = [(s.target, s.kind, s.shift) for s in sources if 0 < abs(s.shift) < 1.0]
         jumps = {(t, 0.0) for t in range(self.types)} | {(t, 1.0) for t in range(self.types)}
         frontier = set(jumps)
         found = set()
@@ -160,9 +174,9 @@ class CascadeSolver:
                             new.add((target, x))
             found |= new
             frontier = new
-        self.jump_points = np.array(sorted({x for _, x in found}))
+        jumps = np.array(sorted({x for _, x in found}))
         base = np.linspace(0.0, 1.0, self.disc.cells + 1)
-        return np.unique(np.concatenate([base, self.jump_points]))
+        return np.unique(np.concatenate([base, jumps])), jumps
 
     # ----------------------------------------------------------------- assembly and solve
     def _motion_rhs(self, x0=None):
