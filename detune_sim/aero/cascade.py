@@ -14,6 +14,7 @@ jumps (Mach waves from neighbours' edges and their reflections), D is constant p
 equation is averaged over each cell (Galerkin).
 """
 from dataclasses import dataclass, field
+import warnings
 
 import numpy as np
 from scipy import sparse
@@ -174,6 +175,9 @@ class CascadeSolver:
                             new.add((target, x))
             found |= new
             frontier = new
+        if frontier:
+            warnings.warn(f"{len(found)} Mach-wave jump points tracked (max_jumps); the rest are "
+                          "smeared over cells: convergence may drop to first order", RuntimeWarning)
         jumps = np.array(sorted({x for _, x in found}))
         base = np.linspace(0.0, 1.0, self.disc.cells + 1)
         return np.unique(np.concatenate([base, jumps])), jumps
