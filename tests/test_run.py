@@ -67,3 +67,21 @@ class _nothing:
 
     def __exit__(self, *exc):
         return False
+
+
+@pytest.mark.parametrize("case", [1, 5])
+def test_time_domain_eigenvalues_vs_p_k_on_cascade_aerodynamics(case):
+    """Tuned and detuned rotor: state-space eigenvalues (Roger fit, 4 lags, [0.5, 1.5] k_ref) vs the
+    p-k solution on the exact matrices.  The fit cannot follow the resonance cusps (README), so the
+    stated tolerance is |dp| <= 6e-3 (measured 3.2e-3 and 4.7e-3)."""
+    from detune_sim.cases import CALIBRATED, build
+    from detune_sim.reproduce import RotorAero
+    from detune_sim.stability import p_k_method
+    from detune_sim.timedomain import build_state_space, fit_rational
+
+    cascade, structure = build(case, CALIBRATED)
+    aero = RotorAero(cascade, 12, COARSE)
+    pk = p_k_method(structure, aero, 1.0, tol=1e-8)
+    modes = build_state_space(structure, fit_rational(aero, (0.5, 1.5), 4), 1.0).modes()
+    gaps = [np.min(np.abs(modes.p - p)) for p in pk.p]
+    assert max(gaps) < 6e-3
