@@ -348,14 +348,13 @@ class CascadeSolver:
         pg1, pg2 = self._pressure_antiderivatives()
         shift_p = self._pressure_shifts()
         out = []
-        xc = 0.5 * (self.edges[:-1] + self.edges[1:])
         emu = _cell_avg_exp(self.edges, -self.waves.mu)
         for t in range(self.types):
             pinc = np.zeros(nc, complex)
             for kind in range(self.types):
-                sel = [i for i, s in enumerate(self.sources)
-                       if s.target == t and s.kind == kind and s.pair != 0 or
-                       (s.target == t and s.kind == kind and s.pair == 0 and s.dx != 0.0)]
+                # every blade of this kind except the target itself (pair 0 of its own kind)
+                sel = [i for i in self._groups.get((t, kind), [])
+                       if not (kind == t and self.sources[i].pair == 0)]
                 if not sel:
                     continue
                 c = ph[sel]
@@ -369,7 +368,6 @@ class CascadeSolver:
             pu = (0.5 * dt + pinc) * emu
             pl = (-0.5 * dt + pinc) * emu
             out.append(SurfacePressure(self.edges.copy(), 2 * pu, 2 * pl, 2 * (pl - pu)))
-        del xc
         return out
 
     def _pressure_antiderivatives(self):
