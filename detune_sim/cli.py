@@ -437,9 +437,26 @@ def build_parser():
     return parser
 
 
+def _join_negative_values(argv):
+    """'--ibpa -180:180:30' -> '--ibpa=-180:180:30': argparse takes a value that starts with '-'
+    and is not a plain number for an option."""
+    out, i = [], 0
+    while i < len(argv):
+        tok = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if (tok.startswith("--") and "=" not in tok and len(nxt) > 1 and nxt[0] == "-"
+                and (nxt[1].isdigit() or nxt[1] == ".")):
+            out.append(f"{tok}={nxt}")
+            i += 2
+        else:
+            out.append(tok)
+            i += 1
+    return out
+
+
 def main(argv=None):
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:
         return args.func(args)
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
