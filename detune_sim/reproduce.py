@@ -6,7 +6,11 @@ Damping is the paper's d (eq. 8, d > 0 unstable) of the least-stable mode.  ``mi
 least damping reached over the k range, i.e. the largest least-stable d (the worst case), on the
 sweep grid (step dk plus every resonance crossing).
 """
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
+from functools import partial
+from multiprocessing import get_context
+import os
 
 import numpy as np
 from scipy.optimize import brentq
@@ -21,6 +25,7 @@ from .stability import k_method, k_sweep, root_locus
 SWEEP_DISC = Discretisation(cells=50, periods=40)
 K_RANGE = (0.5, 1.6)
 EDGE_XTOL = 1e-4
+WORKERS = min(2, os.cpu_count() or 1)   # processes for the sweep grid's aerodynamic solves
 
 PAPER = {
     1: {"unstable_k": [[1.0, 1.3]], "design_ibpa_deg": 60.0, "design": "neutral"},
@@ -62,12 +67,34 @@ class RotorAero:
     def __call__(self, k):
         key = round(float(k), 12)
         if key not in self.cache:
-            s = self.solver(key)
-            phi = rotor_phases(self.n_blades, s.types)
-            for x0, view in self.siblings.items():
-                resp = s.tuned(phi, x0=x0).cm if s.types == 1 else s.pair(phi, x0=x0).cm_matrix
-                view.cache[key] = rotor_matrix_from_phases(resp, self.n_blades, s.types)
+            for x0, a in _rotor_matrices(self.cascade, self.n_blades, self.disc, list(self.siblings), key).items():
+                self.siblings[x0].cache[key] = a
         return self.cache[key]
+
+    def prefetch(self, ks, workers):
+        """Fill the caches (every sibling x0) at ks with `workers` processes; the solves at
+        different k are independent."""
+        todo = sorted({round(float(k), 12) for k in ks} - set(self.cache))
+        if workers < 2 or len(todo) < 4:
+            for k in todo:
+                self(k)
+            return
+        job = partial(_rotor_matrices, self.cascade, self.n_blades, self.disc, list(self.siblings))
+        with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
+            for k, mats in zip(todo, pool.map(job, todo, chunksize=max(1, len(todo) // (4 * workers)))):
+                for x0, a in mats.items():
+                    self.siblings[x0].cache[k] = a
+
+
+def _rotor_matrices(cascade, n_blades, disc, x0s, k):
+    """{x0: N x N rotor matrix} at k for each elastic axis, from one solver set-up."""
+    s = CascadeSolver(cascade, k, disc)
+    phi = rotor_phases(n_blades, s.types)
+    out = {}
+    for x0 in x0s:
+        resp = s.tuned(phi, x0=x0).cm if s.types == 1 else s.pair(phi, x0=x0).cm_matrix
+        out[x0] = rotor_matrix_from_phases(resp, n_blades, s.types)
+    return out
 
 
 @dataclass
@@ -175,7 +202,7 @@ class Reproduction:
 
 
 def reproduce(params: ModelParameters, k_range=K_RANGE, dk=0.01, n_blades=N_BLADES,
-              disc=SWEEP_DISC, progress=None, tables=None) -> Reproduction:
+              disc=SWEEP_DISC, progress=None, tables=None, workers=WORKERS) -> Reproduction:
     """All five cases; cases sharing a geometry share one cached aerodynamic table (``tables``,
     keyed by the Cascade without its elastic axis, may be passed in to share it between parameter
     sets: register their x0 first with ``prepare_tables``)."""
@@ -191,6 +218,7 @@ def reproduce(params: ModelParameters, k_range=K_RANGE, dk=0.01, n_blades=N_BLAD
         base = tables.setdefault(x0_free(cascade), RotorAero(cascade, n_blades, disc))
         aero = base.for_x0(cascade.x0)
         k_grid = sweep_grid(cascade, k_range, dk, params.k_scale, n_blades)
+        base.prefetch(params.k_scale * k_grid, workers)
         out.append(analyse_case(number, structure, aero, k_grid, params.k_scale))
         if progress:
             progress(j + 1, len(CASES))
