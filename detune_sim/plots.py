@@ -39,7 +39,8 @@ def figures(rep, outdir: Path, tag: str) -> list:
         a.set(xlabel="frequency nu = omega/omega_0", ylabel="damping d (> 0 unstable)",
               title=f"root locus, M = 1.15, k = 1 (labels: IBPA deg)")
         b.axhline(0, color="k", lw=0.6)
-        b.set(xlabel="reduced frequency k (paper)", ylabel="least-stable d",
+        b.set_yscale("symlog", linthresh=2e-3)   # linear near 0; the low-k branch and the
+        b.set(xlabel="reduced frequency k (paper)", ylabel="least-stable d (symlog)",   # spikes compressed
               title="least-stable damping (shaded: paper's unstable ranges)")
         a.legend(fontsize=7)
         b.legend(fontsize=7)
