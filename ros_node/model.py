@@ -28,8 +28,9 @@ from detune_sim.timedomain.simulator import Scales, Simulator, StateBlock
 
 N_K_FIT = 6                   # k samples of the rational fit (plus 5 held-out midpoints)
 BAND = (0.8, 1.2)             # fit band, times the lowest and highest blade frequency
-LAG_ROOTS = (0.3, 1.0, 3.0)  # fixed lag roots, times k: optimised ones cluster on the cascade
-                              # data and make the state space too ill-conditioned to discretise
+LAG_ROOTS = (0.3, 1.0, 3.0)  # fixed lag roots, times k: 11 cascade samples suffice, so the node
+                              # starts in seconds; `detune-sim run` fits 4 optimised roots on
+                              # 81 samples instead (README: the two differ near resonances)
 STEPS_PER_PERIOD = 40         # at least, per period of the stiffest blade
 PLUCK_RAD = 0.01              # excitation=pluck: blade 0 released from this angle
 KICK_IMPULSE = 0.2            # ~/kick: moment impulse int C_M dtau on blade 0 (~0.01 rad swing)
