@@ -17,10 +17,9 @@ not 60, and it is also unstable below k = 0.935; see README 'Reproducing the pap
 """
 from dataclasses import asdict, dataclass, replace
 
-import numpy as np
 
 from .geometry import Cascade
-from .rotor import RotorStructure
+from .rotor import DEFAULT_DAMPING, DEFAULT_MASS_RATIO, DEFAULT_R_ALPHA, RotorStructure
 
 N_BLADES = 12
 DESIGN_K = 1.0
@@ -59,9 +58,9 @@ class ModelParameters:
     stagger_deg: float = 59.53
     gap: float = 0.7889
     x0: float = 0.5
-    mass_ratio: float = 200.0
-    r_alpha: float = float(1.0 / np.sqrt(3.0))
-    damping_g: float = 0.0
+    mass_ratio: float = DEFAULT_MASS_RATIO
+    r_alpha: float = DEFAULT_R_ALPHA
+    damping_g: float = DEFAULT_DAMPING
     narrow: str = "above-even"
     k_scale: float = 1.0
     provenance: str = ""

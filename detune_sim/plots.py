@@ -37,7 +37,7 @@ def figures(rep, outdir: Path, tag: str) -> list:
             _damping(b, by[n])
         a.axhline(0, color="k", lw=0.6)
         a.set(xlabel="frequency nu = omega/omega_0", ylabel="damping d (> 0 unstable)",
-              title=f"root locus, M = 1.15, k = 1 (labels: IBPA deg)")
+              title="root locus, M = 1.15, k = 1 (labels: IBPA deg)")
         b.axhline(0, color="k", lw=0.6)
         b.set_yscale("symlog", linthresh=2e-3)   # linear near 0; the low-k branch and the
         b.set(xlabel="reduced frequency k (paper)", ylabel="least-stable d (symlog)",   # spikes compressed

@@ -11,9 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-# Structural defaults: not given by the paper; typical fan-blade values (see README, cases.py).
+# Structural defaults, not given by the paper (provenance in cases.py): a 4 %-thick titanium plate
+# in sea-level air (mu ~ 190, rounded), a uniform plate about mid-chord (r_alpha^2 = 1/3), g = 0.
 DEFAULT_MASS_RATIO = 200.0
-DEFAULT_R_ALPHA = 0.5
+DEFAULT_R_ALPHA = float(1.0 / np.sqrt(3.0))
 DEFAULT_DAMPING = 0.0
 
 
@@ -94,6 +95,16 @@ class RotorStructure:
             raise ValueError(f"freq_ratio must be a non-empty 1-D sequence (one per blade), "
                              f"got shape {f.shape}")
         return cls(mass_ratio, r_alpha, f, damping)
+
+
+def random_mistuning(n_blades, std, seed=None, mass_ratio=DEFAULT_MASS_RATIO,
+                     r_alpha=DEFAULT_R_ALPHA, damping=DEFAULT_DAMPING) -> RotorStructure:
+    """Random (manufacturing) mistuning: freq_ratio = 1 + std * N(0, 1) per blade, seeded."""
+    _check_n(n_blades)
+    if not (np.isfinite(std) and 0 <= std < 0.3):
+        raise ValueError(f"std must be in [0, 0.3), got {std}")
+    f = 1.0 + std * np.random.default_rng(seed).standard_normal(int(n_blades))
+    return RotorStructure.from_frequencies(f, mass_ratio, r_alpha, damping)
 
 
 def _check_n(n):

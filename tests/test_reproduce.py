@@ -1,5 +1,4 @@
 """Reproduction pipeline: edges, resonance-aware grid, verdicts, command line."""
-import json
 
 import numpy as np
 import pytest

@@ -478,3 +478,12 @@ def test_reductions_reject_inputs_without_the_symmetry():
         st.solve_pair_phases(mistuned, np.zeros((2, 2, 2)), 1.0)
     with pytest.raises(ValueError, match=r"pair_matrices must have shape \(2, 2, 2\)"):
         st.solve_pair_phases(RotorStructure.tuned(4), np.zeros((3, 2, 2)), 1.0)
+
+
+def test_random_mistuning_is_seeded_and_validated():
+    from detune_sim.rotor import random_mistuning
+    a, b = random_mistuning(12, 0.02, seed=3), random_mistuning(12, 0.02, seed=3)
+    np.testing.assert_array_equal(a.freq_ratio, b.freq_ratio)
+    assert 0.005 < np.std(a.freq_ratio) < 0.04 and a.n_blades == 12
+    with pytest.raises(ValueError, match="std"):
+        random_mistuning(12, -0.1)

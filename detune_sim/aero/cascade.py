@@ -13,7 +13,7 @@ explicitly for ``periods`` periods and its remainder is estimated by a geometric
 jumps (Mach waves from neighbours' edges and their reflections), D is constant per cell and the
 equation is averaged over each cell (Galerkin).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import warnings
 
 import numpy as np
@@ -142,7 +142,7 @@ class CascadeSolver:
         return sources, edges, jumps, grid, _GalerkinMap(grid, edges), shift_mats
 
     def _enumerate_sources(self):
-        c, w = self.cascade, self.waves
+        c = self.cascade
         beta = c.beta
         out = []
         for target in range(self.types):
