@@ -27,6 +27,7 @@ p = s / k_ref = d + i nu.
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.fft import next_fast_len
 from scipy.optimize import linear_sum_assignment
@@ -39,6 +40,8 @@ HANKEL_COLUMNS = 60         # target width (block rows x channels) of the pencil
 EXTRA_ORDER = 4             # poles beyond 2 per mode, to absorb aerodynamic lag modes and noise
 LAG_PERIODS = 24            # default correlation lags, reference periods (white-noise method)
 REFINE_STEPS = 100          # Levenberg-Marquardt trials on the pencil's poles (free-decay method)
+REFINE_XTOL = 1e-10         # stop when a step moves the modal poles less than this, relative
+REFINE_FTOL = 1e-8          # or when an accepted step lowers the residual by less than this
 LM_DAMPING = 1e-6           # initial Levenberg-Marquardt damping (relative to J^H J's diagonal)
 MAX_GROWTH = 300.0          # largest Re(s) t over a record accepted in a refinement step
 
@@ -291,24 +294,26 @@ def _fit_exponentials(y, dt, n_modes, extra_order, refine=False) -> _Poles:
         raise ValueError(f"found {np.sum(energy[pick] > 0)} oscillating modes, expected {n_modes}")
     if not refine:
         return _Poles(s[pick], np.full(n_modes, np.nan))
-    s, err, jac = _refine(y, t, s)
+    s, err, jac = _refine(y, t, s, pick)
     sigma2 = np.linalg.norm(err) ** 2 / max(n * ch - s.size * (ch + 1), 1)
     var = sigma2 * np.linalg.pinv(jac.conj().T @ jac).diagonal().real[pick] / 2.0
     return _Poles(s[pick], var)
 
 
-def _refine(y, t, s):
+def _refine(y, t, s, watch):
     """Levenberg-Marquardt on all poles s (Nielsen's damping update): steps are accepted when
-    they lower the residual and keep every Re(s) t[-1] <= MAX_GROWTH.  Returns (poles,
-    residual, Jacobian)."""
+    they lower the residual and keep every Re(s) t[-1] <= MAX_GROWTH.  Stops when an accepted
+    step moves the watched (modal) poles by less than REFINE_XTOL of their size: the heavily
+    damped nuisance poles are poorly determined and may keep wandering at no benefit to the
+    modes.  Returns (poles, residual, Jacobian)."""
     err, jac = _linearise(y, t, s)
     cost, damping, raise_by = np.linalg.norm(err), LM_DAMPING, 2.0
     for _ in range(REFINE_STEPS):
         scale = np.sqrt(damping) * np.linalg.norm(jac, axis=0)
         step = _lstsq(np.concatenate([jac, np.diag(scale)]),
                       np.concatenate([err.ravel(), np.zeros(s.size)]))
-        if not np.abs(step).max() > 1e-14 * np.abs(s).max():
-            break                                # converged to rounding
+        if not np.abs(step).max() > REFINE_XTOL * np.abs(s).max():
+            break                                # converged (far below any stated tolerance)
         trial, accepted = s + step, False
         if np.all(np.isfinite(trial)) and np.all(trial.real * t[-1] <= MAX_GROWTH):
             try:
@@ -318,9 +323,12 @@ def _refine(y, t, s):
                 pass
         if accepted:
             gain = cost - np.linalg.norm(err_t)
+            moved = np.abs(step[watch]).max() / np.abs(trial[watch]).max()
             s, err, jac, cost = trial, err_t, jac_t, np.linalg.norm(err_t)
+            if moved <= REFINE_XTOL:
+                break
             damping, raise_by = max(damping / 3.0, 1e-15), 2.0
-            if gain <= 1e-10 * cost:              # at the noise (or rounding) floor
+            if gain <= REFINE_FTOL * cost:        # at the noise (or rounding) floor
                 break
         else:
             damping, raise_by = damping * raise_by, raise_by * 2.0
@@ -348,7 +356,9 @@ def _linearise(y, t, s):
 
 
 def _lstsq(a, b):
-    return np.linalg.lstsq(a, b, rcond=None)[0]
+    """Least squares by pivoted QR (LAPACK gelsy): several times faster than the SVD for these
+    tall, well-scaled systems (exponential columns normalised to peak 1)."""
+    return scipy.linalg.lstsq(a, b, lapack_driver="gelsy", check_finite=False)[0]
 
 
 def _estimates(poles: _Poles, g: int, basis: ModalBasis, k_ref: float) -> list:
