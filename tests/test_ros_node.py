@@ -346,14 +346,14 @@ def test_cascade_model_and_bad_start_parameters(ros):
     """The real cascade aerodynamics (own domain: nothing else on the topics)."""
     env = dict(ENV, ROS_DOMAIN_ID=str(DOMAIN + 1))
     bad = launch("ros_node", "mach:=0.8", env=env)
-    bad.wait(timeout=20)
+    bad.wait(timeout=60)
     err = output(bad)
     assert bad.returncode == 2 and "mach must be > 1" in err and "Traceback" not in err, err
     rotor = launch("ros_node", "case:=1", f"real_time_factor:={RTF}", env=env)
-    deadline = time.monotonic() + 45
+    deadline = time.monotonic() + 90        # generous: CI machines are shared
     while time.monotonic() < deadline and "publishing" not in output(rotor):
         time.sleep(0.2)
     time.sleep(2.0)                          # 200 s simulated: the fitted model stays bounded
-    code, err = stop(rotor, signal.SIGINT)
+    code, err = stop(rotor, signal.SIGINT, timeout=30.0)
     assert "publishing" in err and code == 0 and "Traceback" not in err, err
     assert "beyond" not in err, err
