@@ -319,18 +319,14 @@ def _run_parser(sub):
 
 def cmd_run(args):
     from . import cases
-    from .run import RunConfig, run, save, summary
+    from .run import RunConfig, check_outputs, run, save, summary
     from .timedomain import Scales
 
     cfg = RunConfig(args.case, args.k, args.duration, args.dt, args.excitation, args.blade,
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
                     scales=Scales(args.chord, args.speed, args.density),
                     params=cases.DEFAULTS if args.defaults else cases.CALIBRATED)
-    from .run import output_paths
-    if not args.overwrite:
-        existing = [str(p) for p in output_paths(args.out).values() if p.exists()]
-        if existing:
-            raise FileExistsError(f"{', '.join(existing)} exist(s); pass --overwrite to replace")
+    check_outputs(args.out, args.overwrite)      # before the (slow) run, not only before writing
     rec = run(cfg)
     written = save(rec, args.out, overwrite=args.overwrite)
     out = summary(rec, written)

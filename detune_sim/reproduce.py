@@ -61,9 +61,6 @@ class RotorAero:
             self.siblings[x0] = other
         return self.siblings[x0]
 
-    def solver(self, k):
-        return CascadeSolver(self.cascade, k, self.disc)
-
     def __call__(self, k):
         key = round(float(k), 12)
         if key not in self.cache:

@@ -117,14 +117,23 @@ def output_paths(prefix) -> dict:
     return {ext: p.with_name(p.name + "." + ext) for ext in ("npz", "mcap", "rrd")}
 
 
-def save(rec, prefix, overwrite=False, formats=("npz", "mcap", "rrd")) -> list:
-    """Write the record; refuses (before writing anything) if a target exists and not overwrite."""
-    from .telemetry import write_mcap, write_rrd
+FORMATS = ("npz", "mcap", "rrd")
 
+
+def check_outputs(prefix, overwrite=False, formats=FORMATS) -> dict:
+    """The output paths; FileExistsError if one exists and not overwrite (nothing is touched)."""
     paths = output_paths(prefix)
     existing = [str(paths[f]) for f in formats if paths[f].exists()]
     if existing and not overwrite:
         raise FileExistsError(f"{', '.join(existing)} exist(s); pass --overwrite to replace")
+    return paths
+
+
+def save(rec, prefix, overwrite=False, formats=FORMATS) -> list:
+    """Write the record; refuses (before writing anything) if a target exists and not overwrite."""
+    from .telemetry import write_mcap, write_rrd
+
+    paths = check_outputs(prefix, overwrite, formats)
     paths["npz"].parent.mkdir(parents=True, exist_ok=True)
     written = []
     if "npz" in formats:
