@@ -482,3 +482,36 @@ def test_core_does_not_import_rclpy():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env={**os.environ, "PYTHONPATH": str(ROOT)}, check=True)
     assert out.stdout.strip() == "False"
+
+
+class _McapReferenceWriter:
+    """mcap's own Writer behind the interface of mcap_writer._ChunkedWriter: a block of
+    records goes in message by message through Writer.add_message."""
+
+    def __init__(self, stream, chunk_size, compression):
+        from mcap.writer import Writer
+        self._w = Writer(stream, chunk_size=chunk_size, compression=compression)
+
+    def __getattr__(self, name):
+        return getattr(self._w, name)
+
+    def add_fixed_messages(self, channel_id, records):
+        for r in records:
+            self._w.add_message(channel_id, int(r["log_time"]), r["data"].tobytes(),
+                                int(r["publish_time"]), int(r["sequence"]))
+
+
+@pytest.mark.parametrize("compression,chunk_size,block", [
+    ("zstd", 1 << 20, 10_000), ("lz4", 64 * 1024, 7), ("none", 5000, 333), ("zstd", 100, 50)])
+def test_numpy_chunks_are_mcaps_bytes(tmp_path, record, monkeypatch, compression, chunk_size,
+                                      block):
+    """The numpy-built chunks (message records, indexes, chunk boundaries, summary) are byte for
+    byte what mcap's Writer writes for the same messages, at any chunk size, mixed topics
+    included."""
+    from detune_sim.telemetry import mcap_writer
+    ours = write_mcap(record, tmp_path / "ours.mcap", compression=compression,
+                      chunk_size=chunk_size, block=block)
+    monkeypatch.setattr(mcap_writer, "_ChunkedWriter", _McapReferenceWriter)
+    theirs = write_mcap(record, tmp_path / "mcap.mcap", compression=compression,
+                        chunk_size=chunk_size, block=block)
+    assert ours.read_bytes() == theirs.read_bytes()

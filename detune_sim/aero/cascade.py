@@ -22,7 +22,7 @@ from scipy import sparse
 from ..checks import finite
 from ..geometry import Cascade, validate_k
 from .tail import WaveTail
-from .kernels import UGrid, Wavenumbers, antiderivatives, pressure_kernel, velocity_kernel
+from .kernels import UGrid, Wavenumbers, pressure_antiderivatives, velocity_antiderivatives
 
 ODD, EVEN = 0, 1   # index order of the 2x2 matrices: rows = reference blade, columns = set
 
@@ -51,6 +51,7 @@ class Discretisation:
 
 _LAYOUTS = {}          # geometry-only parts of recent solvers (CascadeSolver._layout)
 _LAYOUT_CACHE = 8
+_PHASE_BATCH = 16      # phases assembled and solved together
 
 
 @dataclass(frozen=True)
@@ -121,10 +122,9 @@ class CascadeSolver:
             _LAYOUTS[key] = self._layout()
         (self.sources, self.edges, self.jump_points, self.grid, self._galerkin,
          self._shift_mats) = _LAYOUTS[key]
-        g = [antiderivatives(self.grid, s.shift, s.dx,
-                             lambda x, s=s: velocity_kernel(x, s.y, self.waves)) for s in self.sources]
-        self._g1 = np.array([a for a, _ in g])
-        self._g2 = np.array([b for _, b in g])
+        self._src = _SourceArrays.of(self.sources)
+        self._g1, self._g2 = velocity_antiderivatives(self.grid, self._src.shift, self._src.dx,
+                                                      self._src.y, self.waves)
         self._pressure = None
         self._rhs = self._motion_rhs()
         self._groups = self._group_sources()
@@ -224,11 +224,13 @@ class CascadeSolver:
         return tails
 
     def _kernel_sums(self, phi, g1, g2, tails):
-        """Phase-weighted sums of the blade antiderivatives per (target, kind), with tails."""
-        ph = self._phases(np.array([phi]))[0]
+        """Phase-weighted sums of the blade antiderivatives per (target, kind), with tails:
+        {key: (S1, S2)}, each (n_phi, n_nodes) for the phases phi (n_phi,)."""
+        phi = np.atleast_1d(np.asarray(phi, dtype=float))
+        ph = self._phases(phi)
         out = {}
         for key, sel in self._groups.items():
-            c = ph[sel]
+            c = ph[:, sel]
             s1, s2 = c @ g1[sel], c @ g2[sel]
             if key in tails:
                 t1, t2 = tails[key].sum(phi, self.waves.mu)
@@ -236,22 +238,34 @@ class CascadeSolver:
             out[key] = (s1, s2)
         return out
 
+    def _matrices(self, phi):
+        """System matrices (n_phi, types*Nc, types*Nc) for the phases phi."""
+        phi = np.atleast_1d(np.asarray(phi, dtype=float))
+        nc = self.edges.size - 1
+        a = np.zeros((phi.size, self.types * nc, self.types * nc), complex)
+        ph = self._phases(phi)
+        for (target, kind), (g1, g2) in self._kernel_sums(phi, self._g1, self._g2,
+                                                            self._tails).items():
+            block = self._galerkin.apply_many(g2, g1)
+            shifted = [i for i in self._groups[(target, kind)] if i in self._shift_mats]
+            if shifted:
+                block += np.tensordot(ph[:, shifted],
+                                      np.array([self._shift_mats[i] for i in shifted]), axes=1)
+            a[:, target * nc:(target + 1) * nc, kind * nc:(kind + 1) * nc] = block
+        return a
+
     def _matrix(self, phi):
         """System matrix (types*Nc, types*Nc) for one phase."""
-        nc = self.edges.size - 1
-        a = np.zeros((self.types * nc, self.types * nc), complex)
-        ph = self._phases(np.array([phi]))[0]
-        for (target, kind), (g1, g2) in self._kernel_sums(phi, self._g1, self._g2, self._tails).items():
-            block = self._galerkin.apply(g2, g1)
-            for i in self._groups[(target, kind)]:
-                if i in self._shift_mats:
-                    block = block + ph[i] * self._shift_mats[i]
-            a[target * nc:(target + 1) * nc, kind * nc:(kind + 1) * nc] = block
-        return a
+        return self._matrices([phi])[0]
 
     def _solve(self, phi, rhs_cols):
         """Cell averages of D for each phase: (n_phi, types*Nc, n_rhs)."""
-        return np.array([np.linalg.solve(self._matrix(p), rhs_cols) for p in np.atleast_1d(phi)])
+        phi = np.atleast_1d(np.asarray(phi, dtype=float))
+        out = []
+        for i in range(0, phi.size, _PHASE_BATCH):        # bounded memory for long sweeps
+            a = self._matrices(phi[i:i + _PHASE_BATCH])
+            out.append(np.linalg.solve(a, np.broadcast_to(rhs_cols, (a.shape[0],) + rhs_cols.shape)))
+        return np.concatenate(out)
 
     def _loads(self, d, x0=None):
         """(C_L, C_M about x0) from cell averages of D on one blade (last axis = cells)."""
@@ -372,11 +386,8 @@ class CascadeSolver:
 
     def _pressure_antiderivatives(self):
         if self._pressure is None:
-            g = [antiderivatives(self.grid, s.shift, s.dx,
-                                 lambda x, s=s: pressure_kernel(x, s.y_signed, self.waves))
-                 if s.y > 0 else (np.zeros(self.grid.nodes.size), np.zeros(self.grid.nodes.size))
-                 for s in self.sources]
-            self._pressure = (np.array([a for a, _ in g]), np.array([b for _, b in g]))
+            self._pressure = pressure_antiderivatives(self.grid, self._src.shift, self._src.dx,
+                                                      self._src.y_signed, self.waves)
         return self._pressure
 
     def _pressure_shifts(self):
@@ -388,6 +399,19 @@ class CascadeSolver:
         return out
 
 
+@dataclass(frozen=True)
+class _SourceArrays:
+    shift: np.ndarray
+    dx: np.ndarray
+    y: np.ndarray
+    y_signed: np.ndarray
+
+    @classmethod
+    def of(cls, sources):
+        return cls(*(np.array([getattr(s, f) for s in sources], dtype=float)
+                     for f in ("shift", "dx", "y", "y_signed")))
+
+
 @dataclass
 class _SplitTail:
     """A WaveTail fitted on [G1, G2] side by side; sum() returns them apart."""
@@ -397,7 +421,7 @@ class _SplitTail:
 
     def sum(self, phi, mu):
         v = self.tail.sum(phi, mu)
-        return v[:self.n], v[self.n:]
+        return v[..., :self.n], v[..., self.n:]
 
 
 class _GalerkinMap:
@@ -429,6 +453,11 @@ class _GalerkinMap:
 
     def apply(self, g2, g1):
         return (self.map @ np.concatenate([g2, g1])).reshape(self.shape)
+
+    def apply_many(self, g2, g1):
+        """apply() for stacks g2, g1 of shape (n, n_nodes): (n, *shape)."""
+        out = self.map @ np.concatenate([g2, g1], axis=1).T
+        return np.moveaxis(out.reshape(self.shape + (g2.shape[0],)), -1, 0)
 
 
 def _overlap_matrix(edges, shift):

@@ -118,3 +118,121 @@ def antiderivatives(grid: UGrid, shift: float, dx: float, kernel):
     g2 = np.zeros_like(g1)
     g2[1:] = np.cumsum(np.diff(u) * g1[:-1] + i2)
     return g1, g2
+
+
+# ------------------------------------------------------------------ all sources at once
+#
+# The batched path integrates h in X, not in rho: exp(-i kappa X') J0(nu sqrt(X'^2 - Y^2)) is an
+# entire function of X' (J0(sqrt z) is entire in z), so on every u-interval the same Gauss
+# points that carry the kernel carry h too, through the Gauss-Legendre integration matrix
+# (integrals from the interval's start to each node, exact for polynomials of degree order-1);
+# J0(nu r) is then evaluated once per point for both terms and exp(-i kappa X) is a product
+# of a node factor and a source factor.  From the Mach line to a source's first u-node (far
+# blades below) h is integrated in rho with 16-point Gauss panels of at most _HEAD_PHASE rad.
+_HEAD_U, _HEAD_W = np.polynomial.legendre.leggauss(16)
+_HEAD_PHASE = 10.0
+
+
+def _integration_matrix(order: int):
+    """Gauss nodes t, weights w and S with S @ f(t) = int_-1^t_i f for polynomials of degree
+    < order."""
+    t, w = np.polynomial.legendre.leggauss(order)
+    s = np.empty((order, order))
+    for j in range(order):
+        c = np.zeros(order)
+        c[j] = 1.0
+        lag = np.polynomial.Polynomial.fit(t, c, order - 1, domain=[-1, 1], window=[-1, 1])
+        anti = lag.integ(lbnd=-1.0)
+        s[:, j] = anti(t)
+    return t, w, s
+
+
+_INTEGRATION = {}
+
+
+def _segment_sums(values, owner, n):
+    """Sum of complex values per owner index 0..n-1."""
+    return np.bincount(owner, values.real, n) + 1j * np.bincount(owner, values.imag, n)
+
+
+def _head_integrals(r0, y0, w: Wavenumbers):
+    """int_0^r0 exp(-i kappa q) J0(nu rho) rho / q d rho, q = sqrt(rho^2 + y^2), per source:
+    the part of H = exp(-i kappa X) h from the Mach line X = |Y| to X(r0)."""
+    rate = w.nu + w.kappa
+    panel = _HEAD_PHASE / rate if rate > 0 else np.inf
+    n0 = np.maximum(1, np.ceil(r0 / panel)).astype(int)
+    owner = np.repeat(np.arange(r0.size), n0)
+    j = np.arange(owner.size) - np.repeat(np.cumsum(n0) - n0, n0)
+    h = (r0 / n0)[owner]
+    rho = (j * h)[:, None] + 0.5 * h[:, None] * (_HEAD_U + 1.0)
+    f = _h_integrand(rho, y0[owner][:, None], w) @ _HEAD_W * (0.5 * h)
+    return _segment_sums(f, owner, r0.size)
+
+
+def velocity_antiderivatives(grid: UGrid, shift, dx, y, w: Wavenumbers, order: int = 6):
+    """G1, G2 (n_sources, n_nodes) of the velocity kernels g(u - dx_i, y_i), each vanishing for
+    u < shift_i (what antiderivatives() gives with velocity_kernel), for every source in one
+    vectorised pass with order-point Gauss per u-interval."""
+    return _batched_antiderivatives(grid, shift, dx, y, w, order, velocity=True)
+
+
+def pressure_antiderivatives(grid: UGrid, shift, dx, y_signed, w: Wavenumbers, order: int = 6):
+    """G1, G2 of the smooth pressure kernels for every source (zero where y = 0)."""
+    return _batched_antiderivatives(grid, shift, dx, y_signed, w, order, velocity=False)
+
+
+def _batched_antiderivatives(grid, shift, dx, y, w, order, velocity):
+    u = grid.nodes
+    a, b = u[:-1], u[1:]
+    shift, dx, y = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (shift, dx, y))
+    n_src = shift.size
+    active = a[None, :] >= shift[:, None] - 1e-14
+    if not velocity:
+        active &= (y != 0.0)[:, None]
+    sid, iid = np.nonzero(active)               # grouped by source, intervals increasing
+    g1 = np.zeros((n_src, u.size), complex)
+    g2 = np.zeros_like(g1)
+    if sid.size == 0:
+        return g1, g2
+    if order not in _INTEGRATION:
+        _INTEGRATION[order] = _integration_matrix(order)
+    gu, gw, smat = _INTEGRATION[order]
+    half = 0.5 * (b - a)[iid][:, None]
+    ug = a[iid][:, None] + half * (gu + 1.0)                   # (n_active, order)
+    wg = half * gw
+    x = ug - dx[sid][:, None]
+    ys = y[sid][:, None]
+    if velocity:
+        r = np.sqrt(np.maximum(x * x - ys * ys, 0.0))
+        nr = w.nu * r
+        safe = np.where(r > 1e-12, r, 1.0)
+        xj1 = np.where(r > 1e-12, x * j1(nr) / safe, x * w.nu / 2.0)
+        j0r = j0(nr)
+        vals = -w.nu * xj1 + 1j * w.kappa * j0r
+        c = w.nu ** 2 - w.kappa ** 2
+        if c != 0.0:
+            # exp(-i kappa X) = exp(-i kappa u) exp(i kappa dx): node factor times source factor
+            e_node = np.exp(-1j * w.kappa * ug)
+            e = e_node * np.exp(1j * w.kappa * dx)[sid][:, None]
+            f = e * j0r                                        # integrand of H in X
+            part = (f @ smat.T) * half                         # from the interval start
+            whole = (f @ gw) * half[:, 0]
+            first = np.flatnonzero(np.concatenate([[True], sid[1:] != sid[:-1]]))
+            x0 = a[iid[first]] - dx[sid[first]]
+            r0 = np.sqrt(np.maximum(x0 * x0 - y[sid[first]] ** 2, 0.0))
+            head = _head_integrals(r0, y[sid[first]], w)
+            csum = np.cumsum(whole)
+            start = csum - whole                                # sum over earlier intervals
+            start = start - start[first][np.searchsorted(first, np.arange(sid.size), "right") - 1]
+            big_h = (head[np.searchsorted(first, np.arange(sid.size), "right") - 1]
+                     + start)[:, None] + part
+            vals = vals + c * np.conj(e) * big_h
+    else:
+        vals = pressure_kernel(x, ys, w)
+    i1 = np.zeros((n_src, a.size), complex)
+    i2 = np.zeros_like(i1)
+    i1[sid, iid] = np.sum(wg * vals, axis=1)
+    i2[sid, iid] = np.sum(wg * (b[iid][:, None] - ug) * vals, axis=1)
+    np.cumsum(i1, axis=1, out=g1[:, 1:])
+    np.cumsum(np.diff(u) * g1[:, :-1] + i2, axis=1, out=g2[:, 1:])
+    return g1, g2

@@ -57,10 +57,16 @@ class WaveTail:
         return cls(int(js.max()), theta, period_dx, dx_ref, coef)
 
     def sum(self, phi, mu):
-        """Tail of sum_j c_j G_j, c_j = exp(-i j phi) exp(i mu dx_j), for one phase phi."""
-        base = -(phi + mu * self.period_dx)
-        weights = []
-        for sg in (1, -1):
-            for p in _POWERS:
-                weights.append(remainder(base + sg * self.theta, p, self.last)[0])
-        return np.exp(1j * mu * self.dx_ref) * (np.array(weights) @ self.coef)
+        """Tail of sum_j c_j G_j, c_j = exp(-i j phi) exp(i mu dx_j): (n_values,) for a scalar
+        phase phi, (n_phi, n_values) for an array of phases (one vectorised evaluation)."""
+        scalar = np.ndim(phi) == 0
+        base = -(np.atleast_1d(np.asarray(phi, dtype=float)) + mu * self.period_dx)
+        psi = np.concatenate([base + self.theta, base - self.theta])       # (+, -) signs
+        j = np.arange(1, self.last + 1)
+        e = np.exp(1j * np.outer(psi, j))                                  # shared by the powers
+        heads = e @ (j[:, None] ** -np.array(_POWERS)[None, :])            # (2 n_phi, powers)
+        w = np.stack([polylog(psi, p) for p in _POWERS], axis=1) - heads
+        n = base.size
+        weights = np.concatenate([w[:n], w[n:]], axis=1)                   # (n_phi, 6): (+, -) x p
+        out = np.exp(1j * mu * self.dx_ref) * (weights @ self.coef)
+        return out[0] if scalar else out

@@ -25,14 +25,20 @@ for non-strings); what a full replay needs (root locus, modes, unit, thresholds)
 import json
 import math
 import signal
+import struct
 import threading
+import zlib
 from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
 
 import numpy as np
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap.data_stream import RecordBuilder
+from mcap.opcode import Opcode
+from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex,
+                          Schema, Statistics, SummaryOffset)
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 
 from .ros2_schemas import (DIAGNOSTIC_ARRAY, ERROR, FLOAT64_MULTI_ARRAY, JOINT_STATE, OK, STALE,
                            WARN, DiagnosticStatus, JointStateEncoder, QosProfile, Ros2Schema,
@@ -207,6 +213,219 @@ class _SignalFinisher:
             raise SystemExit(128 + signum)
 
 
+# ---------------------------------------------------------------- MCAP records
+
+_MAGIC = b"\x89MCAP0\r\n"
+_MESSAGE_HEAD = 31          # opcode (1) + length (8) + channel (2) + sequence (4) + 2 times (16)
+_MESSAGE_DTYPE_CACHE = {}
+
+
+def _message_dtype(size: int) -> np.dtype:
+    """One MCAP Message record with a ``size``-byte body as a packed numpy record."""
+    if size not in _MESSAGE_DTYPE_CACHE:
+        _MESSAGE_DTYPE_CACHE[size] = np.dtype([
+            ("opcode", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
+            ("log_time", "<u8"), ("publish_time", "<u8"), ("data", "u1", (size,))])
+    return _MESSAGE_DTYPE_CACHE[size]
+
+
+class _ChunkedWriter:
+    """The subset of ``mcap.writer.Writer`` that TelemetryWriter uses, writing the same bytes
+    (same chunk boundaries, records, indexes, statistics and summary; tests/test_telemetry.py
+    compares the files), plus ``add_fixed_messages``: a whole block of equal-size messages of
+    one channel as one numpy array of Message records, split into chunks by arithmetic.
+
+    mcap's Writer costs ~4-5 us per message in Python (a Message object, struct packs, a
+    BytesIO write and an index tuple each); here a block costs a few numpy copies and the
+    compression of its chunks."""
+
+    def __init__(self, stream, chunk_size: int, compression: CompressionType):
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._compression = compression
+        if compression == CompressionType.ZSTD:
+            import zstandard
+            self._compress, self._compression_name = zstandard.compress, "zstd"
+        elif compression == CompressionType.LZ4:
+            import lz4.frame
+            self._compress, self._compression_name = lz4.frame.compress, "lz4"
+        else:
+            self._compress, self._compression_name = None, ""
+        self._schemas, self._channels = {}, {}
+        self._chunk_indexes, self._metadata_indexes = [], []
+        self._counts = {}                    # channel -> messages (order of first message)
+        self._message_count = self._chunk_count = 0
+        self._start_time = self._end_time = 0
+        self._reset_chunk()
+
+    # ------------------------------------------------------------ chunk in progress
+    def _reset_chunk(self):
+        self._pieces, self._size = [], 0
+        self._index = {}                     # channel -> [(log times, offsets)] arrays
+        self._n_chunk = 0
+        self._chunk_start = self._chunk_end = 0
+
+    def _append(self, data: bytes):
+        self._pieces.append(data)
+        self._size += len(data)
+
+    def _note_messages(self, channel: int, log_times: np.ndarray, offsets: np.ndarray):
+        lo, hi = int(log_times.min()), int(log_times.max())
+        if self._n_chunk == 0:
+            self._chunk_start, self._chunk_end = lo, hi
+        else:
+            self._chunk_start = min(self._chunk_start, lo)
+            self._chunk_end = max(self._chunk_end, hi)
+        if self._message_count == 0:
+            self._start_time, self._end_time = lo, hi
+        else:
+            self._start_time = min(self._start_time, lo)
+            self._end_time = max(self._end_time, hi)
+        self._index.setdefault(channel, []).append((log_times, offsets))
+        self._counts[channel] = self._counts.get(channel, 0) + log_times.size
+        self._n_chunk += log_times.size
+        self._message_count += log_times.size
+
+    def _write_record(self, record):
+        builder = RecordBuilder()
+        record.write(builder)
+        data = builder.end()
+        self._stream.write(data)
+        return len(data)
+
+    def _finalize_chunk(self):
+        if self._n_chunk == 0:
+            return
+        self._chunk_count += 1
+        data = b"".join(self._pieces)
+        compressed = self._compress(data) if self._compress else data
+        name = self._compression_name.encode()
+        head = struct.pack("<BQQQQI", Opcode.CHUNK, 8 * 3 + 4 + 4 + len(name) + 8 + len(compressed),
+                           self._chunk_start, self._chunk_end, len(data), zlib.crc32(data))
+        head += struct.pack("<I", len(name)) + name + struct.pack("<Q", len(compressed))
+        chunk_offset = self._stream.tell()
+        self._stream.write(head)
+        self._stream.write(compressed)
+        index_start = chunk_offset + len(head) + len(compressed)
+        offsets, parts, position = {}, [], index_start
+        for channel, entries in self._index.items():
+            pairs = np.empty((sum(t.size for t, _ in entries), 2), dtype="<u8")
+            row = 0
+            for t, o in entries:
+                pairs[row:row + t.size, 0] = t
+                pairs[row:row + t.size, 1] = o
+                row += t.size
+            body = pairs.tobytes()
+            record = struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + len(body), channel,
+                                 len(body)) + body
+            offsets[channel] = position
+            position += len(record)
+            parts.append(record)
+        self._stream.write(b"".join(parts))
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+            chunk_start_offset=chunk_offset, chunk_length=len(head) + len(compressed),
+            message_index_offsets=offsets, message_index_length=position - index_start,
+            compression=self._compression_name, compressed_size=len(compressed),
+            uncompressed_size=len(data)))
+        self._reset_chunk()
+
+    # ------------------------------------------------------------ Writer's interface
+    def start(self, profile: str = "", library: str = LIBRARY_IDENTIFIER):
+        self._stream.write(_MAGIC)
+        self._write_record(Header(profile, library))
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        schema = Schema(id=len(self._schemas) + 1, data=data, encoding=encoding, name=name)
+        self._schemas[schema.id] = schema
+        builder = RecordBuilder()
+        schema.write(builder)
+        self._append(builder.end())
+        return schema.id
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int,
+                         metadata: dict = {}) -> int:
+        channel = Channel(id=len(self._channels) + 1, topic=topic,
+                          message_encoding=message_encoding, schema_id=schema_id,
+                          metadata=metadata)
+        self._channels[channel.id] = channel
+        builder = RecordBuilder()
+        channel.write(builder)
+        self._append(builder.end())
+        return channel.id
+
+    def add_metadata(self, name: str, data: dict):
+        offset = self._stream.tell()
+        length = self._write_record(Metadata(name=name, metadata=data))
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0):
+        offset = self._size
+        self._append(struct.pack("<BQHIQQ", Opcode.MESSAGE, 22 + len(data), channel_id,
+                                 sequence, log_time, publish_time) + bytes(data))
+        self._note_messages(channel_id, np.array([log_time], np.uint64),
+                            np.array([offset], np.uint64))
+        if self._size > self._chunk_size:
+            self._finalize_chunk()
+
+    def add_fixed_messages(self, channel_id: int, records: np.ndarray):
+        """Message records built with ``_message_dtype`` (log_time filled in), in order;
+        the same bytes and chunk boundaries as one add_message per row."""
+        size = records.dtype.itemsize
+        flat = records.view(np.uint8).reshape(-1)
+        log_times = records["log_time"]
+        i, n = 0, records.size
+        while i < n:
+            # the chunk is finished after the first message that takes it past chunk_size
+            room = self._chunk_size - self._size
+            take = min(n - i, max(room // size + 1, 1))
+            if take:
+                offsets = self._size + size * np.arange(take, dtype=np.uint64)
+                self._append(flat[i * size:(i + take) * size])
+                self._note_messages(channel_id, log_times[i:i + take], offsets)
+                i += take
+            if self._size > self._chunk_size:
+                self._finalize_chunk()
+
+    def finish(self):
+        self._finalize_chunk()
+        self._write_record(DataEnd(0))
+        summary_start = self._stream.tell()
+        builder = RecordBuilder()
+        groups = []
+
+        def group(opcode, records):
+            start = builder.count
+            for record in records:
+                record.write(builder)
+            groups.append(SummaryOffset(group_opcode=opcode, group_start=summary_start + start,
+                                        group_length=builder.count - start))
+
+        group(Opcode.SCHEMA, self._schemas.values())
+        group(Opcode.CHANNEL, self._channels.values())
+        group(Opcode.STATISTICS, [Statistics(
+            attachment_count=0, channel_count=len(self._channels),
+            channel_message_counts=dict(self._counts), chunk_count=self._chunk_count,
+            message_count=self._message_count, metadata_count=len(self._metadata_indexes),
+            message_start_time=self._start_time, message_end_time=self._end_time,
+            schema_count=len(self._schemas))])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        offset_start = summary_start + builder.count
+        for record in groups:
+            record.write(builder)
+        summary = builder.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20,
+                                     summary_start if summary else 0, offset_start), crc)
+        self._stream.write(summary)
+        self._write_record(Footer(summary_start=summary_start if summary else 0,
+                                  summary_offset_start=offset_start, summary_crc=crc))
+        self._stream.write(_MAGIC)
+
+
 # ---------------------------------------------------------------- writer
 
 class TelemetryWriter:
@@ -233,8 +452,7 @@ class TelemetryWriter:
         except FileExistsError:
             raise FileExistsError(f"{self.path} exists; refusing to overwrite it "
                                   "(pass overwrite=True to replace it)") from None
-        self._writer = Writer(self._file, chunk_size=chunk_size,
-                              compression=COMPRESSION[compression])
+        self._writer = _ChunkedWriter(self._file, chunk_size, COMPRESSION[compression])
         self._writer.start(profile="ros2", library=LIBRARY)
         self._results = {"moment_unit": moment_unit, "n_blades": n_blades,
                          "thresholds": asdict(thresholds)}
@@ -281,15 +499,32 @@ class TelemetryWriter:
         if any(a.shape != shape for a in arrays):
             raise ValueError(f"angle, velocity and moment must have shape {shape}")
         with self._writing():
-            data = memoryview(self._encoder.encode(t_ns, *arrays))
-            size = self._encoder.size
-            channel, seq = self._channels[TOPIC_BLADES], self._sequence[TOPIC_BLADES]
-            add = self._writer.add_message
-            for i, t in enumerate(t_ns.tolist()):
-                add(channel, t, data[i * size:(i + 1) * size], t, seq + i)
+            self._writer.add_fixed_messages(self._channels[TOPIC_BLADES],
+                                            self._state_records(t_ns, arrays))
             self._sequence[TOPIC_BLADES] += t_ns.size
             self.message_count += t_ns.size
             self._last_state_ns = int(t_ns[-1])
+
+    def _state_records(self, t_ns, arrays) -> np.ndarray:
+        """MCAP Message records of a block of JointState messages, CDR bodies included."""
+        enc, m = self._encoder, t_ns.size
+        rec = np.empty(m, dtype=_message_dtype(enc.size))
+        rec["opcode"] = Opcode.MESSAGE
+        rec["length"] = 22 + enc.size
+        rec["channel"] = self._channels[TOPIC_BLADES]
+        seq = self._sequence[TOPIC_BLADES]
+        rec["sequence"] = np.arange(seq, seq + m, dtype=np.int64) & 0xFFFFFFFF
+        rec["log_time"] = t_ns
+        rec["publish_time"] = t_ns
+        body = rec["data"]
+        body[:] = enc.template
+        sec, nanosec = np.divmod(t_ns, 1_000_000_000)
+        body[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(m, 4)
+        body[:, 8:12] = nanosec.astype("<u4").view(np.uint8).reshape(m, 4)
+        width = 8 * enc.n
+        for offset, values in zip(enc.offsets, arrays):
+            body[:, offset:offset + width] = np.ascontiguousarray(values, "<f8").view(np.uint8)
+        return rec
 
     def write_damping(self, time_s: float, labels, damping, frequency, *, eig: bool = False):
         """Modal damping d and frequency per mode on /modal_damping (or /modal_damping_eig)."""
