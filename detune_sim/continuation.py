@@ -1,0 +1,630 @@
+"""Eigenvalues of the time-domain model: the flutter equation with A(k) continued to complex k.
+
+Three ways to get a damping d out of the same equation (rotor structure per blade j: inertia
+I_j = mu r_alpha^2, frequency ratio f_j, damping g_j; A(k) the moment matrix, C_M per rad at REAL
+reduced frequency k; c = (8/pi)/k_ref^2; p = i omega/omega_0 = d + i nu):
+
+* k-method (paper eq. 8, stability.k_method): A at a real k, the eigenvalue gamma = omega_0^2/omega^2
+  is complex, so omega is complex while k = omega c/U is real: the flow speed U = omega c/k that
+  goes with the root is complex.  Its d is a frequency-domain "required damping", not a decay rate.
+* p-k (stability.p_k_method): a real flow speed k_ref = omega_0 c/U, but A evaluated at the real
+  k_ref nu, i.e. the decay part of the motion exp((d + i nu) omega_0 t) is ignored in the
+  aerodynamics.  Its d is a decay rate only to first order in d.
+* continued roots (this module): the time-domain model's eigenvalues s = k_ref p (1/tau) are the
+  roots of its characteristic equation with the Laplace-domain aerodynamics A(s) = A(k = -i s):
+      det( I_j (p^2 + 2 g_j f_j p + f_j^2) delta_jl - c A(k)[j, l] ) = 0,   k = -i k_ref p
+                                                                              = k_ref (nu - i d),
+  (viscous structural damping, as in the time-domain model).  A is known on the real axis only;
+  it is continued analytically to k = k_ref (nu - i d), a distance k_ref |d| off the axis.
+
+On the flutter boundary d = 0 all three evaluate A at the same real k = k_ref nu and (for g = 0,
+where the hysteretic (1 + 2ig) f^2 and viscous 2 g f p structure terms coincide) have the same root
+exactly: the neutral points, and so the flutter speeds, agree.  Off the boundary the continued root
+differs from p-k to first order by, for one travelling wave r (scalar equation, g = 0),
+    p - p_pk = -i c k_ref d C_r'(k0) / (2 I p) ~ -(4 d / (pi k_ref I nu)) C_r'(k0),  k0 = k_ref nu,
+(the k-method differs from both by O(d) in the flow speed as well), typically 1e-5..3e-3 here.
+
+Continuation (``continued_roots``).  The p-k roots (same iteration as stability.p_k_method, on the
+fitted A) give per mode k0 = k_ref nu and delta = k_ref |d|.  The rotor is reduced by its period P
+(P = 1: one scalar equation per wave sigma_r, A -> C_M(sigma_r); P = 2: one 2 x 2 problem per pair
+phase beta_q, A -> G(beta_q); otherwise the full N x N problem), and each group's A is fitted from
+real-k samples (cached; one aero(k) call gives every group) in one of two ways:
+* 'taylor': a Chebyshev interpolant on [c - w, c + w] (first-kind nodes, n_nodes), evaluated at the
+  complex k.  Windows are shared by the modes whose k0 lie within 0.75 w of c; a window is only
+  used for a group if the group's own branch points (acoustic resonance crossings) are >= 2 w from
+  c (Bernstein ellipse rho >= 3.7) and w >= 3 delta; w is halved (down to w/8) before giving up.
+* 'puiseux': near a branch point k_cr of the mode's own group (Taylor infeasible, or Taylor not
+  converged), a Chebyshev polynomial in t = sqrt(s (k - k_cr)), s = sign(k0 - k_cr), fitted to
+  samples on the side of k0 only (k = k_cr + s t^2, t in [0, sqrt(H)]); evaluated at the principal
+  sqrt, i.e. the branch continued from the real side where k0 lies.
+Newton on det M(p) (step -1/tr(M^-1 M')) from the p-k root, for each truncation degree in
+``orders``; the estimate is |d(highest) - d(next)| and ``converged`` is estimate <= converged_tol.
+
+Defaults from a convergence study on the cascade solver (cells=50, periods=40, case 1 at k = 1):
+the Chebyshev coefficients of C_M(sigma_r) on a half-width 0.02 window fall by ~5x per degree for
+waves without a resonance nearby (1e-14 at degree 14), by ~3x for a crossing 0.01 outside, and
+only algebraically (~n^-1.5) for a crossing on the window; hence w = 0.02, 14 nodes, and the
+branch-point exclusion.  |dp| ~ c |dA| / (2 I nu) ~ 0.02 |dA| for mu = 200.
+"""
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+from numpy.polynomial import chebyshev as cheb
+
+from .rotor import RotorStructure
+from .stability import AERO_FACTOR, pair_phase_coefficients, traveling_wave_coefficients
+
+_INNER = 0.75         # Taylor targets within _INNER w of the window centre (real part)
+_RATIO = 0.25         # rho(target) / rho(own branch point) <= _RATIO on a Taylor window
+_SHRINK = (1.0, 0.5, 0.25, 0.125)
+
+
+# --------------------------------------------------------------------------- results
+
+@dataclass(frozen=True)
+class ContinuedMode:
+    """One root of the continued characteristic equation.
+
+    p = damping + i frequency (k_ref p = s in 1/tau); k = -i k_ref p the complex reduced frequency
+    A was continued to; p_pk the p-k root it started from (hysteretic (1 + 2ig) f^2 structure, as
+    stability.p_k_method).  group: wave r (P = 1), pair phase q (P = 2) or 0 (full problem);
+    group_phase_deg: sigma_r or beta_q (None for the full problem).  orders: polynomial degrees,
+    p_orders the root at each (NaN where Newton failed); estimate = |d(orders[-1]) - d(orders[-2])|.
+    window: (lo, hi) k-range of the real samples used; branch_point: k_cr for 'puiseux'.
+    """
+
+    p: complex
+    p_pk: complex
+    k: complex
+    shape: np.ndarray
+    group: int
+    group_phase_deg: float | None
+    method: str
+    orders: tuple
+    p_orders: np.ndarray
+    estimate: float
+    converged: bool
+    window: tuple
+    branch_point: float | None = None
+
+    @property
+    def damping(self) -> float:
+        return float(self.p.real)
+
+    @property
+    def frequency(self) -> float:
+        return float(self.p.imag)
+
+    @property
+    def d_orders(self) -> np.ndarray:
+        return self.p_orders.real
+
+
+@dataclass(frozen=True)
+class ContinuedRoots:
+    """All modes at one k_ref, sorted by group then frequency; arrays are (n_modes,).
+
+    period: 1 (tuned), 2 (block-circulant) or n_blades (full problem).  n_evaluations: distinct
+    real k at which aero was called (sample_k, sorted).
+    """
+
+    k_ref: float
+    period: int
+    modes: tuple
+    n_evaluations: int
+    sample_k: np.ndarray = field(repr=False)
+
+    def _get(self, name, dtype=float):
+        return np.array([getattr(m, name) for m in self.modes], dtype=dtype)
+
+    @property
+    def n_modes(self) -> int:
+        return len(self.modes)
+
+    @property
+    def p(self) -> np.ndarray:
+        return self._get("p", complex)
+
+    @property
+    def damping(self) -> np.ndarray:
+        return self.p.real
+
+    @property
+    def frequency(self) -> np.ndarray:
+        return self.p.imag
+
+    @property
+    def p_pk(self) -> np.ndarray:
+        return self._get("p_pk", complex)
+
+    @property
+    def k(self) -> np.ndarray:
+        return self._get("k", complex)
+
+    @property
+    def shapes(self) -> np.ndarray:
+        """(n_blades, n_modes), unit norm, largest component real positive."""
+        return np.stack([m.shape for m in self.modes], axis=1)
+
+    @property
+    def methods(self) -> tuple:
+        return tuple(m.method for m in self.modes)
+
+    @property
+    def groups(self) -> np.ndarray:
+        return self._get("group", int)
+
+    @property
+    def estimate(self) -> np.ndarray:
+        return self._get("estimate")
+
+    @property
+    def converged(self) -> np.ndarray:
+        return self._get("converged", bool)
+
+    @property
+    def all_converged(self) -> bool:
+        return bool(np.all(self.converged))
+
+    @property
+    def p_orders(self) -> np.ndarray:
+        """(n_modes, n_orders) roots per truncation degree (orders of each mode)."""
+        return np.stack([m.p_orders for m in self.modes])
+
+    def least_stable(self) -> ContinuedMode:
+        return self.modes[int(np.argmax(self.damping))]
+
+
+# --------------------------------------------------------------------------- sampling
+
+class _Sampler:
+    """aero samples at real k, cached by k; reduced to the groups on arrival."""
+
+    def __init__(self, aero, aero_many, reduce):
+        self.aero, self.aero_many, self.reduce = aero, aero_many, reduce
+        self.cache = {}
+
+    def __call__(self, ks) -> np.ndarray:
+        ks = [float(k) for k in np.atleast_1d(ks)]
+        new = sorted({k for k in ks if k not in self.cache})
+        if new:
+            if self.aero_many is not None:
+                mats = np.asarray(self.aero_many(np.array(new)), dtype=complex)
+            else:
+                mats = np.stack([np.asarray(self.aero(k), dtype=complex) for k in new])
+            if not np.all(np.isfinite(mats)):
+                raise ValueError("aero returned non-finite values")
+            for k, a in zip(new, mats):
+                self.cache[k] = self.reduce(a)
+        return np.stack([self.cache[k] for k in ks])        # (n_k, n_groups, m, m)
+
+
+def _nodes(n):
+    """Chebyshev points of the first kind on [-1, 1] (no endpoints), increasing."""
+    return -np.cos(np.pi * (np.arange(n) + 0.5) / n)
+
+
+@dataclass(frozen=True)
+class _Window:
+    kind: str                  # 'taylor' or 'puiseux'
+    centre: float              # taylor: c; puiseux: k_cr
+    scale: float               # taylor: w; puiseux: T = sqrt(H)
+    side: int = 1              # puiseux: +1 (k > k_cr) or -1
+
+    def sample_k(self, n):
+        x = _nodes(n)
+        if self.kind == "taylor":
+            return self.centre + self.scale * x
+        t = 0.5 * self.scale * (x + 1.0)
+        return self.centre + self.side * t ** 2
+
+    @property
+    def k_range(self):
+        if self.kind == "taylor":
+            return (self.centre - self.scale, self.centre + self.scale)
+        ends = sorted((self.centre, self.centre + self.side * self.scale ** 2))
+        return tuple(ends)
+
+    def x_of(self, k):
+        """Chebyshev variable of complex k and dx/dk."""
+        k = complex(k)
+        if self.kind == "taylor":
+            return (k - self.centre) / self.scale, 1.0 / self.scale
+        t = np.sqrt(complex(self.side * (k - self.centre)))        # principal branch
+        return 2.0 * t / self.scale - 1.0, (self.side / (2.0 * t)) * 2.0 / self.scale
+
+
+class _Fit:
+    """Chebyshev coefficients of one group's (m, m) matrix on one window."""
+
+    def __init__(self, window, values):
+        self.window = window
+        n = values.shape[0]
+        v = cheb.chebvander(_nodes(n), n - 1)
+        self.coef = np.linalg.solve(v, values.reshape(n, -1)).reshape(values.shape)
+
+    def __call__(self, k, degree):
+        x, dxdk = self.window.x_of(k)
+        c = self.coef[:degree + 1]
+        val = cheb.chebval(x, c)
+        der = cheb.chebval(x, cheb.chebder(c)) * dxdk if degree > 0 else np.zeros_like(val)
+        # chebval on an (n, m, m) array returns (m, m)
+        return np.asarray(val, dtype=complex), np.asarray(der, dtype=complex)
+
+
+# --------------------------------------------------------------------------- reduction by period
+
+def _repeats(x, period):
+    return x.size % period == 0 and np.allclose(x.reshape(-1, period), x[:period], rtol=1e-12,
+                                                atol=0.0)
+
+
+def _structure_repeats(structure, period):
+    return all(_repeats(x, period) for x in
+               (structure.inertia, structure.freq_ratio, structure.damping))
+
+
+def _reducer(period, n):
+    if period == 1:
+        return lambda a: traveling_wave_coefficients(a)[:, None, None]
+    if period == 2:
+        return lambda a: pair_phase_coefficients(a)
+    return lambda a: np.asarray(a, dtype=complex)[None]
+
+
+def _detect_period(structure, a0, period):
+    n = structure.n_blades
+    if period is not None:
+        period = int(period)
+        if period not in (1, 2, n) or n % period:
+            raise ValueError(f"period must be 1, 2 or n_blades = {n}, got {period}")
+        if not _structure_repeats(structure, period):
+            raise ValueError(f"structure does not repeat every {period} blade(s)")
+        _reducer(period, n)(a0)        # ValueError if A does not repeat
+        return period
+    for p in (1, 2):
+        if n % p == 0 and _structure_repeats(structure, p):
+            try:
+                _reducer(p, n)(a0)
+                return p
+            except ValueError:
+                pass
+    return n
+
+
+def _group_phases(period, n):
+    m = n // period
+    if period in (1, 2):
+        return np.degrees(np.angle(np.exp(2j * np.pi * np.arange(m) / m)))
+    return np.array([np.nan])
+
+
+def _shape(period, n, group, vec):
+    if period == 1:
+        v = np.exp(2j * np.pi * group * np.arange(n) / n)
+    elif period == 2:
+        m = n // 2
+        v = (np.exp(2j * np.pi * group * np.arange(m) / m)[:, None] * vec[None, :]).reshape(n)
+    else:
+        v = vec
+    v = v / np.linalg.norm(v)
+    big = v[np.argmax(np.abs(v))]
+    return v * (abs(big) / big)
+
+
+def _branch_map(branch_points, period, n) -> dict:
+    """{group: sorted array of k_cr} from resonance_crossings tuples, a mapping, or plain floats."""
+    n_groups = n // period if period in (1, 2) else 1
+    out = {g: [] for g in range(n_groups)}
+    if branch_points is None:
+        pass
+    elif isinstance(branch_points, Mapping):
+        for g, ks in branch_points.items():
+            out[int(g)] = list(np.atleast_1d(np.asarray(ks, dtype=float)))
+    else:
+        for item in branch_points:
+            if np.ndim(item) == 0:
+                for g in out:
+                    out[g].append(float(item))
+                continue
+            k, phase_deg = float(item[0]), float(item[1])
+            if n_groups == 1:
+                out[0].append(k)
+            else:
+                g = int(round(phase_deg / (360.0 / n_groups))) % n_groups
+                out[g].append(k)
+    return {g: np.array(sorted(v)) for g, v in out.items()}
+
+
+# --------------------------------------------------------------------------- the two equations
+
+def _newton(fun, p0, tol, max_iter):
+    """Root of det M(p) from p0: (p, converged, M at the root)."""
+    p = complex(p0)
+    for _ in range(max_iter):
+        m, dm = fun(p)
+        try:
+            step = -1.0 / np.trace(np.linalg.solve(m, dm))
+        except np.linalg.LinAlgError:
+            return p, True, m
+        if not np.isfinite(step):
+            return p, False, m
+        p += step
+        if abs(step) < tol:
+            return p, True, fun(p)[0]
+    return p, False, fun(p)[0]
+
+
+def _pk_group(inertia, stiffness, g_of_k, k_ref, tol=1e-13, max_iter=200):
+    """p-k (stability.p_k_method's iteration, MAC tracking) for one group: (p (m,), vec (m, m))."""
+    c = AERO_FACTOR / k_ref ** 2
+
+    def roots(nu):
+        lam, vec = np.linalg.eig((c * g_of_k(k_ref * nu) - np.diag(stiffness)) / inertia[:, None])
+        p = np.sqrt(lam)
+        return np.where(p.imag < 0.0, -p, p), vec
+
+    p, vec = roots(1.0)
+    out_p, out_v = p.copy(), vec.copy()
+    for i in range(p.size):
+        pi, vi = p[i], vec[:, i]
+        for _ in range(max_iter):
+            if pi.imag <= 0.0:
+                raise RuntimeError(f"p-k: a mode frequency reached {pi.imag:.3g} <= 0")
+            pa, va = roots(pi.imag)
+            mac = np.abs(vi.conj() @ va) / np.linalg.norm(va, axis=0)
+            j = int(np.argmax(mac))
+            pn, vi = pa[j], va[:, j]
+            done = abs(pn - pi) <= tol * abs(pn)
+            pi = pn
+            if done:
+                break
+        else:
+            raise RuntimeError(f"p-k iteration did not converge at k_ref = {k_ref}")
+        out_p[i], out_v[:, i] = pi, vi
+    return out_p, out_v
+
+
+# --------------------------------------------------------------------------- window planning
+
+def _rho(z):
+    """Bernstein-ellipse parameter of complex z for [-1, 1] (>= 1; 1 on the interval)."""
+    z = complex(z)
+    r = z + np.sqrt(z - 1.0) * np.sqrt(z + 1.0)
+    return max(abs(r), 1.0 / abs(r))
+
+
+def _taylor_ok(c, w, member, slack=1.0):
+    """Member (target k, own branch points) fits the Taylor window (c, w)."""
+    kt, br = member
+    z = (kt - c) / w
+    if abs(z.real) > _INNER * slack or abs(z.imag) > 1.0:
+        return False
+    rho_t = _rho(z)
+    return all(rho_t / _rho((b - c) / w) <= _RATIO * slack for b in br)
+
+
+def _taylor_window(members, w_max):
+    """A shared Taylor window for members [(target k, own branch points)], or None."""
+    lo, hi = min(m[0].real for m in members), max(m[0].real for m in members)
+    w0 = max(w_max, max(abs(m[0].imag) for m in members))
+    for s in _SHRINK:
+        w = w0 * s
+        if hi - lo > 2 * _INNER * w:
+            continue
+        cs = np.linspace(hi - _INNER * w, lo + _INNER * w, 101)
+        cs = cs[np.argsort(np.abs(cs - 0.5 * (lo + hi)))]
+        for c in cs:
+            if all(_taylor_ok(c, w, m) for m in members):
+                return _Window("taylor", float(c), float(w))
+    return None
+
+
+def _plan_taylor(items, w_max):
+    """Greedy clustering of modes (sorted by Re k) into shared Taylor windows.
+
+    items: {mode id: (target k, branch points)}; returns ({mode id: window}, [infeasible ids])."""
+    order = sorted(items, key=lambda i: items[i][0].real)
+    assign, failed, cluster, window = {}, [], [], None
+    for i in order:
+        trial = _taylor_window([items[j] for j in cluster + [i]], w_max) if cluster else None
+        if trial is not None:
+            cluster, window = cluster + [i], trial
+            continue
+        for j in cluster:
+            assign[j] = window
+        alone = _taylor_window([items[i]], w_max)
+        if alone is None:
+            failed.append(i)
+            cluster, window = [], None
+        else:
+            cluster, window = [i], alone
+    for j in cluster:
+        assign[j] = window
+    return assign, failed
+
+
+def _puiseux_window(k0, delta, branches, width):
+    """Window on the side of k0 of its nearest branch point."""
+    b = float(branches[np.argmin(np.abs(branches - k0))])
+    side = 1 if k0 >= b else -1
+    need = abs(k0 - b) / _INNER ** 2 + 4.0 * delta
+    beyond = [x for x in branches if side * (x - b) > 0]
+    limit = 0.5 * min(abs(x - b) for x in beyond) if beyond else np.inf
+    h = min(max(width, need), max(limit, need))
+    return _Window("puiseux", b, float(np.sqrt(h)), side)
+
+
+# --------------------------------------------------------------------------- main entry
+
+def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarray], k_ref: float, *,
+                    period: int | None = None, branch_points=None,
+                    aero_many: Callable[[np.ndarray], np.ndarray] | None = None,
+                    method: str = "auto", n_nodes: int = 14, half_width: float = 0.02,
+                    puiseux_width: float = 0.04, orders: Sequence[int] | None = None,
+                    converged_tol: float = 1e-6, tol: float = 1e-12,
+                    max_iter: int = 60) -> ContinuedRoots:
+    """Roots p of the time-domain characteristic equation at k_ref, A continued off the real axis.
+
+    aero(k) -> (N, N) complex at real k (or aero_many(ks) -> (n_k, N, N)); samples are cached.
+    period: 1, 2 or n_blades (full); None detects it from the structure and A(k_ref).
+    branch_points: square-root branch points of A on the real axis: resonance_crossings output
+    [(k, phase_deg, family), ...] (mapped to the group with that phase), a mapping
+    {group: [k, ...]}, or plain floats (every group).
+    method: 'auto' (Taylor, Puiseux near a known branch point or when Taylor does not converge),
+    'taylor' or 'puiseux' (forced; 'puiseux' needs a branch point of the group).
+    n_nodes: real samples per window (Chebyshev points); half_width: largest Taylor window
+    half-width w (k units); puiseux_width: default one-sided Puiseux extent H (k units).
+    orders: truncation degrees reported (default the last 5 up to n_nodes - 1).
+    Newton to |dp| < tol; converged = Newton converged at the two highest orders and
+    |d(highest) - d(next)| <= converged_tol.
+    """
+    if not callable(aero) and aero_many is None:
+        raise ValueError("aero must be a callable aero(k) -> (N, N) (or give aero_many)")
+    if method not in ("auto", "taylor", "puiseux"):
+        raise ValueError(f"method must be 'auto', 'taylor' or 'puiseux', got {method!r}")
+    k_ref = float(k_ref)
+    if not (np.isfinite(k_ref) and k_ref > 0):
+        raise ValueError(f"k_ref must be > 0, got {k_ref}")
+    n = structure.n_blades
+    n_nodes = int(n_nodes)
+    if n_nodes < 4:
+        raise ValueError(f"n_nodes must be >= 4, got {n_nodes}")
+    orders = tuple(range(max(1, n_nodes - 5), n_nodes)) if orders is None else \
+        tuple(sorted(int(o) for o in orders))
+    if len(orders) < 2 or orders[0] < 0 or orders[-1] > n_nodes - 1:
+        raise ValueError(f"orders must hold >= 2 degrees in [0, {n_nodes - 1}], got {orders}")
+
+    first = np.asarray(aero_many(np.array([k_ref]))[0] if aero_many is not None else aero(k_ref),
+                       dtype=complex)
+    if first.shape != (n, n):
+        raise ValueError(f"aero must return shape ({n}, {n}), got {first.shape}")
+    period = _detect_period(structure, first, period)
+    sampler = _Sampler(aero, aero_many, _reducer(period, n))
+    sampler.cache[k_ref] = _reducer(period, n)(first)
+    width = period if period in (1, 2) else n
+    n_groups = n // width
+    freq = structure.freq_ratio[:width]
+    damp = structure.damping[:width]
+    inertia = structure.inertia[:width]
+    stiff_h = (1.0 + 2j * damp) * inertia * freq ** 2            # p-k (hysteretic)
+    phases = _group_phases(period, n)
+    branches = _branch_map(branch_points, period, n)
+    c = AERO_FACTOR / k_ref ** 2
+
+    # ------------------------------------------------ p-k roots, windows (refined until stable)
+    a_ref = sampler.cache[k_ref]
+    pk = {}
+    for g in range(n_groups):
+        p0, v0 = _pk_group(inertia, stiff_h, lambda k, g=g: a_ref[g], k_ref, tol=1e-10)
+        for i in range(width):
+            pk[(g, i)] = (p0[i], v0[:, i])
+    fits = {}
+
+    def fit(window, g):
+        key = (window, g)
+        if key not in fits:
+            vals = sampler(window.sample_k(n_nodes))[:, g]
+            fits[key] = _Fit(window, vals)
+        return fits[key]
+
+    def targets(pk, mids):
+        return {mid: (complex(k_ref * pk[mid][0].imag, -k_ref * pk[mid][0].real), branches[mid[0]])
+                for mid in mids}
+
+    def plan(pk, mids, forced=None):
+        items = targets(pk, mids)
+        kind = forced or method
+        assign, failed = ({}, list(items)) if kind == "puiseux" else _plan_taylor(items, half_width)
+        for mid in failed:
+            kt, br = items[mid]
+            if br.size and kind != "taylor":
+                assign[mid] = _puiseux_window(kt.real, abs(kt.imag), br, puiseux_width)
+            elif kind == "puiseux":
+                raise ValueError(f"method 'puiseux' needs a branch point for group {mid[0]}")
+            else:          # forced Taylor next to a branch point: the widest window short of it
+                gap = np.min(np.abs(br - kt.real)) if br.size else np.inf
+                w = min(max(half_width, abs(kt.imag)), 0.9 * gap)
+                assign[mid] = _Window("taylor", kt.real, float(w))
+        return assign
+
+    def still_fits(window, item):
+        kt, br = item
+        if window.kind == "taylor":
+            return _taylor_ok(window.centre, window.scale, item, slack=1.2) or method == "taylor"
+        lo, hi = window.k_range
+        return lo < kt.real < hi
+
+    def pk_on(assign):
+        out = {}
+        for mid in pk:
+            g, i = mid
+            f = fit(assign[mid], g)
+            try:
+                with np.errstate(all="ignore"):
+                    p, v = _pk_group(inertia, stiff_h, lambda k, f=f: f(k, n_nodes - 1)[0], k_ref)
+            except (np.linalg.LinAlgError, RuntimeError):
+                # the fit does not hold where this p-k iteration went: iterate on aero itself
+                p, v = _pk_group(inertia, stiff_h, lambda k, g=g: sampler([k])[0, g], k_ref,
+                                 tol=1e-12)
+            # the group's root on this window that tracks mode i
+            j = int(np.argmax(np.abs(pk[mid][1].conj() @ v) - 1e-3 * np.abs(p - pk[mid][0])))
+            out[mid] = (p[j], v[:, j])
+        return out
+
+    assign = plan(pk, list(pk))
+    for _ in range(4):
+        pk = pk_on(assign)
+        items = targets(pk, list(pk))
+        moved = [mid for mid in pk if not still_fits(assign[mid], items[mid])]
+        if not moved:
+            break
+        assign.update(plan(pk, moved))
+
+    # ------------------------------------------------ continued roots per mode and order
+    def solve(mid, window):
+        g, _ = mid
+        f = fit(window, g)
+        p_start = pk[mid][0]
+        results = []
+        for deg in orders:
+            def fun(p, deg=deg):
+                kk = -1j * k_ref * p
+                val, der = f(kk, deg)
+                m = np.diag(inertia * (p * p + 2 * damp * freq * p + freq ** 2)) - c * val
+                dm = np.diag(inertia * (2 * p + 2 * damp * freq)) + 1j * c * k_ref * der
+                return m, dm
+            p, ok, mat = _newton(fun, p_start, tol, max_iter)
+            results.append((p if ok else complex(np.nan, np.nan), ok, mat))
+        p_orders = np.array([r[0] for r in results])
+        est = abs(p_orders[-1].real - p_orders[-2].real)
+        est = float(est) if np.isfinite(est) else np.inf
+        conv = bool(results[-1][1] and results[-2][1] and est <= converged_tol)
+        return p_orders, est, conv, results[-1][2]
+
+    modes = []
+    for mid in sorted(pk, key=lambda m: (m[0], pk[m][0].imag)):
+        win = assign[mid]
+        p_orders, est, conv, mat = solve(mid, win)
+        if (method == "auto" and not conv and win.kind == "taylor" and branches[mid[0]].size):
+            alt = plan(pk, [mid], forced="puiseux")[mid]
+            if alt.kind == "puiseux":
+                alt_res = solve(mid, alt)
+                if alt_res[1] < est:
+                    win, (p_orders, est, conv, mat) = alt, alt_res
+        p = p_orders[-1]
+        if width == 1:
+            vec = np.ones(1, complex)
+        else:
+            vec = np.linalg.svd(mat)[2][-1].conj() if np.all(np.isfinite(mat)) else \
+                np.full(width, np.nan, complex)
+        g = mid[0]
+        modes.append(ContinuedMode(
+            p=complex(p), p_pk=complex(pk[mid][0]), k=complex(-1j * k_ref * p),
+            shape=_shape(period, n, g, vec), group=g,
+            group_phase_deg=None if period not in (1, 2) else float(phases[g]),
+            method=win.kind, orders=orders, p_orders=p_orders, estimate=est, converged=conv,
+            window=win.k_range, branch_point=win.centre if win.kind == "puiseux" else None))
+    return ContinuedRoots(k_ref, period, tuple(modes), len(sampler.cache),
+                          np.array(sorted(sampler.cache)))

@@ -1,0 +1,200 @@
+"""detune_sim.continuation: continued (time-domain) roots against exact complex-k solutions."""
+import importlib
+import importlib.util
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.optimize import brentq
+
+from detune_sim import cases
+from detune_sim import stability as st
+from detune_sim.continuation import continued_roots
+from detune_sim.rotor import RotorStructure
+
+
+def _synthetic():
+    """timedomain.synthetic (loaded from its file if the timedomain package does not import)."""
+    try:
+        return importlib.import_module("detune_sim.timedomain.synthetic")
+    except ImportError:
+        path = Path(st.__file__).parent / "timedomain" / "synthetic.py"
+        spec = importlib.util.spec_from_file_location("_synthetic_for_tests", path)
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod
+        spec.loader.exec_module(mod)
+        return mod
+
+
+syn = _synthetic()
+C = st.AERO_FACTOR
+
+
+def newton_exact(fun, p0, tol=1e-14, h=1e-7):
+    """Root of an exact scalar function (complex step derivative by central difference)."""
+    p = complex(p0)
+    for _ in range(100):
+        f = fun(p)
+        step = f / ((fun(p + h) - fun(p - h)) / (2 * h))
+        p -= step
+        if abs(step) < tol:
+            return p
+    raise RuntimeError("no convergence")
+
+
+def tuned_exact_roots(aero, structure, k_ref, r):
+    """All roots of the exact scalar equation of wave r, linearised by multiplying through by
+    prod (s + e): I (p^2 + 2 g f p + f^2) - c C_r(s) = 0, s = k_ref p."""
+    n = aero.n_blades
+    i0, f0, g0 = structure.inertia[0], structure.freq_ratio[0], structure.damping[0]
+    c = C / k_ref ** 2
+    ph = lambda m: np.exp(2j * np.pi * r * m / n)
+    poly = np.zeros(3, complex)                               # in s, highest first
+    lags = {}
+    for t in aero.terms:
+        poly += ph(t.offset) * np.array([t.c, t.b, t.a])
+        if t.d:
+            lags[t.e] = lags.get(t.e, 0.0) + ph(t.offset) * t.d
+    es = sorted(lags)
+    struct = i0 * np.array([1.0 / k_ref ** 2, 2 * g0 * f0 / k_ref, f0 ** 2])   # in s
+    total = np.polysub(struct, c * poly)
+    den = np.array([1.0 + 0j])
+    for e in es:
+        den = np.polymul(den, [1.0, e])
+    eq = np.polymul(total, den)
+    for e in es:
+        rest = np.array([1.0 + 0j])
+        for e2 in es:
+            if e2 != e:
+                rest = np.polymul(rest, [1.0, e2])
+        eq = np.polysub(eq, c * lags[e] * rest)
+    return np.roots(eq) / k_ref
+
+
+def test_tuned_synthetic_equals_exact_complex_roots():
+    aero = syn.demo_aero(12, 1)
+    structure = RotorStructure.tuned(12, mass_ratio=100.0)
+    res = continued_roots(structure, aero, 1.0)
+    assert res.period == 1 and res.all_converged and res.n_evaluations <= 40
+    assert np.abs(res.damping).max() > 1e-2           # some modes well off the axis
+    for m in res.modes:
+        exact = tuned_exact_roots(aero, structure, 1.0, m.group)
+        best = exact[np.argmin(np.abs(exact - m.p))]
+        assert_allclose(m.p, best, rtol=0, atol=1e-9)  # fit error ~1e-13 at half-width 0.02
+        assert abs(m.p - m.p_pk) > 1e-6                # and it is not the p-k root
+    # the starting roots are stability.p_k_method's
+    pk = st.p_k_method(structure, aero, 1.0)
+    assert_allclose(np.sort_complex(res.p_pk), np.sort_complex(pk.p), rtol=0, atol=1e-10)
+
+
+def test_alternate_synthetic_equals_exact_complex_roots():
+    aero = syn.demo_aero(12, 2)
+    structure = RotorStructure.alternate(12, 0.08, mass_ratio=100.0, damping=0.002)
+    res = continued_roots(structure, aero, 1.0)
+    assert res.period == 2 and res.all_converged
+    assert np.abs(res.damping).max() > 1e-2
+    i, f, g = structure.inertia, structure.freq_ratio, structure.damping
+    for m in res.modes:
+        def det(p, q=m.group):
+            a = st.pair_phase_coefficients(aero.at_s(1.0 * p))[q]
+            return np.linalg.det(np.diag(i[:2] * (p * p + 2 * g[:2] * f[:2] * p + f[:2] ** 2))
+                                 - C * a)
+        exact = newton_exact(det, m.p_pk)
+        assert_allclose(m.p, exact, rtol=0, atol=1e-9)
+        # the full 12 x 12 exact determinant vanishes there too (shape is its null vector)
+        full = (np.diag(i * (m.p ** 2 + 2 * g * f * m.p + f ** 2)) - C * aero.at_s(m.p))
+        assert np.linalg.norm(full @ m.shape) < 1e-9
+    pk = st.p_k_method(structure, aero, 1.0)
+    assert_allclose(np.sort_complex(res.p_pk), np.sort_complex(pk.p), rtol=0, atol=1e-10)
+    # forcing the full N x N problem gives the same roots
+    full = continued_roots(structure, aero, 1.0, period=12)
+    assert_allclose(np.sort_complex(full.p), np.sort_complex(res.p), rtol=0, atol=1e-9)
+
+
+def test_neutral_point_equals_p_k_and_first_order_difference():
+    aero = syn.demo_aero(12, 1)
+    structure = RotorStructure.tuned(12)                    # mu = 200, g = 0
+    res = continued_roots(structure, aero, 1.0)
+    r = res.least_stable().group
+
+    def shifted(q):                 # every wave's C_M + i q (uniform extra aerodynamic damping)
+        return lambda k: aero(k) + 1j * q * np.eye(12)
+
+    def d_of(q):
+        return next(m for m in continued_roots(structure, shifted(q), 1.0).modes
+                    if m.group == r).damping
+
+    q_star = brentq(d_of, -0.1, 0.0, xtol=1e-15)
+    mode = next(m for m in continued_roots(structure, shifted(q_star), 1.0).modes if m.group == r)
+    assert abs(mode.damping) < 1e-12
+    assert_allclose(mode.p, mode.p_pk, rtol=0, atol=1e-11)     # identical equation at d = 0
+    # off the boundary: p - p_pk = -i c k_ref d C_r'(k0) / (2 I p) to first order
+    i0 = structure.inertia[0]
+    for m in res.modes:
+        k0 = m.p_pk.imag
+        dk = 1e-6
+        cr = lambda k: st.traveling_wave_coefficients(aero(k))[m.group]
+        dcdk = (cr(k0 + dk) - cr(k0 - dk)) / (2 * dk)
+        predicted = -1j * C * m.p_pk.real * dcdk / (2 * i0 * m.p_pk)
+        # second order: relative O(|d| + c|A'|/I) ~ 2 %
+        assert_allclose(m.p - m.p_pk, predicted, rtol=0.05, atol=1e-8)
+        assert abs(m.p - m.p_pk) < 4 * abs(m.damping) / (np.pi * i0) * abs(dcdk) * 1.05 + 1e-8
+
+
+def sqrt_aero(a, b, k_cr):
+    """1-blade aero A(k) = a + b sqrt(k_cr - k), principal sqrt: continued from k < k_cr."""
+    return lambda k: np.array([[a + b * np.sqrt(complex(k_cr - k))]])
+
+
+def test_puiseux_near_branch_point():
+    a, b, k_cr = 0.011 + 0.0154j, 0.05, 0.99      # root near nu = 0.98, d = 0.02
+    aero = sqrt_aero(a, b, k_cr)
+    structure = RotorStructure([3.0], [1.0 / np.sqrt(3.0)], [1.0], [0.0])      # I = 1
+    exact_fun = lambda p: p * p + 1.0 - C * aero(-1j * p)[0, 0]
+    auto = continued_roots(structure, aero, 1.0, branch_points=[k_cr])
+    m = auto.modes[0]
+    exact = newton_exact(exact_fun, m.p_pk)
+    k0, delta = m.p_pk.imag, abs(m.p_pk.real)
+    assert k0 < k_cr and k_cr - k0 < 2 * delta and delta > 1e-2     # a few |Im k| from k_cr
+    assert m.method == "puiseux" and m.converged and m.branch_point == k_cr
+    assert_allclose(m.p, exact, rtol=0, atol=1e-11)        # A is linear in t: exact fit
+    taylor = continued_roots(structure, aero, 1.0, branch_points=[k_cr], method="taylor").modes[0]
+    assert taylor.method == "taylor" and not taylor.converged
+    assert taylor.estimate > 1e-6 and abs(taylor.p - exact) > 1e2 * abs(m.p - exact)
+
+
+# --------------------------------------------------------------------------- cascade solver
+
+@lru_cache(maxsize=None)
+def _cascade_aero(number):
+    from detune_sim.aero.cascade import Discretisation
+    from detune_sim.aero.influence import rotor_moment_matrix
+    from detune_sim.aero.resonance import resonance_crossings
+    cascade, structure = cases.build(number, cases.CALIBRATED)
+    disc = Discretisation(cells=50, periods=40)
+    memo = {}
+
+    def aero(k):
+        if k not in memo:
+            memo[k] = rotor_moment_matrix(cascade, k, 12, disc)
+        return memo[k]
+
+    return structure, aero, resonance_crossings(cascade, 12, 0.5, 1.6)
+
+
+@pytest.mark.parametrize("number", [1, 3])
+def test_cascade_continuation_converged_and_small(number):
+    structure, aero, crossings = _cascade_aero(number)
+    res = continued_roots(structure, aero, 1.0, branch_points=crossings)
+    assert res.period == (1 if number == 1 else 2)
+    diff = np.abs(res.p - res.p_pk)
+    assert 1e-5 < diff.max() < 3e-3 and diff.min() > 1e-7
+    least = res.least_stable()
+    assert least.converged and least.estimate < 1e-6
+    # flag and estimate agree; the converged ones agree across their two highest orders
+    assert np.array_equal(res.converged, res.estimate <= 1e-6)
+    assert res.converged.sum() >= res.n_modes - 2
+    assert res.n_evaluations <= 120
