@@ -449,7 +449,7 @@ def _puiseux_window(k0, delta, branches, width):
     """Window on the side of k0 of its nearest branch point."""
     b = float(branches[np.argmin(np.abs(branches - k0))])
     side = 1 if k0 >= b else -1
-    need = abs(k0 - b) / _INNER ** 2 + 4.0 * delta
+    need = abs(complex(k0 - b, delta)) / _INNER ** 2         # target t within 0.75 T
     beyond = [x for x in branches if side * (x - b) > 0]
     limit = 0.5 * min(abs(x - b) for x in beyond) if beyond else np.inf
     h = min(max(width, need), max(limit, need))
