@@ -1,29 +1,29 @@
-"""Time-domain rotor and modal identification: speed and accuracy on the model aerodynamics.
+"""Time-domain rotor on the cascade aerodynamics: fit, stepping and identification speed.
 
-12 blades, Roger fit with 4 lag roots (72 states), dt = 0.05 tau, k_ref = 1 (~126 steps per
-period).  Times are medians over --repeats runs (wall clock).  Targets: >= 1e6 blade-steps/s,
-identification of a 1e5-sample record < 1 s.  BLAS threads: OPENBLAS_NUM_THREADS, which
-detune_sim sets to 1 unless given (it is imported here before numpy so that the setting holds).
+Per paper case (calibrated parameters, k_ref = 1, dt = 0.05 tau, SWEEP_DISC tables): the
+per-group rational fit from cached tables, the model build (state space, block discretisation),
+free / white-noise stepping of the block stepper and of the dense fallback (random mistuning,
+std 0.01), and identify_decay of the free decay; plus the ROS node's model planning (what the
+node does before it publishes) from a cold and a warm table cache.  Every figure is measured in
+a fresh process (medians of --repeats inside it); results go to bench/results/timedomain.json.
 
-    .venv/bin/python -m bench.bench_timedomain [--repeats 7] [--steps 100000]
+    .venv/bin/python -m bench.bench_timedomain [--repeats 5] [--steps 100000] [--cases 1,5]
 """
 import argparse
+import json
 import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
 import time
 
-import detune_sim  # noqa: F401  (before numpy: one BLAS thread unless OPENBLAS_NUM_THREADS is set)
-import numpy as np
-
-from detune_sim.identify import ModalBasis, identify_decay, identify_noise
-from detune_sim.rotor import RotorStructure
-from detune_sim.timedomain import EngineOrderForcing, Simulator, fit_rational, pluck
-from detune_sim.timedomain.synthetic import demo_aero
-
-N, DT, K_REF, N_LAGS = 12, 0.05, 1.0, 4
-TARGET = {"blade_steps_per_s": 1e6, "identify_s": 1.0}
+RESULTS = Path(__file__).parent / "results" / "timedomain.json"
+TARGET_BLADE_STEPS = 1e7
 
 
-def median_time(fun, repeats):
+def _median(fun, repeats):
+    import numpy as np
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -32,77 +32,110 @@ def median_time(fun, repeats):
     return float(np.median(times))
 
 
-def worst_error(found, model):
-    model = {m.label: m for m in model}
-    return max(abs(m.damping - model[m.label].damping) for m in found)
+def measure_case(case, repeats, n_steps):
+    """One fresh process: every figure of one case (tables from the cache, computed if absent)."""
+    import detune_sim  # noqa: F401
+    import numpy as np
+    from detune_sim.aero.tables import RotorAero
+    from detune_sim.cases import CALIBRATED, build
+    from detune_sim.identify import ModalBasis, identify_decay
+    from detune_sim.rotor import random_mistuning
+    from detune_sim.timedomain import Simulator, pluck
+    from detune_sim.timedomain.rfa import fit_aero
+
+    cascade, structure = build(case, CALIBRATED)
+    aero = RotorAero(cascade, 12)
+    fit_aero(aero, structure, 1.0, workers=2)              # fills the cache
+    out = {"case": case}
+    out["fit_s"] = _median(lambda: fit_aero(aero, structure, 1.0), repeats)
+    fit = fit_aero(aero, structure, 1.0)
+    out["states"] = None
+    out["build_s"] = _median(lambda: Simulator(structure, fit, 1.0, 0.05), repeats)
+    sim = Simulator(structure, fit, 1.0, 0.05)
+    out["states"] = sim.model.n_states
+    out["fit_max_error"] = fit.max_error
+    out["poles_per_group"] = [g.n_poles for g in fit.groups]
+    sim.reset(pluck(12, 0, 0.01))
+    t = _median(lambda: sim.step(n_steps), repeats)
+    out["free_blade_steps_per_s"] = 12 * n_steps / t
+    t = _median(lambda: sim.step(n_steps, noise_intensity=1e-6), repeats)
+    out["noise_blade_steps_per_s"] = 12 * n_steps / t
+    t = _median(lambda: [sim.step(1) for _ in range(2000)], repeats)
+    out["stream_step1_us"] = t / 2000 * 1e6
+    mistuned = random_mistuning(12, 0.01, seed=1)
+    dense = Simulator(mistuned, fit_aero(aero, mistuned, 1.0), 1.0, 0.05)
+    t = _median(lambda: dense.step(n_steps // 10), repeats)
+    out["dense_blade_steps_per_s"] = 12 * (n_steps // 10) / t
+    out["dense_states"] = dense.model.n_states
+    sim.reset(pluck(12, 0, 0.01))
+    angle = sim.step(8000).angle                            # 400 tau
+    basis = ModalBasis.travelling_waves(12, sim.model.period)
+    out["identify_8000_s"] = _median(lambda: identify_decay(angle, 0.05, 1.0, basis), repeats)
+    found = {m.label: m for m in identify_decay(angle, 0.05, 1.0, basis)}
+    out["identify_max_error"] = max(abs(found[m.label].damping - m.damping)
+                                    for m in sim.eigen_modes())
+    return out
 
 
-def run(repeats, n_steps):
-    rows = []
-    aero = {1: demo_aero(N, 1), 2: demo_aero(N, 2)}
-    structure = {1: RotorStructure.tuned(N, damping=0.003), 2: RotorStructure.alternate(N, 0.08)}
+def measure_planner(case, cache_dir):
+    """One fresh process: the ROS node's Planner until its model is ready (cold or warm)."""
+    os.environ["DETUNE_SIM_CACHE"] = cache_dir
+    t0 = time.perf_counter()
+    from ros_node.model import LiveRotor, Planner, case_spec
+    from ros_node.params import RotorParams
+    params = RotorParams(case=case)
+    planner = Planner()
+    fit = planner.fit(case_spec(params), timeout=None)
+    LiveRotor(params, fit)
+    planner.close()
+    return {"case": case, "seconds": time.perf_counter() - t0}
 
-    fit = fit_rational(aero[1], (0.5, 1.5), n_lags=N_LAGS)
-    rows.append(("Roger fit, 4 lags, 41+40 samples", median_time(
-        lambda: fit_rational(aero[1], (0.5, 1.5), n_lags=N_LAGS), repeats), "s",
-        f"max rel. Frobenius error {fit.max_rel_error:.1e} on [0.5, 1.5]"))
-    rows.append(("Simulator set-up (fit, state space, expm)", median_time(
-        lambda: Simulator(structure[1], aero[1], K_REF, DT, n_lags=N_LAGS), repeats), "s", ""))
 
-    sim = Simulator(structure[1], fit, K_REF, DT)
-    forced = Simulator(structure[1], fit, K_REF, DT, forcing=EngineOrderForcing(3, 0.01))
-    for name, fun in (("free", lambda: sim.step(n_steps)),
-                      ("white noise", lambda: sim.step(n_steps, noise_intensity=1e-4)),
-                      ("engine-order forcing", lambda: forced.step(n_steps))):
-        t = median_time(fun, repeats)
-        rows.append((f"step {n_steps} steps, {name}", t, "s",
-                     f"{N * n_steps / t:.2e} blade-steps/s"))
-    t = median_time(lambda: [sim.step(10) for _ in range(1000)], repeats)
-    rows.append(("stream 1000 x step(10)", t / 1000, "s/call",
-                 f"{N * 10 * 1000 / t:.2e} blade-steps/s"))
-
-    for period in (1, 2):
-        s = Simulator(structure[period], aero[period], K_REF, DT, n_lags=N_LAGS, seed=period)
-        basis = ModalBasis.travelling_waves(N, period)
-        s.reset(pluck(N, 0, 0.01))
-        angle = s.step(n_steps).angle
-        found = identify_decay(angle, DT, K_REF, basis)
-        rows.append((f"identify_decay {n_steps} samples, period {period}", median_time(
-            lambda: identify_decay(angle, DT, K_REF, basis), repeats), "s",
-            f"max |d - d_eig| {worst_error(found, s.eigen_modes()):.1e}"))
-        s.reset()
-        s.step(20_000, noise_intensity=1e-4)
-        angle = s.step(2 * n_steps, noise_intensity=1e-4).angle
-        found = identify_noise(angle, DT, K_REF, basis)
-        model = {m.label: m for m in s.eigen_modes()}
-        z = max(abs(m.damping - model[m.label].damping) / m.damping_std for m in found)
-        rows.append((f"identify_noise {2 * n_steps} samples, period {period}", median_time(
-            lambda: identify_noise(angle, DT, K_REF, basis), repeats), "s",
-            f"max |d - d_eig| {worst_error(found, s.eigen_modes()):.1e}, max |z| {z:.2f}, "
-            f"max std {max(m.damping_std for m in found):.1e}"))
-    return rows
+def _fresh(args):
+    res = subprocess.run([sys.executable, "-m", "bench.bench_timedomain", *args],
+                         capture_output=True, text=True, check=True,
+                         cwd=Path(__file__).parent.parent)
+    return json.loads(res.stdout.strip().splitlines()[-1])
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--steps", type=int, default=100_000)
+    ap.add_argument("--cases", default="1,2,3,4,5")
+    ap.add_argument("--one-case", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--planner", nargs=2, metavar=("CASE", "CACHE"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
-    rows = run(args.repeats, args.steps)
-    print(f"{N} blades, {N_LAGS} lag roots ({N * (2 + N_LAGS)} states), dt = {DT} tau, "
-          f"k_ref = {K_REF}, medians of {args.repeats}, "
-          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
-    for name, value, unit, note in rows:
-        print(f"{name:<46} {value:>10.4g} {unit:<7} {note}")
-    step = min(N * args.steps / v for name, v, _, _ in rows if name.startswith("step "))
-    ident = max(v for name, v, _, _ in rows if name.startswith("identify_decay"))
-    print(f"target >= {TARGET['blade_steps_per_s']:.0e} blade-steps/s: "
-          f"{'met' if step >= TARGET['blade_steps_per_s'] else 'NOT met'} (slowest {step:.2e}); "
-          f"identification of {args.steps} samples < {TARGET['identify_s']:g} s: "
-          f"{'met' if ident < TARGET['identify_s'] else 'NOT met'} ({ident:.3g} s)")
-    print(f"reproduce: .venv/bin/python -m bench.bench_timedomain --repeats {args.repeats} "
-          f"--steps {args.steps}")
-    return rows
+    if args.one_case:
+        print(json.dumps(measure_case(args.one_case, args.repeats, args.steps)))
+        return
+    if args.planner:
+        print(json.dumps(measure_planner(int(args.planner[0]), args.planner[1])))
+        return
+    cases = [int(c) for c in args.cases.split(",")]
+    rows = [_fresh(["--one-case", str(c), "--repeats", str(args.repeats),
+                    "--steps", str(args.steps)]) for c in cases]
+    cold_dir = tempfile.mkdtemp(prefix="detune_bench_cache_")
+    planner = {"cold": _fresh(["--planner", "1", cold_dir]),
+               "warm": _fresh(["--planner", "1", cold_dir])}
+    command = (f".venv/bin/python -m bench.bench_timedomain --repeats {args.repeats} "
+               f"--steps {args.steps} --cases {args.cases}")
+    print(f"{'case':>4} {'states':>6} {'fit s':>7} {'build s':>8} {'free b-steps/s':>15} "
+          f"{'noise':>9} {'dense':>9} {'step(1) us':>10} {'ident s':>8} {'ident err':>9}")
+    for r in rows:
+        print(f"{r['case']:>4} {r['states']:>6} {r['fit_s']:7.3f} {r['build_s']:8.3f} "
+              f"{r['free_blade_steps_per_s']:15.3g} {r['noise_blade_steps_per_s']:9.3g} "
+              f"{r['dense_blade_steps_per_s']:9.3g} {r['stream_step1_us']:10.1f} "
+              f"{r['identify_8000_s']:8.3f} {r['identify_max_error']:9.1e}")
+    print(f"ROS node model planning, case 1: cold {planner['cold']['seconds']:.1f} s, "
+          f"cached {planner['warm']['seconds']:.2f} s (fresh processes)")
+    slowest = min(r["free_blade_steps_per_s"] for r in rows)
+    print(f"target >= {TARGET_BLADE_STEPS:.0e} blade-steps/s free: "
+          f"{'met' if slowest >= TARGET_BLADE_STEPS else 'NOT met'} (slowest {slowest:.2e})")
+    print(f"reproduce: {command}")
+    RESULTS.parent.mkdir(exist_ok=True)
+    RESULTS.write_text(json.dumps({"command": command, "cases": rows, "planner": planner,
+                                   "cpu_count": os.cpu_count()}, indent=1))
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 import argparse
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -314,18 +315,51 @@ def _run_parser(sub):
     p.add_argument("--defaults", action="store_true",
                    help="documented defaults instead of the parameters calibrated on case 1")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    _cache_option(p)
     p.set_defaults(func=cmd_run)
+
+
+def _cache_option(p):
+    p.add_argument("--cache", default="default", metavar="DIR",
+                   help="directory of the on-disk aerodynamic tables (default: $DETUNE_SIM_CACHE "
+                        "or ~/.cache/detune_sim); 'none' keeps them in memory only")
+
+
+def _cache_dir(value):
+    return None if value == "none" else value
+
+
+def _cache_parser(sub):
+    p = sub.add_parser("cache", help="the on-disk aerodynamic tables: where they are, clear them")
+    p.add_argument("action", choices=("info", "clear"))
+    p.add_argument("--cache", default=None, metavar="DIR", help="cache directory (default: the "
+                   "default one)")
+    p.set_defaults(func=cmd_cache)
+
+
+def cmd_cache(args):
+    from .aero.tables import clear_cache, default_cache_dir
+
+    d = Path(args.cache) if args.cache else default_cache_dir()
+    if args.action == "clear":
+        print(f"removed {clear_cache(d)} table file(s) from {d}")
+    else:
+        files = sorted(d.glob("aero-*.npz")) if d.is_dir() else []
+        size = sum(f.stat().st_size for f in files)
+        print(f"{d}: {len(files)} table file(s), {size / 1e6:.1f} MB")
+    return 0
 
 
 def cmd_run(args):
     from . import cases
-    from .run import RunConfig, check_outputs, run, save, summary
+    from .run import RunConfig, check_outputs, run, save, summary, verdict_line
     from .timedomain import Scales
 
     cfg = RunConfig(args.case, args.k, args.duration, args.dt, args.excitation, args.blade,
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
                     scales=Scales(args.chord, args.speed, args.density),
-                    params=cases.DEFAULTS if args.defaults else cases.CALIBRATED)
+                    params=cases.DEFAULTS if args.defaults else cases.CALIBRATED,
+                    cache=_cache_dir(args.cache))
     check_outputs(args.out, args.overwrite)      # before the (slow) run, not only before writing
     rec = run(cfg)
     written = save(rec, args.out, overwrite=args.overwrite)
@@ -333,16 +367,20 @@ def cmd_run(args):
     if args.json:
         print(json.dumps(out, default=float))
         return 0
-    print(f"case {args.case}, k = {args.k}, {args.excitation}: {rec.tau.size} samples, "
-          f"rational fit max error {out['fit_max_rel_error']:.2e}")
-    print(f"{'mode':14} {'d (eig)':>11} {'nu (eig)':>9} {'d (ident.)':>11} {'+-':>9} {'nu (ident.)':>11}")
+    fit = out["fit"]
+    print(f"case {args.case}, k = {args.k}, {args.excitation}: {rec.tau.size} samples; "
+          f"aerodynamic fit on k = {fit['band'][0]:.3f}..{fit['band'][1]:.3f}, "
+          f"{fit['n_states']} states, max in-band error {fit['max_error']:.1e} of max |C_M|")
+    print(f"{'mode':14} {'d (model)':>11} {'d (exact)':>11} {'d (p-k)':>11} {'d (k-meth.)':>11} "
+          f"{'d (ident.)':>11} {'nu (model)':>10}")
+    fmt = lambda v: f"{v:+11.3e}" if v is not None else f"{'-':>11}"
     for m in out["modes"]:
-        di = "" if m["damping_identified"] is None else f"{m['damping_identified']:+11.3e}"
-        sd = "" if m["damping_identified_std"] is None else f"{m['damping_identified_std']:9.1e}"
-        fi = "" if m["frequency_identified"] is None else f"{m['frequency_identified']:11.5f}"
-        print(f"{m['label']:14} {m['damping_eig']:+11.3e} {m['frequency_eig']:9.5f} {di:>11} {sd:>9} {fi:>11}")
+        print(f"{m['label']:14} {fmt(m['damping_eig'])} {fmt(m.get('damping_exact'))} "
+              f"{fmt(m.get('damping_pk'))} {fmt(m.get('damping_k_method'))} "
+              f"{fmt(m['damping_identified'])} {m['frequency_eig']:10.5f}")
     for p in written:
         print(f"written: {p}")
+    print(verdict_line(out))
     return 0
 
 
@@ -426,6 +464,7 @@ def build_parser():
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _aero_parser(sub)
     _reproduce_parser(sub)
+    _cache_parser(sub)
     _calibrate_parser(sub)
     _run_parser(sub)
     _replay_parser(sub)

@@ -37,7 +37,9 @@ from .record import DampingTrack, ModeEstimate
 
 SAMPLES_PER_PERIOD = 10     # after decimation, per reference period 2 pi / k_ref (tau)
 HANKEL_COLUMNS = 60         # target width (block rows x channels) of the pencil's Hankel matrix
-EXTRA_ORDER = 4             # poles beyond 2 per mode, to absorb aerodynamic lag modes and noise
+EXTRA_ORDER = 4             # poles beyond 2 per mode (white-noise method): aerodynamic states, noise
+DECAY_EXTRA_ORDER = 12      # free decays: the oscillatory aerodynamic poles of the per-group fits
+                            # (~10 per group) must not corrupt the structural ones
 LAG_PERIODS = 24            # default correlation lags, reference periods (white-noise method)
 REFINE_STEPS = 100          # Levenberg-Marquardt trials on the pencil's poles (free-decay method)
 REFINE_XTOL = 1e-10         # stop when a step moves the modal poles less than this, relative
@@ -128,7 +130,7 @@ class _Poles:
 
 
 def identify_decay(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None = None,
-                   extra_order: int = EXTRA_ORDER) -> list:
+                   extra_order: int = DECAY_EXTRA_ORDER) -> list:
     """Modes of a free decay (or growth) record alpha (n_t, N) -> [ModeEstimate] in basis order."""
     q, dt, basis = _coordinates(angle, dt_tau, k_ref, basis)
     out = []

@@ -43,6 +43,8 @@ class SimulationRecord:
     modes_identified: list = field(default_factory=list)  # [ModeEstimate] from the signals
     track: DampingTrack | None = None
     root_locus: dict | None = None   # {"ibpa_deg": [...], "damping": [...], "frequency": [...]}
+    mode_shapes: np.ndarray | None = None   # (n_blades, n_modes) angle shapes of modes_eig
+    references: dict | None = None   # label -> frequency-domain dampings (run.references)
 
     @property
     def n_blades(self) -> int:

@@ -6,23 +6,19 @@ Damping is the paper's d (eq. 8, d > 0 unstable) of the least-stable mode.  ``mi
 least damping reached over the k range, i.e. the largest least-stable d (the worst case), on the
 sweep grid (step dk plus every resonance crossing).
 """
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace
-from functools import partial
-from multiprocessing import get_context
 import os
 
 import numpy as np
 from scipy.optimize import brentq
 
-from .aero.cascade import CascadeSolver, Discretisation
-from .aero.influence import rotor_matrix_from_phases, rotor_phases
+from .aero.cascade import CascadeSolver
 from .aero.resonance import resonance_crossings
+from .aero.tables import SWEEP_DISC, RotorAero
 from .cases import CASES, DESIGN_K, N_BLADES, ModelParameters, build
 from .conventions import wave_direction
 from .stability import k_method, k_sweep, root_locus
 
-SWEEP_DISC = Discretisation(cells=50, periods=40)
 K_RANGE = (0.5, 1.6)
 EDGE_XTOL = 1e-4
 WORKERS = min(2, os.cpu_count() or 1)   # processes for the sweep grid's aerodynamic solves
@@ -36,62 +32,6 @@ PAPER = {
 }
 EDGE_TOL = 0.03       # |k| agreement of an interval edge with the paper's two-digit values
 NEUTRAL_TOL = 2e-4    # |d| below which a design point counts as neutral (~10 % of |d| scale)
-
-
-class RotorAero:
-    """A(k_full) of one cascade for an N-blade rotor, cached per k (callable for stability.py).
-
-    ``x0s``: further elastic axes to compute with the same solver at every k (the kernels do not
-    depend on x0), so that parameter sets differing only in x0 share the expensive set-up; their
-    matrices are handed to the RotorAero views in ``self.siblings`` (see ``for_x0``)."""
-
-    def __init__(self, cascade, n_blades, disc=SWEEP_DISC, x0s=()):
-        self.cascade, self.n_blades, self.disc = cascade, n_blades, disc
-        self.cache = {}
-        self.siblings = {cascade.x0: self}
-        for x0 in x0s:
-            self.for_x0(x0)
-
-    def for_x0(self, x0):
-        """The RotorAero of the same geometry with elastic axis x0, sharing the solves."""
-        if x0 not in self.siblings:
-            other = RotorAero.__new__(RotorAero)
-            other.cascade, other.n_blades, other.disc = replace(self.cascade, x0=x0), self.n_blades, self.disc
-            other.cache, other.siblings = {}, self.siblings
-            self.siblings[x0] = other
-        return self.siblings[x0]
-
-    def __call__(self, k):
-        key = round(float(k), 12)
-        if key not in self.cache:
-            for x0, a in _rotor_matrices(self.cascade, self.n_blades, self.disc, list(self.siblings), key).items():
-                self.siblings[x0].cache[key] = a
-        return self.cache[key]
-
-    def prefetch(self, ks, workers):
-        """Fill the caches (every sibling x0) at ks with `workers` processes; the solves at
-        different k are independent."""
-        todo = sorted({round(float(k), 12) for k in ks} - set(self.cache))
-        if workers < 2 or len(todo) < 4:
-            for k in todo:
-                self(k)
-            return
-        job = partial(_rotor_matrices, self.cascade, self.n_blades, self.disc, list(self.siblings))
-        with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
-            for k, mats in zip(todo, pool.map(job, todo, chunksize=max(1, len(todo) // (4 * workers)))):
-                for x0, a in mats.items():
-                    self.siblings[x0].cache[k] = a
-
-
-def _rotor_matrices(cascade, n_blades, disc, x0s, k):
-    """{x0: N x N rotor matrix} at k for each elastic axis, from one solver set-up."""
-    s = CascadeSolver(cascade, k, disc)
-    phi = rotor_phases(n_blades, s.types)
-    out = {}
-    for x0 in x0s:
-        resp = s.tuned(phi, x0=x0).cm if s.types == 1 else s.pair(phi, x0=x0).cm_matrix
-        out[x0] = rotor_matrix_from_phases(resp, n_blades, s.types)
-    return out
 
 
 @dataclass

@@ -54,6 +54,11 @@ class RotorStructure:
     def n_blades(self) -> int:
         return self.freq_ratio.size
 
+    def repeats(self, period: int) -> bool:
+        """Is the structure unchanged when renumbered by `period` blades?"""
+        props = np.stack([self.mass_ratio, self.r_alpha, self.freq_ratio, self.damping])
+        return bool(np.allclose(np.roll(props, period, axis=1), props, rtol=1e-12, atol=0))
+
     @property
     def inertia(self) -> np.ndarray:
         """mu r_alpha^2 per blade: I_alpha / (pi rho b^4)."""

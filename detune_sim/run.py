@@ -1,8 +1,11 @@
 """One time-domain run of a paper case: simulate, identify, save .npz / .mcap / .rrd.
 
-The aerodynamics are the cascade solver's rotor matrices at the band's sample frequencies
-(reproduce.RotorAero, cached per geometry), fitted by the Roger approximation of timedomain.rfa
-over [0.5, 1.5] k_ref (the same band for every case, so cases sharing a geometry share samples).
+The aerodynamics are the cascade solver's rotor matrices on the lattice of the fit band
+(aero.tables.RotorAero, cached in memory and on disk), fitted per cell-phase group by
+timedomain.rfa.  Beside the model's eigenvalues and the identified modes, every mode carries
+the frequency-domain references computed from the same tables: the p-k root, the k-method
+(paper eq. 8 at k = k_ref) and the exact root of the continued aerodynamics (continuation.py),
+which is what the time-domain eigenvalues converge to.
 """
 from dataclasses import dataclass, field
 import json
@@ -14,9 +17,12 @@ from . import __version__
 from .cases import CALIBRATED, ModelParameters, build, get_case
 from .identify import ModalBasis, damping_track, identify_decay, identify_noise
 from .aero.cascade import Discretisation
-from .reproduce import SWEEP_DISC, RotorAero
-from .stability import root_locus
+from .aero.resonance import resonance_crossings
+from .aero.tables import SWEEP_DISC, RotorAero
+from .stability import k_method, p_k_method, root_locus, tabulated_aero
 from .timedomain import MAX_OMEGA_DT, EngineOrderForcing, Kick, Scales, pluck, random_state, simulate, travelling_wave
+
+WORKERS = 2               # processes for missing table samples
 
 EXCITATIONS = ("pluck", "wave", "random", "kick", "noise", "eo")
 
@@ -42,6 +48,7 @@ class RunConfig:
     scales: Scales = field(default_factory=Scales)
     params: ModelParameters = CALIBRATED
     disc: Discretisation = SWEEP_DISC
+    cache: object = "default"     # aero.tables cache directory, "default" or None (memory only)
 
     def __post_init__(self):
         get_case(self.case)
@@ -81,13 +88,15 @@ def run(cfg: RunConfig, tables=None):
     cascade, structure = build(cfg.case, cfg.params)
     n = structure.n_blades
     tables = {} if tables is None else tables
-    aero = tables.setdefault(cascade, RotorAero(cascade, n, cfg.disc))  # keyed by the full cascade
+    if cascade not in tables:                            # keyed by the full cascade
+        tables[cascade] = RotorAero(cascade, n, cfg.disc, cache_dir=cfg.cache)
+    aero = tables[cascade]
     k_ref = cfg.params.k_scale * cfg.k
     init, kicks, noise, forcing = _excite(cfg, n, k_ref)
     rec = simulate(structure, aero, k_ref, cfg.dt, cfg.duration, initial=init, kicks=kicks,
-                   noise_intensity=noise, forcing=forcing, seed=cfg.seed,
-                   band=(0.5 * k_ref, 1.5 * k_ref), scales=cfg.scales)
-    period = 2 if (cascade.period == 2 or np.ptp(structure.freq_ratio) > 0) else 1
+                   noise_intensity=noise, forcing=forcing, seed=cfg.seed, scales=cfg.scales,
+                   workers=WORKERS)
+    period = rec.params["fit"]["period"]
     basis = ModalBasis.travelling_waves(n, period)
     angle = rec.angle
     method = "noise" if cfg.excitation in ("noise", "eo") else "decay"
@@ -100,6 +109,7 @@ def run(cfg: RunConfig, tables=None):
         if window < cfg.duration:
             rec.track = damping_track(angle, cfg.dt, k_ref, window, method=method, basis=basis,
                                       seconds_per_tau=cfg.scales.seconds_per_tau)
+    rec.references = references(structure, aero, k_ref, rec)
     loc = root_locus(structure, aero, k_ref)
     rec.root_locus = {"k": float(loc.k), "ibpa_deg": np.asarray(loc.ibpa_deg).tolist(),
                       "damping": np.asarray(loc.damping).tolist(),
@@ -110,6 +120,41 @@ def run(cfg: RunConfig, tables=None):
                        "excitation": cfg.excitation, "model": cfg.params.as_dict(),
                        "detune_sim_version": __version__})
     return rec
+
+
+def references(structure, aero, k_ref, rec) -> dict:
+    """{label: {damping_pk, frequency_pk, damping_k_method, frequency_k_method, damping_exact,
+    frequency_exact, exact_converged}} of the frequency-domain references, matched to the model's
+    modes by shape and frequency.  p-k and the continuation use the table samples of the fit band
+    (cubic spline between them for p-k)."""
+    from scipy.optimize import linear_sum_assignment
+
+    from .continuation import continued_roots
+
+    ks = np.array(sorted(k for k in aero.cache if rec.params["fit"]["band"][0] <= k
+                         <= rec.params["fit"]["band"][1]))
+    table = tabulated_aero(ks, [aero(k) for k in ks])
+    pk = p_k_method(structure, table, k_ref)
+    km = k_method(structure, aero, k_ref)
+    exact = continued_roots(structure, aero, k_ref, branch_points=resonance_crossings(
+        aero.cascade, structure.n_blades, 0.5 * k_ref, 1.6 * k_ref), aero_many=aero.many)
+    labels = [m.label for m in rec.modes_eig]
+    p_model = np.array([complex(m.damping, m.frequency) for m in rec.modes_eig])
+    shapes = rec.mode_shapes
+    out = {lab: {} for lab in labels}
+    for name, shapes_r, p_r in (("pk", pk.shapes, pk.p), ("k_method", km.shapes, km.p),
+                                ("exact", exact.shapes, exact.p)):
+        mac = np.abs(shapes.conj().T @ shapes_r) ** 2 / (
+            np.linalg.norm(shapes, axis=0)[:, None] ** 2 * np.linalg.norm(shapes_r, axis=0)[None] ** 2)
+        cost = (1.0 - mac) + np.abs(p_model[:, None] - p_r[None, :]) / 1e-2
+        rows, cols = linear_sum_assignment(cost)
+        for i, j in zip(rows, cols):
+            out[labels[i]][f"damping_{name}"] = float(p_r[j].real)
+            out[labels[i]][f"frequency_{name}"] = float(p_r[j].imag)
+            if name == "exact":
+                out[labels[i]]["exact_converged"] = bool(exact.converged[j])
+                out[labels[i]]["exact_estimate"] = float(exact.estimate[j])
+    return out
 
 
 def output_paths(prefix) -> dict:
@@ -149,13 +194,28 @@ def save(rec, prefix, overwrite=False, formats=FORMATS) -> list:
 
 
 def summary(rec, written) -> dict:
+    """The run's JSON summary: outputs, modes (every damping with its source), fit, verdict."""
     ident = {m.label: m for m in rec.modes_identified}
+    refs = getattr(rec, "references", None) or {}
     modes = []
     for m in rec.modes_eig:
         i = ident.get(m.label)
         modes.append({"label": m.label, "damping_eig": m.damping, "frequency_eig": m.frequency,
                       "damping_identified": None if i is None else i.damping,
                       "damping_identified_std": None if i is None else i.damping_std,
-                      "frequency_identified": None if i is None else i.frequency})
-    return {"outputs": [str(p) for p in written], "modes": modes,
-            "fit_max_rel_error": rec.params.get("fit_max_rel_error")}
+                      "frequency_identified": None if i is None else i.frequency,
+                      **refs.get(m.label, {})})
+    least = max(modes, key=lambda m: m["damping_eig"])
+    verdict = {"stable": bool(least["damping_eig"] < 0), "least_stable": least["label"],
+               "damping_eig": least["damping_eig"],
+               "damping_exact": least.get("damping_exact"), "damping_pk": least.get("damping_pk")}
+    return {"outputs": [str(p) for p in written], "modes": modes, "fit": rec.params.get("fit"),
+            "verdict": verdict}
+
+
+def verdict_line(out) -> str:
+    """One line: STABLE / UNSTABLE, the least-stable mode and its d."""
+    v = out["verdict"]
+    exact = "" if v.get("damping_exact") is None else f", exact root {v['damping_exact']:+.3e}"
+    return (f"{'STABLE' if v['stable'] else 'UNSTABLE'}: least-stable mode {v['least_stable']}, "
+            f"d = {v['damping_eig']:+.3e} (time-domain model{exact})")

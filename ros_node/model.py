@@ -3,9 +3,11 @@
 Geometry and structural defaults come from cases.py (its calibrated set once there is one); a
 case's detunings are only defaults, the node's parameters override them.
 
-Building the rational fit is the slow part with the cascade solver (one solve per k sample,
-about 1 s each): the samples are computed in worker processes, so the node keeps publishing on
-its old model while a new one is planned.  Timing changes only re-discretise (the fit is kept).
+The model is the one `detune-sim run` uses: the aerodynamic tables of detune_sim.aero.tables
+(cascade solver at SWEEP_DISC, cached on disk) fitted per cell-phase group by
+detune_sim.timedomain.rfa.fit_aero.  Missing table samples are computed in worker processes, so
+the node keeps publishing on its old model while a new one is planned; a cached case is fitted at
+once.  Timing changes only re-discretise (the fit is kept).
 
 Time step: one published message every ``real_time_factor / publish_rate_hz`` simulated seconds,
 split into equal steps no coarser than STEPS_PER_PERIOD per blade period, so the messages sample
@@ -20,17 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from detune_sim import cases
+from detune_sim.aero.tables import SWEEP_DISC, RotorAero
 from detune_sim.geometry import Cascade
 from detune_sim.rotor import RotorStructure
 from detune_sim.timedomain.excitation import BladeState, pluck
-from detune_sim.timedomain.rfa import RationalFit, fit_rational_samples
+from detune_sim.timedomain.rfa import RotorFit, band_for, fit_aero, sample_points
 from detune_sim.timedomain.simulator import Scales, Simulator, StateBlock
 
-N_K_FIT = 6                   # k samples of the rational fit (plus 5 held-out midpoints)
-BAND = (0.8, 1.2)             # fit band, times the lowest and highest blade frequency
-LAG_ROOTS = (0.3, 1.0, 3.0)  # fixed lag roots, times k: 11 cascade samples suffice, so the node
-                              # starts in seconds; `detune-sim run` fits 4 optimised roots on
-                              # 81 samples instead (README: the two differ near resonances)
 STEPS_PER_PERIOD = 40         # at least, per period of the stiffest blade
 PLUCK_RAD = 0.01              # excitation=pluck: blade 0 released from this angle
 KICK_IMPULSE = 0.2            # ~/kick: moment impulse int C_M dtau on blade 0 (~0.01 rad swing)
@@ -69,31 +67,24 @@ class CaseSpec:
         """BASE geometry; spacing_detuning > 0 narrows the passages above even blades."""
         return Cascade(self.mach, BASE.stagger_deg, BASE.gap, BASE.x0, self.spacing_detuning)
 
-    def band(self) -> tuple:
-        """Fit band around the blade frequencies: narrower than the Simulator's default
-        (0.5-1.5): the cascade's resonance cusps limit a wide Roger fit."""
-        kappa = self.structure().freq_ratio * self.k
-        return BAND[0] * kappa.min(), BAND[1] * kappa.max()
-
-    def aero(self, k: float) -> np.ndarray:
-        """(N, N) moment matrix at k (picklable: runs in worker processes)."""
+    def tables(self, cache_dir="default"):
+        """The aerodynamic tables (detune_sim.aero.tables.RotorAero), or the synthetic model."""
         if self.aero_model == "synthetic":
             from detune_sim.timedomain.synthetic import demo_aero
-            return demo_aero(cases.N_BLADES, period=self.cascade().period)(k)
-        from detune_sim.aero.influence import rotor_moment_matrix
-        return rotor_moment_matrix(self.cascade(), k, cases.N_BLADES)
+            return demo_aero(cases.N_BLADES, period=self.cascade().period)
+        return RotorAero(self.cascade(), cases.N_BLADES, SWEEP_DISC, cache_dir=cache_dir)
+
+    def sample_points(self) -> np.ndarray:
+        return sample_points(band_for(self.structure().freq_ratio, self.k))
 
 
 def case_spec(params) -> CaseSpec:
     return CaseSpec(**{f: getattr(params, f) for f in CaseSpec.__dataclass_fields__})
 
 
-def fit_samples(spec: CaseSpec, k_all, a_all) -> RationalFit:
-    """Roger fit on every other sample, the rest held out to measure the error."""
-    a_all = np.asarray(a_all)
-    return fit_rational_samples(k_all[::2], a_all[::2], len(LAG_ROOTS),
-                                spec.k * np.array(LAG_ROOTS), optimize=False,
-                                k_check=k_all[1::2], a_check=a_all[1::2])
+def _table_sample(spec: CaseSpec, k: float) -> np.ndarray:
+    """One table sample, computed in a worker (picklable; no disk access there)."""
+    return spec.tables(cache_dir=None)(k)
 
 
 def _ignore_sigint():
@@ -101,39 +92,52 @@ def _ignore_sigint():
 
 
 class Planner:
-    """Rational fits by CaseSpec: cascade samples computed in worker processes, cached.
+    """Rational fits by CaseSpec: missing table samples computed in worker processes, cached in
+    memory and in the on-disk tables.
 
     ``request`` starts a fit without blocking; ``fit`` returns it when ready (None while
     pending, raises the build's error if it failed).
     """
 
-    def __init__(self, workers: int = 2):
+    def __init__(self, workers: int = 2, cache_dir="default"):
         self.workers = workers
+        self.cache_dir = cache_dir
         self._pool = None
-        self._jobs = {}       # spec -> (k_all, [Future]) while sampling
-        self._fits = {}       # spec -> RationalFit
+        self._jobs = {}       # spec -> (tables, ks, [Future]) while sampling
+        self._fits = {}       # spec -> RotorFit
+
+    def _fit_now(self, spec, tables):
+        self._fits[spec] = fit_aero(tables, spec.structure(), spec.k)
 
     def request(self, spec: CaseSpec) -> None:
         if spec in self._fits or spec in self._jobs:
             return
-        k_all = np.linspace(*spec.band(), 2 * N_K_FIT - 1)
+        tables = spec.tables(self.cache_dir)
         if spec.aero_model == "synthetic":            # cheap: no worker start-up
-            self._fits[spec] = fit_samples(spec, k_all, [spec.aero(k) for k in k_all])
+            self._fit_now(spec, tables)
+            return
+        missing = [k for k in spec.sample_points() if round(float(k), 12) not in tables.cache]
+        if not missing:                               # cached: fitted at once
+            self._fit_now(spec, tables)
             return
         if self._pool is None:
             self._pool = ProcessPoolExecutor(self.workers, multiprocessing.get_context("spawn"),
                                              initializer=_ignore_sigint)
-        self._jobs[spec] = (k_all, [self._pool.submit(spec.aero, k) for k in k_all])
+        self._jobs[spec] = (tables, missing,
+                            [self._pool.submit(_table_sample, spec, k) for k in missing])
 
-    def fit(self, spec: CaseSpec, timeout: float | None = 0.0) -> RationalFit | None:
+    def fit(self, spec: CaseSpec, timeout: float | None = 0.0) -> RotorFit | None:
         """The fit for spec, waiting up to timeout s (None: until done) for its samples."""
         self.request(spec)
         if spec in self._jobs:
-            k_all, futures = self._jobs[spec]
+            tables, ks, futures = self._jobs[spec]
             if wait(futures, timeout)[1]:
                 return None
             del self._jobs[spec]                      # a failed sample raises here, once
-            self._fits[spec] = fit_samples(spec, k_all, [f.result() for f in futures])
+            for k, f in zip(ks, futures):
+                tables.cache[round(float(k), 12)] = f.result()
+            tables._save_all()
+            self._fit_now(spec, tables)
         return self._fits[spec]
 
     def close(self) -> None:
@@ -144,7 +148,7 @@ class Planner:
 class LiveRotor:
     """A Simulator advanced one published sample at a time, with the node's excitation."""
 
-    def __init__(self, params, fit: RationalFit, carry: BladeState | None = None):
+    def __init__(self, params, fit: RotorFit, carry: BladeState | None = None):
         self.params = params
         self.spec = case_spec(params)
         self.fit = fit
@@ -190,7 +194,7 @@ class LiveRotor:
                 "substeps_per_sample": self.substeps, "sample_interval_s": self.sample_s,
                 "seconds_per_tau": SCALES.seconds_per_tau,
                 "moment_unit": SCALES.moment_unit, "period": self.sim.model.period,
-                "fit_band": list(self.fit.band), "fit_max_rel_error": self.fit.max_rel_error,
+                "fit": {**self.fit.as_json(), "n_states": self.sim.model.n_states},
                 "structure": {f: getattr(self.sim.structure, f).tolist()
                               for f in ("mass_ratio", "r_alpha", "freq_ratio", "damping")},
                 "pluck_rad": PLUCK_RAD, "kick_impulse": KICK_IMPULSE,

@@ -98,7 +98,7 @@ class RotorNode(Node):
         self._publish_model()
         self.get_logger().info(
             f"publishing {params.publish_rate_hz:g} Hz at real-time factor "
-            f"{params.real_time_factor:g}; fit error {fit.max_rel_error:.2g}")
+            f"{params.real_time_factor:g}; fit error {fit.max_error:.2g} ({self.live.sim.model.n_states} states)")
 
     # ------------------------------------------------------------------ parameters
 

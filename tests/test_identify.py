@@ -8,7 +8,8 @@ from detune_sim.identify import (ModalBasis, damping_track, identify_decay, iden
                                  label_modes)
 from detune_sim.rotor import RotorStructure
 from detune_sim.stability import AERO_FACTOR
-from detune_sim.timedomain import Simulator, fit_rational, pluck
+from detune_sim.timedomain import Simulator, fit_rotor, pluck
+from detune_sim.timedomain.rfa import aero_period
 from detune_sim.timedomain.synthetic import demo_aero
 
 N, DT = 12, 0.05
@@ -21,8 +22,10 @@ def simulator(case, k_ref=1.0, damping=0.0, seed=None):
     structure = RotorStructure(structure.mass_ratio, structure.r_alpha, structure.freq_ratio,
                                np.full(N, damping))
     aero = demo_aero(N, period)
-    fit = fit_rational(aero, (0.1, 4.0), n_lags=aero.lag_roots.size, lag_roots=aero.lag_roots,
-                       optimize=False)
+    k = np.linspace(0.2, 3.0, 57)
+    a = aero(k)
+    fit = fit_rotor(k, a, 2 if period == 2 or not structure.repeats(1) else aero_period(a),
+                    orders=(aero.lag_roots.size,), tol=0.0)
     return Simulator(structure, fit, k_ref, DT, seed=seed)
 
 
@@ -130,27 +133,10 @@ def test_rejects_bad_input():
         damping_track(angle, DT, 1.0, 1e4)
 
 
-def test_clustered_lag_roots_like_the_cascade_fit():
-    """Roger fit with clustered lag roots, as variable projection finds on cascade data (there
-    1.216, 1.220, 1.267, 1.311): lag coefficients ~1e6 cancelling to an O(1) moment.  In the
-    parallel realisation x_l = s/(s + b_l) alpha the state matrix had norm 1e5 and the rounding
-    of the stepper's matrix powers moved the simulated poles by ~1 % of d (3-8 % on the cascade),
-    which identification faithfully reported.  Every wave coordinate holds its mode and the
-    conjugate of the opposite wave's mode at nearly the same |frequency| and amplitude."""
-    fit = fit_rational(demo_aero(N), (0.5, 1.5), n_lags=4, lag_roots=[1.2, 1.2005, 1.21, 1.3],
-                       optimize=False)
-    assert np.abs(fit.coeffs[3:]).max() > 1e6
-    structure = RotorStructure.tuned(N)
-    sim = Simulator(structure, fit, 1.0, DT)
-    assert np.linalg.norm(sim.model.a, 2) < 100 and np.linalg.norm(sim.stepper.powers[-1], 2) < 100
-    # the model's eigenvalues are roots of the fit's own characteristic equation per wave
-    inertia = structure.inertia[0]
-    for mode in sim.modes.estimates():
-        s, sigma = complex(mode.damping, mode.frequency), np.deg2rad(float(mode.label[6:]))
-        wave = np.exp(1j * sigma * np.arange(N))
-        f = lambda z: inertia * (z * z + 1.0) - AERO_FACTOR * fit(z)[0] @ wave
-        assert abs(f(s)) < 1e-9 * abs(f(s + 1e-3) - f(s)) / 1e-3
-    # the simulated free decay is the model's exact modal solution
+def test_simulated_decay_is_the_exact_modal_solution():
+    """The block-stepped free decay equals the dense model's modal solution, and identification
+    recovers the model's eigenvalues from it."""
+    sim = simulator("detuned")
     sim.reset(pluck(N, 0, 0.01))
     angle = np.concatenate([[sim.output()[:N]], sim.step(8000).angle])
     lam, vec = np.linalg.eig(sim.model.a)
@@ -158,7 +144,7 @@ def test_clustered_lag_roots_like_the_cascade_fit():
     x0[0] = 0.01
     exact = (np.exp(np.outer(DT * np.arange(8001), lam)) * np.linalg.solve(vec, x0)) @ vec[:N].T
     assert_allclose(angle, exact.real, rtol=0, atol=1e-12)
-    found = identify_decay(angle, DT, 1.0)
+    found = identify_decay(angle, DT, 1.0, ModalBasis.travelling_waves(N, 2))
     assert_close_to_model(found, sim.eigen_modes(), rel=1e-6, floor=1e-9)
 
 

@@ -279,7 +279,7 @@ def test_replan_on_operating_point_change(nodes):
     assert probe.set(publish_rate_hz=RATE_HZ / 2)[0].successful              # timing only
     assert probe.spin_until(lambda: len(probe.got["config"]) > n_config, 5)
     assert probe.config()["model"]["sample_interval_s"] == pytest.approx(2 * SAMPLE_S)
-    assert probe.config()["model"]["fit_band"] == model["fit_band"]         # same fit
+    assert probe.config()["model"]["fit"] == model["fit"]                   # same fit
 
 
 def test_clock_follows_simulated_time(nodes):

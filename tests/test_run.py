@@ -69,19 +69,32 @@ class _nothing:
         return False
 
 
-@pytest.mark.parametrize("case", [1, 5])
-def test_time_domain_eigenvalues_vs_p_k_on_cascade_aerodynamics(case):
-    """Tuned and detuned rotor: state-space eigenvalues (Roger fit, 4 lags, [0.5, 1.5] k_ref) vs the
-    p-k solution on the exact matrices.  The fit cannot follow the resonance cusps (README), so the
-    stated tolerance is |dp| <= 6e-3 (measured 3.2e-3 and 4.7e-3)."""
+@pytest.mark.parametrize("case", [1, 3, 5])
+def test_time_domain_eigenvalues_vs_exact_continued_roots(case):
+    """The model's eigenvalues converge to the roots of the continued cascade aerodynamics
+    (continuation.py, an independent use of the same tables): acceptance of the time-domain
+    issue, on coarse aerodynamics: every mode within 1e-4 in d and nu, the least stable within
+    max(5 % |d|, 2e-5), the verdict of p-k, no unstable aerodynamic (non-structural) eigenvalue."""
+    from detune_sim.aero.resonance import resonance_crossings
+    from detune_sim.aero.tables import RotorAero
     from detune_sim.cases import CALIBRATED, build
-    from detune_sim.reproduce import RotorAero
-    from detune_sim.stability import p_k_method
-    from detune_sim.timedomain import build_state_space, fit_rational
+    from detune_sim.continuation import continued_roots
+    from detune_sim.timedomain import build_state_space
+    from detune_sim.timedomain.rfa import fit_aero
 
     cascade, structure = build(case, CALIBRATED)
     aero = RotorAero(cascade, 12, COARSE)
-    pk = p_k_method(structure, aero, 1.0, tol=1e-8)
-    modes = build_state_space(structure, fit_rational(aero, (0.5, 1.5), 4), 1.0).modes()
-    gaps = [np.min(np.abs(modes.p - p)) for p in pk.p]
-    assert max(gaps) < 6e-3
+    model = build_state_space(structure, fit_aero(aero, structure, 1.0), 1.0)
+    modes = model.modes()
+    exact = continued_roots(structure, aero, 1.0, aero_many=aero.many,
+                            branch_points=resonance_crossings(cascade, 12, 0.5, 1.6))
+    gaps = np.array([np.min(np.abs(modes.p - p)) for p in exact.p[exact.converged]])
+    assert gaps.max() < 1e-4
+    least = exact.least_stable()
+    d_model = modes.p.real.max()
+    assert abs(d_model - least.p.real) <= max(0.05 * abs(least.p.real), 2e-5)
+    assert (d_model > 0) == (exact.p_pk.real.max() > 0)
+    structural = {complex(round(s.real, 9), round(s.imag, 9)) for s in modes.s}
+    others = [s for s in model.eigenvalues() if s.imag >= 0
+              and complex(round(s.real, 9), round(s.imag, 9)) not in structural]
+    assert max(s.real for s in others) < 0

@@ -12,8 +12,11 @@ from detune_sim import stability
 from detune_sim.stability import AERO_FACTOR
 from detune_sim.rotor import RotorStructure
 from detune_sim.timedomain import (BladeState, EngineOrderForcing, Kick, Scales,
-                                   Simulator, build_state_space, fit_rational, pluck,
+                                   Simulator, Stepper, build_state_space, fit_rotor, pluck,
                                    random_state, simulate, travelling_wave)
+from detune_sim.timedomain.integrate import BlockStepper
+from detune_sim.timedomain.rfa import aero_period, group_matrices
+from detune_sim.timedomain.vectfit import vector_fit
 from detune_sim.timedomain.synthetic import Influence, SyntheticAero, demo_aero
 
 N = 12
@@ -22,9 +25,11 @@ DAMPED = RotorStructure.tuned(N, damping=0.003)
 DETUNED = RotorStructure.alternate(N, 0.08)
 
 
-def exact_fit(aero, band=(0.1, 4.0)):
-    return fit_rational(aero, band, n_lags=aero.lag_roots.size, lag_roots=aero.lag_roots,
-                        optimize=False)
+def exact_fit(aero, band=(0.2, 3.0), period=None):
+    """Per-group fit with as many poles as the synthetic aerodynamics have lag roots."""
+    k = np.linspace(*band, 57)
+    a = aero(k)
+    return fit_rotor(k, a, period or aero_period(a), orders=(aero.lag_roots.size,), tol=0.0)
 
 
 def exact_roots(structure, aero, k_ref, period):
@@ -57,40 +62,77 @@ def exact_roots(structure, aero, k_ref, period):
 
 # ------------------------------------------------------------------ rational fit
 
+def test_vector_fit_recovers_known_poles_and_residues():
+    """A 2 x 2 rational function with 3 complex poles, sampled on a two-sided band."""
+    rng = np.random.default_rng(2)
+    poles = np.array([-0.05 + 0.9j, -0.2 - 1.3j, -0.4 + 0.1j])
+    res = rng.standard_normal((3, 2, 2)) + 1j * rng.standard_normal((3, 2, 2))
+    const, lin = rng.standard_normal((2, 2)) + 0j, 0.1j * rng.standard_normal((2, 2))
+    k = np.concatenate([np.linspace(-1.6, -0.6, 40), np.linspace(0.6, 1.6, 40)])
+    h = const + 1j * k[:, None, None] * lin + np.einsum("kj,jab->kab",
+                                                        1 / (1j * k[:, None] - poles), res)
+    f = vector_fit(1j * k, h, 3, linear=True)
+    order = np.argsort(f.poles.imag)
+    assert_allclose(f.poles[order], poles[np.argsort(poles.imag)], rtol=1e-9)
+    assert_allclose(f.residues[order], res[np.argsort(poles.imag)], rtol=1e-8)
+    s = np.array([0.3 + 0.2j, -0.1 + 2.0j])                 # off the sampled axis
+    assert_allclose(f(s), const + s[:, None, None] * lin
+                    + np.einsum("kj,jab->kab", 1 / (s[:, None] - poles), res), rtol=1e-8)
+
+
+def test_vector_fit_flips_unstable_poles():
+    k = np.linspace(0.5, 1.5, 60)
+    h = (1.0 / (1j * k - (0.05 + 1.0j)))[:, None, None]     # a pole in the right half-plane
+    f = vector_fit(1j * k, h, 2)
+    assert np.all(f.poles.real < 0)
+
+
 @pytest.mark.parametrize("period", [1, 2])
-def test_rfa_reproduces_exactly_rational_matrix(period):
+def test_rotor_fit_reproduces_exactly_rational_matrix(period):
     aero = demo_aero(N, period)
     fit = exact_fit(aero)
-    assert fit.max_rel_error < 1e-10
-    s = np.array([-0.2 + 0.7j, 0.05 + 2.5j, 1.3j])          # off the fitted axis, too
+    assert fit.period == period and fit.max_error < 1e-10
+    s = np.array([-0.2 + 0.7j, 0.05 + 2.5j, 1.3j, -1.1j])    # off the fitted axis, negative k
     assert_allclose(fit(s), aero.at_s(s), rtol=0, atol=1e-10)
-    found = fit_rational(aero, (0.1, 4.0), n_lags=2)       # lag roots found from the default
-    assert_allclose(found.lag_roots, np.sort(aero.lag_roots), rtol=1e-6)
-    assert found.max_rel_error < 1e-9
+    for g in fit.groups:                                     # the lag roots are the poles
+        assert_allclose(np.sort(g.fit.poles.real), -np.sort(aero.lag_roots)[::-1], rtol=1e-8)
 
 
-def test_rfa_error_of_non_rational_matrix_is_reported():
-    """A pure delay exp(-0.6 i k) is not rational: the reported error is that on a fine grid."""
-    aero = lambda k: (-0.3 + 0.2j * k) * np.exp(-0.6j * k) * np.eye(3) + 0.1 * np.ones((3, 3))
+def test_rotor_fit_of_period_one_aerodynamics_in_pairs():
+    """A uniform cascade with an alternating structure is fitted in pair groups: same A."""
+    aero = demo_aero(N, 1)
+    fit = exact_fit(aero, period=2)
+    assert fit.period == 2
+    s = np.array([0.9j, -0.1 + 1.2j])
+    assert_allclose(fit(s), aero.at_s(s), rtol=0, atol=1e-10)
+
+
+def test_rotor_fit_error_of_non_rational_matrix_is_reported():
+    """A pure delay exp(-0.6 i k) is not rational: the error on a fine grid lies between the
+    fit's error at its samples and 1.5 x the held-out estimate (fit on half the samples, checked
+    on the others; measured 1.27 x at 1 pole), and falls as poles are added."""
+    def aero(k):
+        k = np.atleast_1d(k)[:, None, None]
+        return (-0.3 + 0.2j * k) * np.exp(-0.6j * k) * np.eye(4) + 0.1
+    k = np.linspace(0.8, 1.2, 41)
     errors = []
-    for n_lags in (1, 3):
-        fit = fit_rational(aero, (0.2, 2.0), n_lags=n_lags)
-        k = np.linspace(0.2, 2.0, 997)
-        a = np.array([aero(x) for x in k])
-        dense = np.max(np.linalg.norm(fit(1j * k) - a, axis=(1, 2))
-                       / np.linalg.norm(a, axis=(1, 2)))
-        assert fit.max_rel_error <= dense <= 1.05 * fit.max_rel_error
-        errors.append(fit.max_rel_error)
-    assert 1e-6 < errors[1] < errors[0] / 3
+    for n in (1, 3):
+        fit = fit_rotor(k, aero(k), 1, orders=(n,), tol=0.0)
+        dense = np.linspace(0.8, 1.2, 801)
+        err = np.abs(fit(1j * dense) - aero(dense)).max() / np.abs(aero(k)).max()
+        assert fit.max_error <= err <= 1.5 * fit.held_out_error
+        errors.append(err)
+    assert errors[1] < errors[0] / 10
 
 
-def test_rfa_rejects_bad_input():
-    with pytest.raises(ValueError, match="band"):
-        fit_rational(demo_aero(N), (2.0, 1.0))
-    with pytest.raises(ValueError, match="lag_roots"):
-        fit_rational(demo_aero(N), (0.1, 2.0), n_lags=2, lag_roots=[0.3, -1.0])
-    with pytest.raises(ValueError, match="square"):
-        fit_rational(lambda k: np.ones((2, 3)), (0.1, 2.0))
+def test_rotor_fit_rejects_bad_input():
+    a = demo_aero(N)(np.linspace(0.5, 1.5, 11))
+    with pytest.raises(ValueError, match="increasing"):
+        fit_rotor(np.linspace(1.5, 0.5, 11), a, 1)
+    with pytest.raises(ValueError, match="period"):
+        fit_rotor(np.linspace(0.5, 1.5, 11), a, 3)
+    with pytest.raises(ValueError, match="need k"):
+        fit_rotor(np.linspace(0.5, 1.5, 11), a[:, :3], 1)
 
 
 # ------------------------------------------------------------------ eigenvalues
@@ -142,8 +184,8 @@ def test_rejects_inconsistent_model():
 # ------------------------------------------------------------------ discretisation
 
 def test_block_stepper_equals_plain_recursion():
-    sim = Simulator(TUNED, demo_aero(N), 1.0, 0.05)
-    st = sim.stepper
+    model = build_state_space(DETUNED, exact_fit(demo_aero(N, 2)), 1.0)
+    st = Stepper.from_matrices(model.a, model.b, model.c, model.d, 0.05)
     rng = np.random.default_rng(3)
     x0 = rng.standard_normal(st.phi.shape[0])
     n = 3 * st.block + 5                                  # partial last block
@@ -157,6 +199,43 @@ def test_block_stepper_equals_plain_recursion():
     assert_allclose(x_end, x, rtol=0, atol=1e-12 * np.abs(x).max())
     y_free, _ = st.run(x0, None, n)
     assert_allclose(y_free, st.run(x0, np.zeros((n, N)), n)[0], atol=1e-15)
+    # the block stepper in the cell-phase basis: the same outputs from the same blade state
+    blocks = BlockStepper.from_model(model, 0.05)
+    angle, rate = rng.standard_normal(N), rng.standard_normal(N)
+    xb = blocks.initial_state(angle, rate) + blocks.impulse(0.3 * (np.arange(N) == 5))
+    xd = np.concatenate([angle, rate, np.zeros(model.n_states - 2 * N)]) + model.b[:, 5] * 0.3
+    yb, xb_end = blocks.run(xb, u, n)
+    yd, xd_end = st.run(xd, u, n)
+    assert_allclose(yb, yd, rtol=0, atol=1e-12 * np.abs(yd).max())
+    assert_allclose(blocks.output(xb_end), model.c @ xd_end, rtol=0, atol=1e-12 * np.abs(yd).max())
+
+
+@pytest.mark.parametrize("structure, period", [(TUNED, 1), (DETUNED, 2)])
+def test_block_form_has_the_dense_eigenvalues(structure, period):
+    model = build_state_space(structure, exact_fit(demo_aero(N, period)), 1.0)
+    assert model.basis is not None
+    dense = np.sort_complex(np.linalg.eigvals(model.a))
+    blocks = np.sort_complex(model.eigenvalues())
+    assert_allclose(blocks, dense, rtol=0, atol=1e-10)
+
+
+def test_mistuned_rotor_uses_the_dense_model():
+    """Random mistuning breaks the period: the dense model, eigenvalues against exact roots of
+    the full N x N problem (Newton on det from the model's own eigenvalues)."""
+    from detune_sim.rotor import random_mistuning
+    structure = random_mistuning(N, 0.02, seed=3)
+    aero = demo_aero(N)
+    model = build_state_space(structure, exact_fit(aero), 1.0)
+    assert model.basis is None
+    modes = model.modes()
+    inertia, kappa = structure.inertia, structure.freq_ratio
+
+    def det_matrix(s):
+        return np.diag(inertia * (s ** 2 + kappa ** 2)) - AERO_FACTOR * aero.at_s(s)
+    for s0 in modes.s:                                       # smallest singular value ~ 0
+        sv = np.linalg.svd(det_matrix(s0), compute_uv=False)
+        assert sv[-1] < 1e-9 * sv[0]
+    assert len(set(modes.labels)) == N
 
 
 def test_free_response_is_independent_of_dt():
@@ -251,7 +330,7 @@ def test_record_units_and_contents():
     assert_allclose(rec.velocity, ref.velocity * 400.0 / 0.1)
     assert_allclose(rec.moment, ref.moment * 0.5 * 1.2 * 400.0 ** 2 * 0.1 ** 2)
     assert rec.moment_unit == "N m/m" and ref.moment_unit == "C_M"
-    assert rec.params["fit_max_rel_error"] < 1e-10 and rec.params["period"] == 1
+    assert rec.params["fit"]["max_error"] < 1e-10 and rec.params["period"] == 1
     assert [m.label for m in rec.modes_eig] == [m.label for m in ref.modes_eig]
     assert_allclose(rec.angle[0, 2], 0.01)
 

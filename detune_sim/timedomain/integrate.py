@@ -5,10 +5,15 @@ with the step's input), Phi = expm(a dt), Gamma = int_0^dt expm(a t) dt b.  The 
 exact at the samples for any dt; only the hold of the inputs depends on dt.  dt is still limited
 (MAX_OMEGA_DT) so that records resolve the oscillations and held inputs follow them.
 
-The stepper advances blocks of L steps at once: the block-start states follow one short
+The stepper advances L steps at a time: the block-start states follow one short
 recursion x_{b+1} = Phi^L x_b + R U_b, and every output of every block is then
 Y_b = O x_b + T U_b (O = [C Phi; ...; C Phi^L], T the block-Toeplitz matrix of the Markov
 parameters), two matrix products over all blocks: numpy work, no per-step Python.
+
+``BlockStepper`` does the same for a model that is block diagonal in the cell-phase basis
+(statespace.Block): the blocks, padded to one size, are stepped together by batched products
+(cost per step ~ sum of block sizes times their outputs instead of the full state times 3N);
+inputs and outputs are mapped between blades and cell coordinates by the orthonormal basis.
 """
 from dataclasses import dataclass
 
@@ -49,21 +54,24 @@ class Stepper:
 
     @classmethod
     def from_model(cls, model: StateSpaceModel, dt_tau: float, block: int = BLOCK) -> "Stepper":
-        check_time_step(dt_tau, np.abs(np.linalg.eigvals(model.a).imag).max())
-        n, m = model.b.shape
-        aug = np.zeros((n + m, n + m))
-        aug[:n, :n], aug[:n, n:] = model.a, model.b
+        check_time_step(dt_tau, _omega_max(model.modes().s))
+        return cls.from_matrices(model.a, model.b, model.c, model.d, dt_tau, block)
+
+    @classmethod
+    def from_matrices(cls, a, b, c, d, dt_tau: float, block: int = BLOCK) -> "Stepper":
+        n, m = b.shape
+        aug = np.zeros((n + m, n + m), dtype=np.result_type(a, b))
+        aug[:n, :n], aug[:n, n:] = a, b
         e = expm(aug * dt_tau)
         phi, gamma = e[:n, :n], e[:n, n:]
         powers = np.empty((block + 1, n, n))
         powers[0] = np.eye(n)
         for i in range(block):
             powers[i + 1] = phi @ powers[i]
-        c, d = model.c, model.d
         p = c.shape[0]
         # Markov parameters H_0 = C Gamma + D, H_k = C Phi^k Gamma, k < L
         markov = np.concatenate([(c @ gamma + d)[None], c @ powers[1:block] @ gamma])
-        toeplitz = np.zeros((block, p, block, m))
+        toeplitz = np.zeros((block, p, block, m), dtype=markov.dtype)
         for i in range(block):
             toeplitz[i, :, :i + 1] = markov[i::-1].transpose(1, 0, 2)
         reach = (powers[block - 1::-1] @ gamma).transpose(1, 0, 2).reshape(n, block * m)
@@ -102,3 +110,129 @@ class Stepper:
         if u is not None:
             x_end += self.reach[:, (big - tail) * m:] @ ub[-1, :tail * m]
         return y, x_end
+
+
+def _omega_max(s) -> float:
+    """Highest structural frequency (rad per unit tau) of modal eigenvalues s."""
+    return float(np.abs(np.asarray(s).imag).max())
+
+
+@dataclass(frozen=True)
+class BlockStepper:
+    """Exact discretisation of a block-diagonal model (StateSpaceModel.blocks()), blocks padded
+    to n states and stepped together.  State: (G, n) per block; outputs in blade coordinates."""
+
+    basis: np.ndarray         # U (N, N)
+    coords: np.ndarray        # (G, c) column indices of U per block (padded with 0, masked)
+    mask: np.ndarray          # (G, c) valid coordinates
+    b: np.ndarray             # (G, n, c) continuous input matrices (kicks)
+    c: np.ndarray             # (G, 3c, n) outputs: angle, rate, moment per coordinate
+    phi_block: np.ndarray     # (G, n, n) Phi^L
+    powers: np.ndarray        # (G, L + 1, n, n)
+    observe: np.ndarray       # (G, L 3c, n)
+    toeplitz: np.ndarray      # (G, L 3c, L c)
+    reach: np.ndarray         # (G, n, L c)
+    states: tuple             # per block: indices of its states in the full model's x~
+    dt: float
+
+    @classmethod
+    def from_model(cls, model: StateSpaceModel, dt_tau: float, block: int = BLOCK) -> "BlockStepper":
+        check_time_step(dt_tau, _omega_max(model.modes().s))
+        blocks = model.blocks()
+        g = len(blocks)
+        n = max(blk.a.shape[0] for blk in blocks)
+        c = max(blk.coords.size for blk in blocks)
+        coords, mask = np.zeros((g, c), int), np.zeros((g, c), bool)
+        b = np.zeros((g, n, c))
+        out = np.zeros((g, 3 * c, n))
+        arrays = {k: [] for k in ("phi_block", "powers", "observe", "toeplitz", "reach")}
+        for i, blk in enumerate(blocks):
+            nb, cb = blk.a.shape[0], blk.coords.size
+            coords[i, :cb], mask[i, :cb] = blk.coords, True
+            a = np.zeros((n, n))
+            a[:nb, :nb] = blk.a
+            b[i, :nb, :cb] = blk.b
+            for j in range(3):
+                out[i, j * c:j * c + cb, :nb] = blk.c[j * cb:(j + 1) * cb]
+            s = Stepper.from_matrices(a, b[i], out[i], np.zeros((3 * c, c)), dt_tau, block)
+            arrays["phi_block"].append(s.powers[block])
+            arrays["powers"].append(s.powers)
+            arrays["observe"].append(s.observe.reshape(block * 3 * c, n))
+            arrays["toeplitz"].append(s.toeplitz)
+            arrays["reach"].append(s.reach)
+        return cls(model.basis, coords, mask, b, out, dt=float(dt_tau),
+                   states=tuple(blk.states for blk in blocks),
+                   **{k: np.array(v) for k, v in arrays.items()})
+
+    @property
+    def block(self) -> int:
+        return self.powers.shape[1] - 1
+
+    def to_cells(self, blade_values: np.ndarray) -> np.ndarray:
+        """(..., N) blade values -> (..., G, c) cell coordinates (0 where padded)."""
+        xi = blade_values @ self.basis
+        return np.where(self.mask, xi[..., self.coords], 0.0)
+
+    def to_blades(self, cell_values: np.ndarray) -> np.ndarray:
+        """(..., G, c) -> (..., N)."""
+        flat = np.zeros(cell_values.shape[:-2] + (self.basis.shape[0],))
+        flat[..., self.coords[self.mask]] = cell_values[..., self.mask]
+        return flat @ self.basis.T
+
+    def initial_state(self, angle, rate) -> np.ndarray:
+        """(G, n) state with blade angles and rates, aerodynamic states at rest."""
+        x = np.zeros(self.phi_block.shape[:2])
+        c = self.coords.shape[1]
+        x[:, :c] = self.to_cells(np.asarray(angle, float))
+        x[:, c:2 * c] = self.to_cells(np.asarray(rate, float))
+        return self._pack(x)
+
+    def _pack(self, x):
+        """Place angle/rate coordinates at the blocks' own state positions (first 2 cb)."""
+        out = np.zeros_like(x)
+        c = self.coords.shape[1]
+        for i, cb in enumerate(self.mask.sum(axis=1)):
+            out[i, :cb] = x[i, :cb]
+            out[i, cb:2 * cb] = x[i, c:c + cb]
+        return out
+
+    def impulse(self, blade_moment) -> np.ndarray:
+        """State jump (G, n) of a moment impulse int u dtau (N,)."""
+        return np.einsum("gnc,gc->gn", self.b, self.to_cells(np.asarray(blade_moment, float)))
+
+    def output(self, x) -> np.ndarray:
+        """Angle, rate and aerodynamic moment (3N,) of state x (G, n)."""
+        y = np.einsum("gpn,gn->gp", self.c, x)
+        c = self.coords.shape[1]
+        return np.concatenate([self.to_blades(y[:, j * c:(j + 1) * c]) for j in range(3)])
+
+    def run(self, x0: np.ndarray, u: np.ndarray | None, n_steps: int):
+        """Advance n_steps from x0 (G, n) with blade moments u (n_steps, N) or None.
+
+        Returns (outputs (n_steps, 3N) in blade coordinates, final state (G, n))."""
+        g, n = self.phi_block.shape[:2]
+        c, big = self.coords.shape[1], self.block
+        n_blocks = -(-n_steps // big)
+        pad = n_blocks * big - n_steps
+        if u is not None:
+            v = self.to_cells(np.concatenate([u, np.zeros((pad, u.shape[1]))]))   # (T, G, c)
+            ub = v.reshape(n_blocks, big, g, c).transpose(2, 0, 1, 3).reshape(g, n_blocks, big * c)
+            drive = ub @ self.reach.transpose(0, 2, 1)                            # (G, B, n)
+        starts = np.empty((n_blocks + 1, g, n))
+        starts[0] = x0
+        for i in range(n_blocks):
+            starts[i + 1] = np.einsum("gij,gj->gi", self.phi_block, starts[i])
+            if u is not None:
+                starts[i + 1] += drive[:, i]
+        st = starts[:-1].transpose(1, 0, 2)                                         # (G, B, n)
+        y = st @ self.observe.transpose(0, 2, 1)                                    # (G, B, L 3c)
+        if u is not None:
+            y += ub @ self.toeplitz.transpose(0, 2, 1)
+        y = y.reshape(g, n_blocks * big, 3, c)[:, :n_steps].transpose(1, 2, 0, 3)  # (T, 3, G, c)
+        blades = self.to_blades(y)                                                  # (T, 3, N)
+        tail = big - pad
+        x_end = np.einsum("gij,gj->gi", self.powers[:, tail], starts[-2])
+        if u is not None:
+            x_end += np.einsum("gij,gj->gi", self.reach[:, :, (big - tail) * c:],
+                               ub[:, -1, :tail * c])
+        return blades.reshape(n_steps, -1), x_end

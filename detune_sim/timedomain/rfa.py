@@ -1,134 +1,231 @@
-"""Rational-function approximation (Roger form) of the aerodynamic moment matrix.
+"""Rational models of the rotor's aerodynamic moment matrix A(s), one per cell-phase group.
 
-In nondimensional time tau = U t / c the Laplace variable is s = i k for harmonic motion
-(k = omega c / U, time factor exp(+i omega t)), and the moment coefficients (C_M on
-1/2 rho U^2 c^2, positive leading edge up, per rad) are approximated by
+Cells of P blades (P = 1: single blades; P = 2: pairs 2m, 2m+1), M = N/P cells, cell phase
+beta_q = 2 pi q / M (for P = 1 the interblade phase angle sigma).  A rotor whose aerodynamics
+repeat every P blades has A[P m + p', P l + p] = B_(l-m)[p', p] (circulant, or block-circulant
+with P x P blocks), so with E_q[P m + p, p'] = exp(i m beta_q) delta_(p p'):
 
-    A(s) ~ A0 + A1 s + A2 s^2 + sum_l A_{l+3} s / (s + b_l),      b_l > 0 (lag roots, 1/tau),
+    A E_q = E_q G_q,      G_q = sum_d B_d exp(i d beta_q)        (P x P; for P = 1 C_M(sigma_q)).
 
-with real N x N coefficient matrices, so that A(-ik) = conj A(ik) (a real time-domain system).
-The coefficients are a weighted linear least-squares fit to samples of A(k) on [k_lo, k_hi]; the
-lag roots are given or found by variable projection (nonlinear least squares on log b_l).
+Each G_q(s), s = i k (1/tau; time factor exp(+i omega t)), is fitted by vector fitting
+(timedomain.vectfit) with its own poles: G_q(s) ~ D_q + E_q s + sum_j R_qj / (s - p_qj).  A real
+time-domain system needs A(-ik) = conj A(ik), i.e. G_q(-ik) = conj G_(M-q)(ik): group q is
+fitted on the two-sided band, k in [k_lo, k_hi] with the data G_q(ik) and k in [-k_hi, -k_lo]
+with conj G_(M-q)(i|k|), and the group M - q is its mirror (never fitted separately).  The
+representatives are q = 0 .. M // 2; q = 0 and, for even M, q = M/2 are their own mirrors.
+
+The band follows the blade frequencies: [BAND_LOW min f, BAND_HIGH max f] k_ref, sampled on a
+fixed lattice of k (multiples of DK) so runs at neighbouring k_ref share cached samples.  Where
+an allowed phase of the group sits on an acoustic resonance (aero.resonance) G_q has a
+square-root cusp no rational function follows; samples within NEEDLE of it are left out of the
+fit and of the error.  The number of poles is raised (ORDERS) until the error on held-out samples
+(every other sample, the fit using the rest) is at most `tol` of max |G| over the rotor; the
+chosen order is then refitted on every sample.
 """
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
-from scipy.optimize import least_squares
 
-N_POLY = 3   # A0, A1, A2
+from .vectfit import PoleResidueFit, vector_fit
+
+BAND_LOW, BAND_HIGH = 0.82, 1.18   # band edges on the lowest / highest blade frequency f k_ref
+DK = 0.005                         # lattice of sample k
+NEEDLE = 0.015                     # half-width (in k) left out around a resonance crossing
+ORDERS = (6, 8, 10, 12, 14, 16, 18, 20, 24)   # poles per group, tried in turn
+TOL_TUNED, TOL_ALTERNATE = 1e-3, 3e-3         # held-out error goals, of max |G|
 
 
 @dataclass(frozen=True)
-class RationalFit:
-    """Roger-form fit of A(s).  coeffs: (3 + n_lags, N, N) real [A0, A1, A2, A_lag...].
+class GroupFit:
+    """Fit of group q: G_q(s) on the two-sided band; error relative to max |G| of the rotor."""
 
-    max_rel_error / rms_rel_error: ||A_fit(ik) - A(k)||_F / ||A(k)||_F over the fit samples and
-    the held-out midpoints between them (the whole band).
-    """
+    q: int
+    beta_deg: float
+    self_conjugate: bool
+    fit: PoleResidueFit
+    max_error: float          # over every sample of the band but the needles
+    held_out_error: float     # of the same order fitted on half the samples
+    needles: tuple            # resonance crossings k (positive side) and -k (mirror side)
 
-    lag_roots: np.ndarray
-    coeffs: np.ndarray
+    @property
+    def n_poles(self) -> int:
+        return self.fit.n_poles
+
+
+@dataclass(frozen=True)
+class RotorFit:
+    """Per-group rational model of an N-blade rotor's A(s); band in k (k_ref times f range)."""
+
+    n_blades: int
+    period: int
     band: tuple
-    max_rel_error: float
-    rms_rel_error: float
+    groups: tuple             # GroupFit for q = 0 .. M // 2
+    tol: float
+    n_samples: int
 
     @property
-    def n_blades(self) -> int:
-        return self.coeffs.shape[1]
+    def n_cells(self) -> int:
+        return self.n_blades // self.period
 
     @property
-    def n_lags(self) -> int:
-        return self.lag_roots.size
+    def max_error(self) -> float:
+        return max(g.max_error for g in self.groups)
+
+    @property
+    def held_out_error(self) -> float:
+        return max(g.held_out_error for g in self.groups)
+
+    def group(self, q: int, s) -> np.ndarray:
+        """G_q(s) for any q (mirrors from the representatives): (..., P, P)."""
+        m = self.n_cells
+        q = q % m
+        if q <= m // 2:
+            return self.groups[q].fit(s)
+        return np.conj(self.groups[m - q].fit(np.conj(np.asarray(s, dtype=complex))))
 
     def __call__(self, s) -> np.ndarray:
-        """A(s) for Laplace variable(s) s in 1/tau (s = i k on the imaginary axis): (..., N, N)."""
-        return np.tensordot(_basis(np.asarray(s, dtype=complex), self.lag_roots), self.coeffs, 1)
+        """A(s) (..., N, N) rebuilt from the groups (s = i k on the imaginary axis)."""
+        s = np.asarray(s, dtype=complex)
+        g = np.stack([self.group(q, s) for q in range(self.n_cells)], axis=-3)
+        return matrix_from_groups(g, self.period)
+
+    def as_json(self) -> dict:
+        return {"band": list(self.band), "period": self.period, "tol": self.tol,
+                "n_samples": self.n_samples, "max_error": self.max_error,
+                "held_out_error": self.held_out_error,
+                "groups": [{"beta_deg": g.beta_deg, "poles": g.n_poles,
+                            "self_conjugate": g.self_conjugate, "max_error": g.max_error,
+                            "needles": list(g.needles)} for g in self.groups]}
 
 
-def _basis(s: np.ndarray, roots: np.ndarray) -> np.ndarray:
-    """Roger basis functions (..., 3 + n_lags): 1, s, s^2, s/(s + b_l)."""
-    s = s[..., None]
-    return np.concatenate([s ** np.arange(N_POLY), s / (s + roots)], axis=-1)
+def group_matrices(a, period: int) -> np.ndarray:
+    """(..., N, N) matrices repeating every `period` blades -> G_q (..., M, P, P)."""
+    a = np.asarray(a, dtype=complex)
+    n = a.shape[-1]
+    if n % period:
+        raise ValueError(f"n_blades = {n} is not a multiple of the period {period}")
+    m = n // period
+    blocks = a[..., :period, :].reshape(a.shape[:-2] + (period, m, period))
+    blocks = np.moveaxis(blocks, -2, -3)                     # (..., l, p', p) = B_l[p', p]
+    return m * np.fft.ifft(blocks, axis=-3)
 
 
-def _design(k: np.ndarray, roots: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """Real design matrix (2 n_k, n_terms): weighted real and imaginary parts of the basis."""
-    phi = _basis(1j * k, roots) * weight[:, None]
-    return np.concatenate([phi.real, phi.imag])
+def matrix_from_groups(g, period: int) -> np.ndarray:
+    """Inverse of group_matrices: G_q (..., M, P, P) -> (..., N, N)."""
+    g = np.asarray(g, dtype=complex)
+    m = g.shape[-3]
+    blocks = np.fft.fft(g, axis=-3) / m                      # B_d
+    idx = (np.arange(m)[None, :] - np.arange(m)[:, None]) % m
+    a4 = blocks[..., idx, :, :]                              # (..., j, l, p', p)
+    a4 = np.moveaxis(a4, -2, -3)                             # (..., j, p', l, p)
+    return a4.reshape(g.shape[:-3] + (m * period, m * period))
 
 
-def fit_rational(aero: Callable, band, n_lags: int = 4, lag_roots=None, n_k: int = 41,
-                 optimize: bool = True) -> RationalFit:
-    """Fit ``aero(k) -> (N, N)`` complex on ``band = (k_lo, k_hi)`` (n_k equispaced samples).
+def band_for(freq_ratio, k_ref: float) -> tuple:
+    """Fit band (k) for blade frequency ratios f: [BAND_LOW min f, BAND_HIGH max f] k_ref."""
+    f = np.asarray(freq_ratio, dtype=float)
+    return float(BAND_LOW * f.min() * k_ref), float(BAND_HIGH * f.max() * k_ref)
 
-    lag_roots: initial (optimize=True) or fixed (optimize=False) roots b_l > 0; default
-    geometrically spaced on [max(k_lo, k_hi/10), k_hi].  The error is also measured on the
-    n_k - 1 midpoints, which the fit does not see.
+
+def sample_points(band) -> np.ndarray:
+    """Lattice k (multiples of DK) covering band, one step beyond each edge."""
+    lo = np.floor(band[0] / DK) - 1
+    hi = np.ceil(band[1] / DK) + 1
+    return np.round(np.arange(lo, hi + 1) * DK, 10)
+
+
+def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
+              orders=ORDERS) -> RotorFit:
+    """Fit samples a[i] = A(k[i]) (n_k, N, N), k > 0 increasing, repeating every `period` blades.
+
+    crossings: (k, beta_deg) where a group phase sits on an acoustic resonance
+    (aero.tables.group_crossings).
+    tol: held-out error goal (default TOL_TUNED for P = 1, TOL_ALTERNATE for P = 2).
     """
-    k_lo, k_hi = _check_band(band)
-    if int(n_k) != n_k or n_k < 4:
-        raise ValueError(f"n_k must be an integer >= 4, got {n_k}")
-    k_all = np.linspace(k_lo, k_hi, 2 * int(n_k) - 1)
-    a_all = np.array([np.asarray(aero(k), dtype=complex) for k in k_all])
-    if a_all.ndim != 3 or a_all.shape[1] != a_all.shape[2]:
-        raise ValueError(f"aero(k) must return a square (N, N) matrix, got shape {a_all.shape[1:]}")
-    if not np.all(np.isfinite(a_all)):
-        raise ValueError("aero(k) returned non-finite values on the band")
-    return fit_rational_samples(k_all[::2], a_all[::2], n_lags, lag_roots, optimize,
-                                k_check=k_all[1::2], a_check=a_all[1::2])
-
-
-def fit_rational_samples(k, a, n_lags: int = 4, lag_roots=None, optimize: bool = True,
-                         k_check=None, a_check=None) -> RationalFit:
-    """Fit precomputed samples ``a[i] = A(k[i])`` (n_k, N, N); optional held-out check samples."""
     k = np.asarray(k, dtype=float)
     a = np.asarray(a, dtype=complex)
-    if int(n_lags) != n_lags or n_lags < 0:
-        raise ValueError(f"n_lags must be an integer >= 0, got {n_lags}")
-    n_terms = N_POLY + int(n_lags)
-    if 2 * k.size < n_terms:
-        raise ValueError(f"{k.size} samples cannot fit {n_terms} real coefficient matrices")
-    if lag_roots is None:
-        lag_roots = np.geomspace(max(k.min(), k.max() / 10.0), k.max(), int(n_lags))
-    roots = np.asarray(lag_roots, dtype=float).ravel()
-    if roots.size != n_lags or np.any(~np.isfinite(roots)) or np.any(roots <= 0):
-        raise ValueError(f"lag_roots must be {n_lags} finite values > 0, got {roots}")
-
-    weight = 1.0 / np.maximum(np.linalg.norm(a, axis=(1, 2)), np.finfo(float).tiny)
-    n = a.shape[1]
-    rhs = np.concatenate([(a.real * weight[:, None, None]).reshape(k.size, -1),
-                          (a.imag * weight[:, None, None]).reshape(k.size, -1)])
-
-    def solve(log_roots):
-        d = _design(k, np.exp(log_roots), weight)
-        c, *_ = np.linalg.lstsq(d, rhs, rcond=None)
-        return c, d
-
-    if optimize and roots.size:
-        def residual(log_roots):
-            c, d = solve(log_roots)
-            return (d @ c - rhs).ravel()
-        lo, hi = np.log(1e-3 * k.max()), np.log(1e2 * k.max())
-        roots = np.exp(least_squares(residual, np.clip(np.log(roots), lo, hi), bounds=(lo, hi),
-                                     x_scale=1.0, xtol=1e-12, ftol=1e-14).x)
-        order = np.argsort(roots)
-        roots = roots[order]
-    c, _ = solve(np.log(roots))
-    fit = RationalFit(roots, c.reshape(n_terms, n, n), (float(k.min()), float(k.max())), 0.0, 0.0)
-    k_err = k if k_check is None else np.concatenate([k, np.asarray(k_check, dtype=float)])
-    a_err = a if a_check is None else np.concatenate([a, np.asarray(a_check, dtype=complex)])
-    rel = (np.linalg.norm(fit(1j * k_err) - a_err, axis=(1, 2))
-           / np.linalg.norm(a_err, axis=(1, 2)))
-    return RationalFit(roots, fit.coeffs, fit.band, float(rel.max()),
-                       float(np.sqrt(np.mean(rel ** 2))))
+    if k.ndim != 1 or a.shape[:1] != k.shape or a.ndim != 3 or a.shape[1] != a.shape[2]:
+        raise ValueError(f"need k (n_k,) and a (n_k, N, N), got {k.shape} and {a.shape}")
+    if np.any(np.diff(k) <= 0) or k[0] <= 0:
+        raise ValueError("k must be positive and increasing")
+    if period not in (1, 2):
+        raise ValueError(f"period must be 1 or 2, got {period}")
+    tol = (TOL_TUNED if period == 1 else TOL_ALTERNATE) if tol is None else float(tol)
+    g = group_matrices(a, period)                            # (n_k, M, P, P)
+    m = g.shape[1]
+    scale = np.abs(g).max()
+    kk = np.concatenate([k, -k[::-1]])
+    s = 1j * kk
+    groups = []
+    for q in range(m // 2 + 1):
+        mirror = (m - q) % m
+        h = np.concatenate([g[:, q], np.conj(g[::-1, mirror])])
+        beta = 360.0 * q / m
+        needles = (tuple(kc for kc, ph in crossings if _same_phase(ph, beta))
+                   + tuple(-kc for kc, ph in crossings if _same_phase(ph, -beta)))
+        keep = np.ones(kk.size, bool)
+        for kc in needles:
+            keep &= np.abs(kk - kc) > NEEDLE
+        groups.append(_fit_group(q, beta, mirror == q, s, h, keep, scale, tol, orders, needles))
+    return RotorFit(a.shape[1], period, (float(k[0]), float(k[-1])), tuple(groups), tol, k.size)
 
 
-def _check_band(band):
-    try:
-        k_lo, k_hi = (float(v) for v in band)
-    except (TypeError, ValueError):
-        raise ValueError(f"band must be a pair (k_lo, k_hi), got {band!r}") from None
-    if not (np.isfinite(k_lo) and np.isfinite(k_hi) and 0.0 <= k_lo < k_hi):
-        raise ValueError(f"band must satisfy 0 <= k_lo < k_hi (finite), got {band!r}")
-    return k_lo, k_hi
+def _same_phase(phase_deg, beta_deg):
+    return abs((phase_deg - beta_deg + 180.0) % 360.0 - 180.0) < 1e-6
+
+
+def _fit_group(q, beta, self_conj, s, h, keep, scale, tol, orders, needles) -> GroupFit:
+    train = keep & (np.arange(s.size) % 2 == 0)
+    check = keep & ~train
+    best = None
+    for n in orders:
+        if 2 * n + 2 > train.sum():
+            break
+        f = vector_fit(s[train], h[train], n, linear=True)
+        err = _error(f, s[check], h[check], scale)
+        if best is None or err < best[1]:
+            best = (n, err)
+        if err <= tol:
+            break
+    n, held = best
+    f = vector_fit(s[keep], h[keep], n, linear=True)
+    return GroupFit(q, beta, self_conj, f, _error(f, s[keep], h[keep], scale), held, needles)
+
+
+def _error(f, s, h, scale) -> float:
+    return float(np.abs(f(s) - h).max() / scale) if s.size else 0.0
+
+
+def aero_period(a, rtol: float = 1e-9) -> int:
+    """1 if the (…, N, N) samples are circulant, else 2 (block-circulant with 2 x 2 blocks)."""
+    a = np.asarray(a, dtype=complex)
+    shifted = np.roll(np.roll(a, 1, axis=-1), 1, axis=-2)
+    return 1 if np.allclose(shifted, a, rtol=0, atol=rtol * np.abs(a).max()) else 2
+
+
+def fit_aero(aero, structure, k_ref: float, band=None, tol: float | None = None,
+             workers: int = 1) -> RotorFit:
+    """Sample ``aero`` (callable k -> (N, N), or aero.tables.RotorAero, whose many() computes in
+    `workers` processes and whose cascade gives the resonance needles) on the lattice covering
+    `band` (default band_for the structure at k_ref) and fit it.  The group period is 2 if the
+    aerodynamics or the structure alternate, else 1."""
+    from ..aero.tables import group_crossings     # aerodynamics: one floor below
+
+    band = band_for(structure.freq_ratio, k_ref) if band is None else band
+    k = sample_points(band)
+    if hasattr(aero, "many"):
+        a = aero.many(k, workers)
+    else:
+        a = np.array([np.asarray(aero(x), dtype=complex) for x in k])
+    if a.ndim != 3 or a.shape[1:] != (structure.n_blades,) * 2:
+        raise ValueError(f"aero(k) must return ({structure.n_blades}, {structure.n_blades}) "
+                         f"matrices, got {a.shape[1:]}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("aero(k) returned non-finite values on the band")
+    period = aero_period(a)
+    if period == 1 and not structure.repeats(1) and structure.n_blades % 2 == 0 \
+            and structure.repeats(2):
+        period = 2
+    crossings = (group_crossings(aero.cascade, structure.n_blades, period, k[0], k[-1])
+                 if hasattr(aero, "cascade") else ())
+    return fit_rotor(k, a, period, crossings, tol)

@@ -14,9 +14,33 @@ from ..record import SimulationRecord
 from ..rotor import RotorStructure
 from ..checks import blade_index, finite, positive
 from .excitation import BladeState, EngineOrderForcing, white_noise
-from .integrate import Stepper, check_time_step
-from .rfa import RationalFit, fit_rational
-from .statespace import build_state_space
+from .integrate import BlockStepper, Stepper, check_time_step
+from .rfa import RotorFit, fit_aero
+from .statespace import StateSpaceModel, build_state_space
+
+
+class _DenseStepper:
+    """Stepper of the whole (dense) model with BlockStepper's interface."""
+
+    def __init__(self, model: StateSpaceModel, dt_tau: float):
+        self.model = model
+        self.stepper = Stepper.from_matrices(model.a, model.b, model.c, model.d, dt_tau)
+        self.dt = self.stepper.dt
+
+    def initial_state(self, angle, rate):
+        n = self.model.n_blades
+        x = np.zeros(self.model.n_states)
+        x[:n], x[n:2 * n] = angle, rate
+        return x
+
+    def impulse(self, blade_moment):
+        return self.model.b @ blade_moment
+
+    def output(self, x):
+        return self.model.c @ x
+
+    def run(self, x0, u, n_steps):
+        return self.stepper.run(x0, u, n_steps)
 
 
 @dataclass(frozen=True)
@@ -61,19 +85,18 @@ class StateBlock:
 class Simulator:
     """Rotor in the time domain, stepped in blocks.
 
-    aero: callable k -> (N, N) complex moment matrix (fitted on `band`, default
-    [0.5 min, 1.5 max] of the blade frequencies k_ref freq_ratio) or a ready RationalFit.
+    aero: a ready RotorFit, or what timedomain.rfa.fit_aero samples (a callable k -> (N, N)
+    complex moment matrix, or an aero.tables.RotorAero) on `band` (default rfa.band_for).
     forcing: optional EngineOrderForcing applied on every step; seed: for white noise.
+    The model is stepped block by block in the cell-phase basis when the structure repeats with
+    the aerodynamics (BlockStepper), else as one dense system (Stepper).
     """
 
     def __init__(self, structure: RotorStructure, aero, k_ref: float, dt_tau: float, band=None,
-                 n_lags: int = 4, forcing: EngineOrderForcing | None = None, seed=None):
+                 forcing: EngineOrderForcing | None = None, seed=None, workers: int = 1):
         kappa = structure.freq_ratio * positive("k_ref", k_ref)
-        if isinstance(aero, RationalFit):
-            self.fit = aero
-        else:
-            band = (0.5 * kappa.min(), 1.5 * kappa.max()) if band is None else band
-            self.fit = fit_rational(aero, band, n_lags)
+        self.fit = aero if isinstance(aero, RotorFit) else fit_aero(aero, structure, k_ref, band,
+                                                                     workers=workers)
         lo, hi = self.fit.band
         if kappa.min() < lo or kappa.max() > hi:
             raise ValueError(f"band must contain the blade frequencies k = {kappa.min():.4g}.."
@@ -82,10 +105,12 @@ class Simulator:
         self.model = build_state_space(structure, self.fit, k_ref)
         if forcing is not None:
             check_time_step(dt_tau, forcing.frequency * self.model.k_ref, "engine-order forcing")
-        self.stepper = Stepper.from_model(self.model, dt_tau)
+        self.modes = self.model.modes()
+        check_time_step(dt_tau, float(np.abs(self.modes.s.imag).max()))
+        self.stepper = (BlockStepper.from_model(self.model, dt_tau) if self.model.basis is not None
+                        else _DenseStepper(self.model, dt_tau))
         self.forcing = forcing
         self.rng = np.random.default_rng(seed)
-        self.modes = self.model.modes()
         self.reset()
 
     @property
@@ -103,18 +128,20 @@ class Simulator:
     def reset(self, initial_state: BladeState | None = None) -> None:
         """Start at tau = 0 from blade angles and rates (default rest), aerodynamic lags at rest."""
         n = self.n_blades
-        self.state = np.zeros(self.model.a.shape[0])
+        angle, rate = np.zeros(n), np.zeros(n)
         if initial_state is not None:
             if initial_state.n_blades != n:
                 raise ValueError(f"initial_state has {initial_state.n_blades} blades, "
                                  f"the rotor {n}")
-            self.state[:n], self.state[n:2 * n] = initial_state.angle, initial_state.rate
+            angle, rate = initial_state.angle, initial_state.rate
+        self.state = self.stepper.initial_state(angle, rate)
         self.steps = 0
 
     def kick(self, blade: int, amplitude: float) -> None:
         """Impulsive moment int C_M dtau = amplitude on `blade`, now."""
-        column = self.model.b[:, blade_index(blade, self.n_blades)]
-        self.state = self.state + column * finite("kick amplitude", amplitude)
+        impulse = np.zeros(self.n_blades)
+        impulse[blade_index(blade, self.n_blades)] = finite("kick amplitude", amplitude)
+        self.state = self.state + self.stepper.impulse(impulse)
 
     def step(self, n_steps: int, noise_intensity: float = 0.0,
              rng: np.random.Generator | None = None) -> StateBlock:
@@ -138,7 +165,7 @@ class Simulator:
 
     def output(self) -> np.ndarray:
         """Angle, rate and aerodynamic moment now (3N,), without external moments."""
-        return self.model.c @ self.state
+        return self.stepper.output(self.state)
 
     def eigen_modes(self) -> list:
         """[ModeEstimate] of the model (d + i nu = s / k_ref), sorted by travelling-wave label."""
@@ -147,8 +174,8 @@ class Simulator:
 
 def simulate(structure: RotorStructure, aero, k_ref: float, dt_tau: float, duration_tau: float,
              *, initial: BladeState | None = None, kicks=(), noise_intensity: float = 0.0,
-             forcing: EngineOrderForcing | None = None, seed=None, band=None, n_lags: int = 4,
-             scales: Scales = Scales()) -> SimulationRecord:
+             forcing: EngineOrderForcing | None = None, seed=None, band=None,
+             scales: Scales = Scales(), workers: int = 1) -> SimulationRecord:
     """A whole run from tau = 0 to duration_tau (samples every dt_tau, the initial one included;
     its moment is the aerodynamic one of the initial state).
 
@@ -157,7 +184,7 @@ def simulate(structure: RotorStructure, aero, k_ref: float, dt_tau: float, durat
     detune_sim.identify).
     """
     positive("duration_tau", duration_tau)
-    sim = Simulator(structure, aero, k_ref, dt_tau, band, n_lags, forcing, seed)
+    sim = Simulator(structure, aero, k_ref, dt_tau, band, forcing, seed, workers)
     n_steps = int(round(duration_tau / sim.dt_tau))
     if n_steps < 1:
         raise ValueError(f"duration_tau = {duration_tau:g} is shorter than dt_tau = {dt_tau:g}")
@@ -185,8 +212,7 @@ def simulate(structure: RotorStructure, aero, k_ref: float, dt_tau: float, durat
     params = {
         "k_ref": float(k_ref), "dt_tau": sim.dt_tau, "duration_tau": n_steps * sim.dt_tau,
         "omega_0_rad_s": float(k_ref) / to_s, "period": sim.model.period,
-        "band": list(sim.fit.band), "lag_roots": sim.fit.lag_roots.tolist(),
-        "fit_max_rel_error": sim.fit.max_rel_error,
+        "fit": {**sim.fit.as_json(), "n_states": sim.model.n_states},
         "structure": {f: getattr(structure, f).tolist()
                       for f in ("mass_ratio", "r_alpha", "freq_ratio", "damping")},
         "initial": None if initial is None else {"angle": initial.angle.tolist(),
@@ -198,4 +224,5 @@ def simulate(structure: RotorStructure, aero, k_ref: float, dt_tau: float, durat
     }
     return SimulationRecord(time_s=tau * to_s, tau=tau, angle=angle, velocity=velocity / to_s,
                             moment=moment * scales.moment_factor, moment_unit=scales.moment_unit,
-                            params=params, modes_eig=sim.eigen_modes())
+                            params=params, modes_eig=sim.eigen_modes(),
+                            mode_shapes=sim.modes.shapes)

@@ -2,36 +2,38 @@
 
 Per blade j (paper eq. 6 divided by pi rho b^4 (U/c)^2, b = c/2, ' = d/dtau):
 
-    mu_j r_j^2 (alpha_j'' + 2 g_j kappa_j alpha_j' + kappa_j^2 alpha_j) = (8/pi) (M_aero_j + u_j)
+    I_j (alpha_j'' + 2 g_j kappa_j alpha_j' + kappa_j^2 alpha_j) = (8/pi) (M_aero_j + u_j)
 
-with 8/pi = (1/2 rho U^2 c^2) / (pi rho b^4 (U/c)^2) (stability.AERO_FACTOR),
-kappa_j = freq_ratio_j k_ref (omega_j c / U), M_aero = A(s) alpha from the Roger fit (C_M on
-1/2 rho U^2 c^2) and u an external moment in the same units.  The structural damping of the paper
-(stiffness times 1 + 2 i g) is replaced by the equivalent viscous damping 2 g kappa_j alpha'
-(equal at the blade's own frequency; both shift d by -g freq_ratio_j to first order).
+with I_j = mu_j r_j^2, 8/pi = (1/2 rho U^2 c^2) / (pi rho b^4 (U/c)^2) (stability.AERO_FACTOR),
+kappa_j = freq_ratio_j k_ref (omega_j c / U), M_aero = A(s) alpha (C_M on 1/2 rho U^2 c^2) from
+the per-group rational fit of timedomain.rfa, and u an external moment in the same units.  The
+paper's structural damping (stiffness times 1 + 2 i g) is the equivalent viscous 2 g kappa alpha'
+(equal at the blade's own frequency).
 
-States: x = [alpha (N), alpha' (N), lag states w_1 .. w_L (N each)] in a chain (Newton form):
-w_1' = alpha' - b_1 w_1, w_k' = w_(k-1) - b_k w_k, so that w_k = s / prod_(j<=k) (s + b_j) alpha.
-The Roger lag terms are sum_l A_lag,l s/(s + b_l) = sum_k D_k w_k with
-D_k = sum_(l>=k) A_lag,l prod_(j<k) (b_j - b_l): the same transfer function as the parallel
-form x_l = s/(s + b_l) alpha, but well conditioned.  With clustered lag roots (fits of cascade
-data give e.g. b = 1.216, 1.220, 1.267, 1.311) the A_lag,l are ~1e6 and cancel to an O(1) sum;
-the parallel form's state matrix is then so non-normal (norm 3e5, ||expm(a dt)^32|| ~ 3e5) that
-the rounding of the stepper's matrix powers moves the simulated poles by several % of d, while
-the chain form keeps both norms O(10).  Outputs y = C x + D u: angle (rad), rate dalpha/dtau
-(rad per unit tau) and aerodynamic moment C_M.  An eigenvalue s (1/tau) gives eq. (8) as
-p = s / k_ref = d + i nu (i omega/omega_0; d > 0 unstable).
+Aerodynamic states.  For each representative group q (rfa), a_q = (P/N) E_q^H alpha and
+w_qj' = p_qj w_qj + a_q (P complex states per pole), G_q a_q = D_q a_q + L_q a_q' + sum_j R_qj w_qj;
+the moment is M = sum_q c_q Re(E_q G_q a_q), c_q = 2 for a group with a distinct mirror (it
+stands for both), 1 for a self-mirrored one.  The complex w are kept as real and imaginary parts,
+so the model is real: x = [alpha (N), alpha' (N), Re w, Im w (per group)].  Outputs
+y = C x: angle (rad), rate dalpha/dtau (rad per unit tau) and aerodynamic moment C_M; no
+feedthrough.  An eigenvalue s (1/tau) gives eq. (8) as p = s / k_ref = d + i nu.
+
+Blocks.  When the structure repeats every P blades too, the real cell-phase basis U (orthonormal:
+E_q / sqrt(M) for self-mirrored q, sqrt 2 Re and Im of it otherwise) makes the model block
+diagonal, one block per representative group: ``blocks`` returns them for the block stepper.
 """
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import positive
 from ..identify import label_modes
 from ..record import ModeEstimate
 from ..rotor import RotorStructure
 from ..stability import AERO_FACTOR
-from ..checks import positive
-from .rfa import RationalFit
+from .rfa import RotorFit
+
+BLOCK_CHECK = 1e-9      # largest off-block coupling (relative) accepted for the block form
 
 
 @dataclass(frozen=True)
@@ -54,8 +56,25 @@ class Modes:
 
 
 @dataclass(frozen=True)
+class Block:
+    """One block of the model in the cell-phase basis: states `states` of the transformed model
+    (x~ = S^T x), its coordinates `coords` among U's columns; a, b (inputs: U^T u at coords),
+    c (outputs: angle, rate, moment at coords, 3 len(coords) rows)."""
+
+    coords: np.ndarray
+    states: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+
+
+@dataclass(frozen=True)
 class StateSpaceModel:
-    """x' = a x + b u, y = c x + d u (tau units); u: external moments C_M, (N,)."""
+    """x' = a x + b u, y = c x + d u (tau units); u: external moments C_M, (N,).
+
+    basis: the real cell-phase basis U (N, N) when the model is block diagonal in it (structure
+    and aerodynamics repeat every `period` blades), else None; group_of: the group index (0..M//2)
+    of each column of U."""
 
     a: np.ndarray
     b: np.ndarray
@@ -64,81 +83,155 @@ class StateSpaceModel:
     n_blades: int
     k_ref: float
     period: int
+    basis: np.ndarray | None = None
+    group_states: tuple = ()      # per group: indices of its aerodynamic states in x
+    group_of: np.ndarray | None = None
 
-    def modes(self) -> Modes:
-        """The N structural modes: Im s >= 0, largest share of the eigenvector in alpha and
-        alpha'/|s| (lag modes barely move the blades); labelled as identify.ModalBasis
-        .travelling_waves(N, period) labels them."""
+    @property
+    def n_states(self) -> int:
+        return self.a.shape[0]
+
+    def blocks(self) -> list:
+        """The model as independent Blocks (requires basis)."""
+        if self.basis is None:
+            raise ValueError("the structure does not repeat with the aerodynamics: no block form")
         n = self.n_blades
-        s, v = np.linalg.eig(self.a)
-        angle = v[:n]
-        motion = np.linalg.norm(angle, axis=0) * (1.0 + np.abs(s))
-        share = motion / np.linalg.norm(v, axis=0)
-        candidates = np.flatnonzero(s.imag >= -1e-12 * np.abs(s).max())
-        pick = candidates[np.argsort(share[candidates])[::-1][:n]]
-        shapes = angle[:, pick] / np.linalg.norm(angle[:, pick], axis=0)
-        labels, order = label_modes(shapes, s[pick].imag, self.period)
-        return Modes(s[pick][order], shapes[:, order], [labels[i] for i in order], self.k_ref)
+        u = self.basis
+        dim = self.n_states
+        s = np.eye(dim)
+        s[:n, :n] = u
+        s[n:2 * n, n:2 * n] = u
+        at = s.T @ self.a @ s
+        bt = s.T @ self.b @ u
+        ct = np.kron(np.eye(3), u.T) @ self.c @ s
+        out, used = [], np.zeros(dim, bool)
+        for g, aero in enumerate(self.group_states):
+            coords = np.flatnonzero(self.group_of == g)
+            states = np.concatenate([coords, n + coords, aero]).astype(int)
+            used[states] = True
+            rows = np.concatenate([coords, n + coords, 2 * n + coords])
+            out.append(Block(coords, states, at[np.ix_(states, states)],
+                             bt[np.ix_(states, coords)], ct[np.ix_(rows, states)]))
+        mask = np.zeros((dim, dim), bool)
+        for blk in out:
+            mask[np.ix_(blk.states, blk.states)] = True
+        leak = np.abs(np.where(mask, 0.0, at)).max()
+        if not used.all() or leak > BLOCK_CHECK * max(np.abs(at).max(), 1.0):
+            raise ValueError(f"model is not block diagonal in the cell-phase basis ({leak:.2e})")
+        return out
+
+    def modes(self) -> "Modes":
+        """The N structural modes (Im s >= 0): per block (or for the whole model) the
+        eigenvalues with the largest residue from moment input to blade angle, as many as the
+        block has angle coordinates; labelled as identify.ModalBasis.travelling_waves(N, period)
+        labels them."""
+        n = self.n_blades
+        if self.basis is not None:
+            blocks = self.blocks()
+            found = [_structural(blk.a, blk.b, blk.c[:blk.coords.size], blk.coords.size)
+                     for blk in blocks]
+            s = np.concatenate([f[0] for f in found])
+            shapes = np.concatenate([self.basis[:, blk.coords] @ f[1]
+                                     for blk, f in zip(blocks, found)], axis=1)
+        else:
+            s, shapes = _structural(self.a, self.b, self.c[:n], n)
+        shapes = shapes / np.linalg.norm(shapes, axis=0)
+        labels, order = label_modes(shapes, s.imag, self.period)
+        return Modes(s[order], shapes[:, order], [labels[i] for i in order], self.k_ref)
+
+    def eigenvalues(self) -> np.ndarray:
+        """Every eigenvalue s (1/tau) of the model."""
+        if self.basis is not None:
+            return np.concatenate([np.linalg.eigvals(blk.a) for blk in self.blocks()])
+        return np.linalg.eigvals(self.a)
 
 
-def build_state_space(structure: RotorStructure, fit: RationalFit, k_ref: float) -> StateSpaceModel:
-    """Assemble the model for a structure, a Roger fit with the same blade count, and k_ref > 0."""
+def _structural(a, b, c_angle, count):
+    """`count` eigenvalues with Im s >= 0 of largest |residue| ||C v|| ||w^H B|| / |w^H v|, and
+    their angle shapes C v."""
+    s, v = np.linalg.eig(a)
+    w = np.linalg.inv(v)                         # rows: left eigenvectors, w v = I
+    residue = np.linalg.norm(c_angle @ v, axis=0) * np.linalg.norm(w @ b, axis=1)
+    candidates = np.flatnonzero(s.imag >= -1e-12 * np.abs(s).max())
+    pick = candidates[np.argsort(residue[candidates])[::-1][:count]]
+    return s[pick], c_angle @ v[:, pick]
+
+
+def cell_basis(n_blades: int, period: int):
+    """Real orthonormal cell-phase basis U (N, N) and the representative group of each column.
+
+    Columns for group q (beta_q = 2 pi q / M): the P columns E_q[:, p] / sqrt(M) if q is its own
+    mirror, else sqrt(2/M) Re E_q[:, p] and sqrt(2/M) Im E_q[:, p]."""
+    m = n_blades // period
+    cells = np.arange(n_blades) // period
+    slot = np.arange(n_blades) % period
+    cols, group = [], []
+    for q in range(m // 2 + 1):
+        phase = np.exp(2j * np.pi * q * cells / m)
+        mirror = (m - q) % m == q
+        for p in range(period):
+            e = np.where(slot == p, phase, 0.0)
+            if mirror:
+                cols.append(e.real / np.sqrt(m))
+                group.append(q)
+            else:
+                cols += [np.sqrt(2.0 / m) * e.real, np.sqrt(2.0 / m) * e.imag]
+                group += [q, q]
+    return np.array(cols).T, np.array(group)
+
+
+def build_state_space(structure: RotorStructure, fit: RotorFit, k_ref: float) -> StateSpaceModel:
+    """Assemble the real model for a structure, a RotorFit with the same blade count, k_ref > 0."""
     n = structure.n_blades
     if fit.n_blades != n:
         raise ValueError(f"aerodynamic fit has {fit.n_blades} blades, structure has {n}")
     k_ref = positive("k_ref", k_ref)
+    period, m = fit.period, fit.n_cells
     inertia = structure.inertia
     kappa = structure.freq_ratio * k_ref
-    a0, a1, a2, lags = fit.coeffs[0], fit.coeffs[1], fit.coeffs[2], fit.coeffs[3:]
-    m_eff = np.diag(inertia) - AERO_FACTOR * a2
-    if np.linalg.cond(m_eff) > 1e8 or np.any(np.linalg.eigvals(m_eff).real <= 0):
-        raise ValueError("inertia minus aerodynamic mass (8/pi A2) is not positive definite: "
-                         "refit A(k) on a band that does not produce a large A2")
-    inv = np.linalg.inv(m_eff)
-    n_lag = fit.n_lags
-    dim = n * (2 + n_lag)
-    eye = np.eye(n)
+    cells = np.arange(n) // period
+    slot = np.arange(n) % period
+    aero_const = np.zeros((n, n))
+    aero_rate = np.zeros((n, n))
+    dyn, inp, out = [], [], []                  # per group: (A_w, B_w from alpha, C_w to moment)
+    for gf in fit.groups:
+        q, f = gf.q, gf.fit
+        e = np.where(slot[:, None] == np.arange(period)[None, :],
+                     np.exp(2j * np.pi * q * cells / m)[:, None], 0.0)      # E_q (N, P)
+        t = (period / n) * e.conj().T                                      # a_q = T alpha
+        c_q = 1.0 if gf.self_conjugate else 2.0
+        aero_const += c_q * (e @ f.const @ t).real
+        aero_rate += c_q * (e @ f.linear @ t).real
+        lam = np.repeat(f.poles, period)                                   # (n_w,)
+        b_w = np.tile(t, (f.n_poles, 1))                                   # (n_w, N)
+        c_w = c_q * e @ np.concatenate(list(f.residues), axis=1)           # (N, n_w)
+        a_w = np.block([[np.diag(lam.real), -np.diag(lam.imag)],
+                        [np.diag(lam.imag), np.diag(lam.real)]])
+        dyn.append(a_w)
+        inp.append(np.concatenate([b_w.real, b_w.imag]))
+        out.append(np.concatenate([c_w.real, -c_w.imag], axis=1))
+    n_aero = sum(x.shape[0] for x in dyn)
+    dim = 2 * n + n_aero
+    inv = AERO_FACTOR / inertia
     a = np.zeros((dim, dim))
-    a[:n, n:2 * n] = eye
-    a[n:2 * n, :n] = inv @ (AERO_FACTOR * a0 - np.diag(inertia * kappa ** 2))
-    a[n:2 * n, n:2 * n] = inv @ (AERO_FACTOR * a1
-                                 - np.diag(inertia * 2 * structure.damping * kappa))
-    chain = _chain_coefficients(fit.lag_roots, lags)
-    for k in range(n_lag):
-        sl = slice((2 + k) * n, (3 + k) * n)
-        a[n:2 * n, sl] = AERO_FACTOR * inv @ chain[k]
-        a[sl, (1 + k) * n:(2 + k) * n] = eye          # driven by alpha' (k = 0) or w_(k-1)
-        a[sl, sl] = -fit.lag_roots[k] * eye
+    a[:n, n:2 * n] = np.eye(n)
+    moment = np.zeros((n, dim))
+    moment[:, :n] = aero_const
+    moment[:, n:2 * n] = aero_rate
+    groups, at = [], 2 * n
+    for a_w, b_w, c_w in zip(dyn, inp, out):
+        sl = slice(at, at + a_w.shape[0])
+        a[sl, sl] = a_w
+        a[sl, :n] = b_w
+        moment[:, sl] = c_w
+        groups.append(np.arange(sl.start, sl.stop))
+        at = sl.stop
+    a[n:2 * n] = inv[:, None] * moment
+    a[n:2 * n, :n] -= np.diag(kappa ** 2)
+    a[n:2 * n, n:2 * n] -= np.diag(2 * structure.damping * kappa)
     b = np.zeros((dim, n))
-    b[n:2 * n] = AERO_FACTOR * inv
-    # moment = A0 alpha + A1 alpha' + sum D_k w_k + A2 alpha'', alpha'' = a[n:2n] x + b[n:2n] u
-    c_moment = np.concatenate([a0, a1, *chain], axis=1) + a2 @ a[n:2 * n]
-    c = np.concatenate([np.eye(2 * n, dim), c_moment])
-    d = np.concatenate([np.zeros((2 * n, n)), a2 @ b[n:2 * n]])
-    return StateSpaceModel(a, b, c, d, n, k_ref, _period(structure, fit))
-
-
-def _chain_coefficients(roots: np.ndarray, lags: np.ndarray) -> np.ndarray:
-    """D_k (L, N, N) with sum_l A_lag,l s/(s + b_l) = sum_k D_k s / prod_(j<=k) (s + b_j):
-    s/(s + b_l) = sum_(k<=l) prod_(j<k) (b_j - b_l) s / prod_(j<=k) (s + b_j)."""
-    n_lag = roots.size
-    weight = np.zeros((n_lag, n_lag))              # [l, k] = prod_(j<k) (b_j - b_l), k <= l
-    for l in range(n_lag):
-        weight[l, :l + 1] = np.cumprod(np.concatenate([[1.0], roots[:l] - roots[l]]))
-    return np.tensordot(weight.T, lags, 1)
-
-
-def _period(structure: RotorStructure, fit: RationalFit) -> int:
-    """Smallest P dividing N for which the rotor is unchanged when renumbered by P blades."""
-    n = structure.n_blades
-    props = np.stack([structure.mass_ratio, structure.r_alpha, structure.freq_ratio,
-                      structure.damping])
-    for p in range(1, n + 1):
-        if n % p:
-            continue
-        shifted = np.roll(np.roll(fit.coeffs, p, axis=1), p, axis=2)
-        scale = 1e-12 * np.abs(fit.coeffs).max()
-        if (np.allclose(np.roll(props, p, axis=1), props, rtol=1e-12, atol=0)
-                and np.allclose(shifted, fit.coeffs, rtol=1e-9, atol=scale)):
-            return p
-    return n
+    b[n:2 * n] = np.diag(inv)
+    c = np.concatenate([np.eye(2 * n, dim), moment])
+    d = np.zeros((3 * n, n))
+    basis, group_of = cell_basis(n, period) if structure.repeats(period) else (None, None)
+    return StateSpaceModel(a, b, c, d, n, k_ref, period, basis, tuple(groups), group_of)

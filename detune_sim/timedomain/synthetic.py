@@ -62,11 +62,14 @@ class SyntheticAero:
 
 
 def demo_aero(n_blades: int = 12, period: int = 1) -> SyntheticAero:
-    """Smooth model aerodynamics, unstable near sigma = 0..60 deg at k ~ 1 (period 1 or 2)."""
-    base = (Influence(0, a=-0.3, b=-0.3, c=-0.02, d=0.05, e=0.3),
+    """Smooth model aerodynamics, unstable near sigma = 0..60 deg at k ~ 1 (period 1 or 2).
+
+    No s^2 (apparent mass) terms: each cell-phase group is then exactly D + E s + 2 poles, the
+    form timedomain.rfa fits, so tests can check the fit and the model against exact roots."""
+    base = (Influence(0, a=-0.3, b=-0.3, d=0.05, e=0.3),
             Influence(1, a=0.1, b=0.25, d=0.04, e=0.8),
             Influence(-1, a=-0.05, b=0.1),
-            Influence(2, b=0.05, c=0.005))
+            Influence(2, b=0.05))
     if period == 1:
         return SyntheticAero(n_blades, base)
     if period != 2:

@@ -1,0 +1,197 @@
+"""The rotor's aerodynamic tables: A(k), the N x N moment matrix of one cascade at real k.
+
+``RotorAero`` computes A(k) with the cascade solver (C_M on 1/2 rho U^2 c^2 per rad, conventions
+.py), keeps every value in memory and, with a cache directory, on disk: one ``.npz`` per geometry,
+flow, elastic axis, blade count and discretisation (the key is stored in the file and its hash
+names it), holding the k computed so far.  Writes go to a temporary file renamed over the old
+one (a reader never sees half a file) after merging what another process may have added.
+The default directory is $DETUNE_SIM_CACHE, else $XDG_CACHE_HOME/detune_sim, else
+~/.cache/detune_sim; ``cache_dir=None`` keeps the tables in memory only.
+"""
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, replace
+from functools import partial
+import hashlib
+import json
+from multiprocessing import get_context
+import os
+from pathlib import Path
+import tempfile
+
+import numpy as np
+
+from .cascade import CascadeSolver, Discretisation
+from .influence import rotor_matrix_from_phases, rotor_phases
+from .resonance import resonance_crossings
+
+SWEEP_DISC = Discretisation(cells=50, periods=40)
+CACHE_ENV = "DETUNE_SIM_CACHE"
+FORMAT = 1                      # bump when the stored values change meaning
+
+
+def default_cache_dir() -> Path:
+    """$DETUNE_SIM_CACHE, else $XDG_CACHE_HOME/detune_sim, else ~/.cache/detune_sim."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "detune_sim"
+
+
+def clear_cache(cache_dir=None) -> int:
+    """Remove the table files in cache_dir (default directory); returns how many."""
+    d = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    files = list(d.glob("aero-*.npz")) if d.is_dir() else []
+    for f in files:
+        f.unlink(missing_ok=True)
+    return len(files)
+
+
+def _solver_fingerprint() -> str:
+    """Hash of the solver's source: tables computed by another version are not reused."""
+    h = hashlib.sha256()
+    for name in ("cascade.py", "kernels.py", "tail.py", "influence.py"):
+        h.update((Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+_FINGERPRINT = _solver_fingerprint()
+
+
+def _key(cascade, n_blades, disc) -> dict:
+    return {"format": FORMAT, "solver": _FINGERPRINT, "cascade": asdict(cascade),
+            "n_blades": int(n_blades), "disc": asdict(disc)}
+
+
+class RotorAero:
+    """A(k_full) of one cascade for an N-blade rotor, cached per k (callable for stability.py).
+
+    ``x0s``: further elastic axes to compute with the same solver at every k (the kernels do not
+    depend on x0), so that parameter sets differing only in x0 share the expensive set-up; their
+    matrices are handed to the RotorAero views in ``self.siblings`` (see ``for_x0``).
+    cache_dir: directory of the on-disk tables, "default" for default_cache_dir(), None: memory.
+    """
+
+    def __init__(self, cascade, n_blades, disc=SWEEP_DISC, x0s=(), cache_dir="default"):
+        self.cascade, self.n_blades, self.disc = cascade, n_blades, disc
+        self.cache_dir = default_cache_dir() if cache_dir == "default" else (
+            None if cache_dir is None else Path(cache_dir))
+        self.cache = {}
+        self.siblings = {cascade.x0: self}
+        self._load()
+        for x0 in x0s:
+            self.for_x0(x0)
+
+    @property
+    def period(self) -> int:
+        return self.cascade.period
+
+    def for_x0(self, x0):
+        """The RotorAero of the same geometry with elastic axis x0, sharing the solves."""
+        if x0 not in self.siblings:
+            other = RotorAero.__new__(RotorAero)
+            other.cascade, other.n_blades, other.disc = replace(self.cascade, x0=x0), self.n_blades, self.disc
+            other.cache_dir, other.cache, other.siblings = self.cache_dir, {}, self.siblings
+            other._load()
+            self.siblings[x0] = other
+        return self.siblings[x0]
+
+    def __call__(self, k):
+        key = round(float(k), 12)
+        if key not in self.cache:
+            for x0, a in _rotor_matrices(self.cascade, self.n_blades, self.disc, self._missing(key), key).items():
+                self.siblings[x0].cache[key] = a
+            self._save_all()
+        return self.cache[key]
+
+    def many(self, ks, workers=1) -> np.ndarray:
+        """(n_k, N, N) at ks, computing the missing ones with `workers` processes."""
+        self.prefetch(ks, workers)
+        return np.array([self(k) for k in ks])
+
+    def _missing(self, key):
+        return [x0 for x0, s in self.siblings.items() if key not in s.cache]
+
+    def prefetch(self, ks, workers):
+        """Fill the caches (every sibling x0) at ks with `workers` processes; the solves at
+        different k are independent."""
+        todo = sorted({round(float(k), 12) for k in ks}
+                      - set.intersection(*(set(s.cache) for s in self.siblings.values())))
+        if not todo:
+            return
+        if workers < 2 or len(todo) < 4:
+            for k in todo:
+                for x0, a in _rotor_matrices(self.cascade, self.n_blades, self.disc, self._missing(k), k).items():
+                    self.siblings[x0].cache[k] = a
+        else:
+            job = partial(_rotor_matrices, self.cascade, self.n_blades, self.disc, list(self.siblings))
+            with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
+                for k, mats in zip(todo, pool.map(job, todo, chunksize=max(1, len(todo) // (4 * workers)))):
+                    for x0, a in mats.items():
+                        self.siblings[x0].cache.setdefault(k, a)
+        self._save_all()
+
+    # ------------------------------------------------------------------ disk
+    @property
+    def path(self) -> Path | None:
+        if self.cache_dir is None:
+            return None
+        text = json.dumps(_key(self.cascade, self.n_blades, self.disc), sort_keys=True)
+        return self.cache_dir / f"aero-{hashlib.sha256(text.encode()).hexdigest()[:20]}.npz"
+
+    def _read(self) -> dict:
+        path = self.path
+        if path is None or not path.exists():
+            return {}
+        try:
+            with np.load(path) as f:
+                if json.loads(str(f["key"])) != _key(self.cascade, self.n_blades, self.disc):
+                    return {}
+                return {round(float(k), 12): a for k, a in zip(f["k"], f["a"])}
+        except (OSError, ValueError, KeyError):
+            return {}                      # unreadable: recomputed, then overwritten
+
+    def _load(self):
+        for k, a in self._read().items():
+            self.cache.setdefault(k, a)
+
+    def _save(self):
+        path = self.path
+        if path is None or not self.cache:
+            return
+        disk = self._read()
+        merged = {**disk, **self.cache}
+        if path.exists() and len(merged) == len(disk):
+            return
+        ks = np.array(sorted(merged))
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+            with os.fdopen(fd, "wb") as f:
+                np.savez(f, k=ks, a=np.array([merged[k] for k in ks]),
+                         key=json.dumps(_key(self.cascade, self.n_blades, self.disc)))
+            os.replace(tmp, path)
+        except OSError:
+            pass                           # a read-only cache only costs recomputation
+
+    def _save_all(self):
+        for s in self.siblings.values():
+            s._save()
+
+
+def _rotor_matrices(cascade, n_blades, disc, x0s, k):
+    """{x0: N x N rotor matrix} at k for each elastic axis, from one solver set-up."""
+    s = CascadeSolver(cascade, k, disc)
+    phi = rotor_phases(n_blades, s.types)
+    out = {}
+    for x0 in x0s:
+        resp = s.tuned(phi, x0=x0).cm if s.types == 1 else s.pair(phi, x0=x0).cm_matrix
+        out[x0] = rotor_matrix_from_phases(resp, n_blades, s.types)
+    return out
+
+
+def group_crossings(cascade, n_blades, period, k_min, k_max) -> list:
+    """(k, beta_deg): acoustic-resonance crossings on [k_min, k_max] as phases of cells of
+    `period` blades (a cascade phase phi of period P_c is the cell phase phi period / P_c)."""
+    ratio = period // cascade.period
+    return [(k, float((ph * ratio + 180.0) % 360.0 - 180.0))
+            for k, ph, _ in resonance_crossings(cascade, n_blades, k_min, k_max)]
