@@ -160,8 +160,9 @@ def test_bad_k_and_discretisation():
 
 def test_jump_points_are_closed_under_the_shifts():
     """Every tracked jump point maps to a jump point (or off the chord) under every shift, so the
-    cell edges carry all Mach-wave discontinuities (no cap reached for the default geometry)."""
-    s = CascadeSolver(Cascade(), 1.0, COARSE)
+    cell edges carry all Mach-wave discontinuities (no cap reached for the default geometry),
+    when the whole closure is asked for (reflections=None)."""
+    s = CascadeSolver(Cascade(), 1.0, Discretisation(cells=50, periods=40, reflections=None))
     pts = np.concatenate([[0.0, 1.0], s.jump_points])
     for src in s.sources:
         if 0 < abs(src.shift) < 1:
@@ -169,4 +170,5 @@ def test_jump_points_are_closed_under_the_shifts():
             moved = moved[(moved > 1e-9) & (moved < 1 - 1e-9)]
             assert np.all(np.min(np.abs(moved[:, None] - s.jump_points[None, :]), axis=1) < 1e-9)
     with pytest.warns(RuntimeWarning, match="max_jumps"):
-        CascadeSolver(Cascade(), 1.0, Discretisation(cells=20, periods=10, max_jumps=20))
+        CascadeSolver(Cascade(), 1.0, Discretisation(cells=20, periods=10, max_jumps=20,
+                                                     reflections=None))

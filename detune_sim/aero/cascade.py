@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import warnings
 
 import numpy as np
-from scipy import sparse
 
 from ..checks import finite
 from ..geometry import Cascade, validate_k
@@ -31,14 +30,26 @@ ODD, EVEN = 0, 1   # index order of the 2x2 matrices: rows = reference blade, co
 class Discretisation:
     """cells: uniform cells on the chord (jump points are added); du: kernel node spacing;
     periods: geometric periods summed explicitly below the reference blade; tail: add the
-    geometric estimate of the remainder; max_jumps: cap on tracked jump points."""
+    geometric estimate of the remainder; max_jumps: cap on tracked jump points; reflections:
+    Mach-wave jump points are tracked up to this many reflections from the blade edges (None:
+    the whole closure under the shifts, up to max_jumps).
+
+    Jump points are chosen by reflection order: the first reflections are the jumps that
+    matter.  The whole closure of the default geometry (nearly commensurate) has 179 points,
+    176 of them beyond 3 reflections, in clusters 1.6e-3 apart; they act as local refinement
+    rather than as jumps that must be resolved: at the same cells the whole closure is at most
+    1.7x more accurate (k = 0.6; at k = 1 it is 1.5x less accurate), twice the cells with 3
+    reflections (fewer unknowns) beat it, and adding the points with the largest signed
+    path counts (the exact jump amplitudes relative to the edges') does not help.  Convergence
+    stays second order (tests/test_speed_presets.py)."""
 
     cells: int = 200
-    du: float = 1.0 / 100.0
+    du: float = 1.0 / 25.0
     periods: int = 80
     tail: bool = True
     tail_window: int = 30
     max_jumps: int = 400
+    reflections: int | None = 3
 
     def __post_init__(self):
         if self.cells < 4:
@@ -47,11 +58,37 @@ class Discretisation:
             raise ValueError(f"du must be in (0, 0.1], got {self.du}")
         if self.periods < 4:
             raise ValueError(f"periods must be >= 4, got {self.periods}")
+        if self.reflections is not None and self.reflections < 1:
+            raise ValueError(f"reflections must be >= 1 or None, got {self.reflections}")
+
+    @classmethod
+    def preset(cls, name: str) -> "Discretisation":
+        """'fast', 'default' or 'fine' (PRESETS; error bounds in PRESET_ERROR)."""
+        try:
+            return PRESETS[name]
+        except KeyError:
+            raise ValueError(f"accuracy preset must be one of {sorted(PRESETS)}, got {name!r}") \
+                from None
+
+
+# Accuracy presets.  PRESET_ERROR: the bound on max |C_M - C_M(reference)| / max |C_M| that
+# tests/test_speed_presets.py checks at M = 1.15, default geometry, k = 1, the 12 phases of a
+# 12-blade rotor, reference 800 cells / 160 periods with the whole jump closure (measured
+# values: bench/results/aero.json; fast 2.7e-3, default 1.3e-4, fine 3.5e-5).  du = 1/25
+# changes C_M by <= 5e-6 against 1/100 (k = 0.6-1.4, four geometries).
+PRESETS = {
+    "fast": Discretisation(cells=25, periods=30, du=1.0 / 20.0),
+    "default": Discretisation(cells=100, periods=80),
+    "fine": Discretisation(cells=200, periods=160, du=1.0 / 50.0),
+}
+PRESET_ERROR = {"fast": 4e-3, "default": 3e-4, "fine": 6e-5}
 
 
 _LAYOUTS = {}          # geometry-only parts of recent solvers (CascadeSolver._layout)
 _LAYOUT_CACHE = 8
-_PHASE_BATCH = 16      # phases assembled and solved together
+_PHASE_BATCH = 16      # phases assembled and solved together ...
+_BATCH_ENTRIES = 4e6   # ... up to this many matrix entries at once
+_GAUSS6 = np.polynomial.legendre.leggauss(6)
 
 
 @dataclass(frozen=True)
@@ -165,7 +202,9 @@ class CascadeSolver:
         jumps = {(t, 0.0) for t in range(self.types)} | {(t, 1.0) for t in range(self.types)}
         frontier = set(jumps)
         found = set()
-        while frontier and len(found) < self.disc.max_jumps:
+        order, last = 0, self.disc.reflections
+        while frontier and len(found) < self.disc.max_jumps and (last is None or order < last):
+            order += 1
             new = set()
             for target, kind, sh in shifts:
                 for (t, y) in frontier:
@@ -175,18 +214,18 @@ class CascadeSolver:
                             new.add((target, x))
             found |= new
             frontier = new
-        if frontier:
+        if frontier and len(found) >= self.disc.max_jumps:
             warnings.warn(f"{len(found)} Mach-wave jump points tracked (max_jumps); the rest are "
                           "smeared over cells: convergence may drop to first order", RuntimeWarning)
-        jumps = np.array(sorted({x for _, x in found}))
+        jumps = _merge_close(np.array(sorted({x for _, x in found})))
         base = np.linspace(0.0, 1.0, self.disc.cells + 1)
-        return np.unique(np.concatenate([base, jumps])), jumps
+        return _merge_close(np.concatenate([base, jumps])), jumps
 
     # ----------------------------------------------------------------- assembly and solve
     def _motion_rhs(self, x0=None):
         """Cell averages of (2/beta) V exp(i mu x) per unit alpha, V = -[1 + i k (x - x0)]."""
         x0 = self.cascade.x0 if x0 is None else x0
-        gx, gw = np.polynomial.legendre.leggauss(6)
+        gx, gw = _GAUSS6
         a, b = self.edges[:-1, None], self.edges[1:, None]
         x = a + 0.5 * (b - a) * (gx + 1.0)
         v = -(1.0 + 1j * self.k * (x - x0)) * np.exp(1j * self.waves.mu * x)
@@ -244,13 +283,14 @@ class CascadeSolver:
         nc = self.edges.size - 1
         a = np.zeros((phi.size, self.types * nc, self.types * nc), complex)
         ph = self._phases(phi)
-        for (target, kind), (g1, g2) in self._kernel_sums(phi, self._g1, self._g2,
-                                                            self._tails).items():
+        for key, (g1, g2) in self._kernel_sums(phi, self._g1, self._g2, self._tails).items():
             block = self._galerkin.apply_many(g2, g1)
-            shifted = [i for i in self._groups[(target, kind)] if i in self._shift_mats]
-            if shifted:
-                block += np.tensordot(ph[:, shifted],
-                                      np.array([self._shift_mats[i] for i in shifted]), axes=1)
+            shifted = [i for i in self._groups[key] if i in self._shift_mats]
+            pattern = self._galerkin.shifts(key, [self._shift_mats[i] for i in shifted])
+            if pattern is not None:
+                flat = block.reshape(phi.size, -1)
+                flat[:, pattern[0]] += ph[:, shifted] @ pattern[1]
+            target, kind = key
             a[:, target * nc:(target + 1) * nc, kind * nc:(kind + 1) * nc] = block
         return a
 
@@ -262,15 +302,17 @@ class CascadeSolver:
         """Cell averages of D for each phase: (n_phi, types*Nc, n_rhs)."""
         phi = np.atleast_1d(np.asarray(phi, dtype=float))
         out = []
-        for i in range(0, phi.size, _PHASE_BATCH):        # bounded memory for long sweeps
-            a = self._matrices(phi[i:i + _PHASE_BATCH])
+        n = self.types * (self.edges.size - 1)
+        batch = max(1, min(_PHASE_BATCH, int(_BATCH_ENTRIES // n ** 2)))   # bounded memory
+        for i in range(0, phi.size, batch):
+            a = self._matrices(phi[i:i + batch])
             out.append(np.linalg.solve(a, np.broadcast_to(rhs_cols, (a.shape[0],) + rhs_cols.shape)))
         return np.concatenate(out)
 
     def _loads(self, d, x0=None):
         """(C_L, C_M about x0) from cell averages of D on one blade (last axis = cells)."""
         x0 = self.cascade.x0 if x0 is None else x0
-        gx, gw = np.polynomial.legendre.leggauss(6)
+        gx, gw = _GAUSS6
         a, b = self.edges[:-1, None], self.edges[1:, None]
         x = a + 0.5 * (b - a) * (gx + 1.0)
         w = 0.5 * (b - a) * gw * np.exp(-1j * self.waves.mu * x)
@@ -425,39 +467,65 @@ class _SplitTail:
 
 
 class _GalerkinMap:
-    """Cell-averaged double integrals int_ci int_cm G(x - xi) / |ci| as one sparse linear map of
-    the node values of (G2, G1), through cubic Hermite interpolation of G2."""
+    """Cell-averaged double integrals int_ci int_cm G(x - xi) / |ci| from the node values of
+    (G2, G1): every corner term is G2 at a difference of two cell edges, e_a - e_b, so G2 is
+    interpolated (cubic Hermite, G1 as its derivative) once per edge pair and the blocks are
+    second differences of that table:
+        block[i, m] = (V[i+1, m] - V[i, m] - V[i+1, m+1] + V[i, m+1]) / |c_i|,
+        V[a, b] = G2(e_a - e_b)."""
 
     def __init__(self, grid: UGrid, edges):
-        p, q = edges[:-1, None], edges[1:, None]
-        c, d = edges[None, :-1], edges[None, 1:]
-        self.shape = (p.size, c.size)
         u = grid.nodes
         n = u.size
-        rows, cols, vals = [], [], []
-        flat = np.arange(p.size * c.size).reshape(self.shape)
-        for pts, sign in ((q - c, 1.0), (p - c, -1.0), (q - d, -1.0), (p - d, 1.0)):
-            x = np.clip(pts, -1.0, 1.0)
-            idx = np.clip(np.searchsorted(u, x, side="right") - 1, 0, n - 2)
-            h = u[idx + 1] - u[idx]
-            t = (x - u[idx]) / h
-            w = sign / (q - p)
-            basis = ((2 * t ** 3 - 3 * t ** 2 + 1, idx), ((t ** 3 - 2 * t ** 2 + t) * h, n + idx),
-                     (-2 * t ** 3 + 3 * t ** 2, idx + 1), ((t ** 3 - t ** 2) * h, n + idx + 1))
-            for b, col in basis:
-                rows.append(flat.ravel())
-                cols.append(col.ravel())
-                vals.append((w * b).ravel())
-        self.map = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                                     shape=(p.size * c.size, 2 * n))
-
-    def apply(self, g2, g1):
-        return (self.map @ np.concatenate([g2, g1])).reshape(self.shape)
+        x = np.clip(edges[:, None] - edges[None, :], -1.0, 1.0).ravel()
+        # the differences repeat (uniform cells): interpolate at the distinct ones only
+        x, self.inverse = np.unique(np.round(x, 13), return_inverse=True)
+        idx = np.clip(np.searchsorted(u, x, side="right") - 1, 0, n - 2)
+        h = u[idx + 1] - u[idx]
+        t = (x - u[idx]) / h
+        self.ne = edges.size
+        self.shape = (edges.size - 1, edges.size - 1)
+        self.idx = idx
+        self.basis = np.array([2 * t ** 3 - 3 * t ** 2 + 1, (t ** 3 - 2 * t ** 2 + t) * h,
+                               -2 * t ** 3 + 3 * t ** 2, (t ** 3 - t ** 2) * h])
+        self.width = np.diff(edges)
 
     def apply_many(self, g2, g1):
-        """apply() for stacks g2, g1 of shape (n, n_nodes): (n, *shape)."""
-        out = self.map @ np.concatenate([g2, g1], axis=1).T
-        return np.moveaxis(out.reshape(self.shape + (g2.shape[0],)), -1, 0)
+        """Blocks (n, *shape) for stacks g2, g1 of node values (n, n_nodes)."""
+        i, b = self.idx, self.basis
+        v = g2[:, i] * b[0] + g1[:, i] * b[1] + g2[:, i + 1] * b[2] + g1[:, i + 1] * b[3]
+        v = v[:, self.inverse].reshape(-1, self.ne, self.ne)
+        block = v[:, 1:, :-1] - v[:, :-1, :-1] - v[:, 1:, 1:] + v[:, :-1, 1:]
+        block /= self.width[:, None]
+        return block
+
+    def apply(self, g2, g1):
+        return self.apply_many(g2[None, :], g1[None, :])[0]
+
+    def shifts(self, key, shift_mats):
+        """sum_i c_i W_i for the shift (overlap) matrices W_i of one group, as a sparse map of
+        the weights c onto the matrices' common non-zero pattern (cached per group key)."""
+        cache = self.__dict__.setdefault("_shifts", {})
+        if key not in cache:
+            if not shift_mats:
+                cache[key] = None
+            else:
+                stack = np.array(shift_mats)
+                pattern = np.flatnonzero(np.any(stack != 0.0, axis=0))
+                cache[key] = (pattern, stack.reshape(len(shift_mats), -1)[:, pattern])
+        return cache[key]
+
+
+def _merge_close(points, tol=1e-9):
+    """Sorted points with those within tol of the previous kept one dropped (jump points that
+    coincide up to rounding would otherwise make cells of width 1e-12)."""
+    points = np.sort(points)
+    if points.size == 0:
+        return points
+    keep = np.concatenate([[True], np.diff(points) > tol])
+    out = points[keep]
+    out[-1] = points[-1]          # the trailing edge stays exactly 1
+    return out
 
 
 def _overlap_matrix(edges, shift):

@@ -169,14 +169,14 @@ def _head_integrals(r0, y0, w: Wavenumbers):
     return _segment_sums(f, owner, r0.size)
 
 
-def velocity_antiderivatives(grid: UGrid, shift, dx, y, w: Wavenumbers, order: int = 6):
+def velocity_antiderivatives(grid: UGrid, shift, dx, y, w: Wavenumbers, order: int = 4):
     """G1, G2 (n_sources, n_nodes) of the velocity kernels g(u - dx_i, y_i), each vanishing for
     u < shift_i (what antiderivatives() gives with velocity_kernel), for every source in one
     vectorised pass with order-point Gauss per u-interval."""
     return _batched_antiderivatives(grid, shift, dx, y, w, order, velocity=True)
 
 
-def pressure_antiderivatives(grid: UGrid, shift, dx, y_signed, w: Wavenumbers, order: int = 6):
+def pressure_antiderivatives(grid: UGrid, shift, dx, y_signed, w: Wavenumbers, order: int = 4):
     """G1, G2 of the smooth pressure kernels for every source (zero where y = 0)."""
     return _batched_antiderivatives(grid, shift, dx, y_signed, w, order, velocity=False)
 
@@ -212,8 +212,11 @@ def _batched_antiderivatives(grid, shift, dx, y, w, order, velocity):
         c = w.nu ** 2 - w.kappa ** 2
         if c != 0.0:
             # exp(-i kappa X) = exp(-i kappa u) exp(i kappa dx): node factor times source factor
-            e_node = np.exp(-1j * w.kappa * ug)
-            e = e_node * np.exp(1j * w.kappa * dx)[sid][:, None]
+            used = np.unique(iid)
+            e_grid = np.empty((a.size, order), complex)
+            e_grid[used] = np.exp(-1j * w.kappa * (a[used, None] + 0.5 * (b - a)[used, None]
+                                                   * (gu + 1.0)))
+            e = e_grid[iid] * np.exp(1j * w.kappa * dx)[sid][:, None]
             f = e * j0r                                        # integrand of H in X
             part = (f @ smat.T) * half                         # from the interval start
             whole = (f @ gw) * half[:, 0]

@@ -1,0 +1,127 @@
+"""Accuracy presets and the fast paths of the cascade solver (issue 11).
+
+Errors are max |C_M - C_M(reference)| / max |C_M| for the 12 phases of a 12-blade rotor at the
+default geometry, M = 1.15, k = 1; the reference is 800 cells / 160 periods with the whole
+Mach-wave jump closure (the README's convergence reference)."""
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from detune_sim.aero.cascade import PRESET_ERROR, PRESETS, CascadeSolver, Discretisation
+from detune_sim.aero.influence import rotor_phases
+from detune_sim.aero.kernels import (UGrid, Wavenumbers, antiderivatives, pressure_antiderivatives,
+                                     pressure_kernel, velocity_antiderivatives, velocity_kernel)
+from detune_sim.aero.tail import WaveTail
+from detune_sim.geometry import Cascade
+
+SIGMA = rotor_phases(12, 1)
+REFERENCE = Discretisation(cells=800, periods=160, du=1.0 / 100.0, reflections=None)
+
+
+def _cm(cascade, k, disc, phases=SIGMA):
+    return CascadeSolver(cascade, k, disc).tuned(phases).cm
+
+
+def _err(value, ref):
+    return np.abs(value - ref).max() / np.abs(ref).max()
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return _cm(Cascade(), 1.0, REFERENCE)
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_preset_error_within_its_bound(reference, name):
+    assert _err(_cm(Cascade(), 1.0, PRESETS[name]), reference) < PRESET_ERROR[name]
+
+
+def test_preset_lookup():
+    assert Discretisation.preset("default") == PRESETS["default"]
+    # the CLI's flags (100 cells, 80 periods) are the default preset
+    assert PRESETS["default"] == Discretisation(cells=100, periods=80)
+    with pytest.raises(ValueError, match="preset"):
+        Discretisation.preset("ultra")
+    with pytest.raises(ValueError, match="reflections"):
+        Discretisation(reflections=0)
+
+
+def test_reflection_limited_jumps_keep_second_order(reference):
+    err = [_err(_cm(Cascade(), 1.0, Discretisation(cells=n, periods=80)), reference)
+           for n in (25, 50, 100, 200)]
+    orders = np.log2(np.array(err[:-1]) / np.array(err[1:]))
+    assert np.all(orders > 1.6), orders
+
+
+@pytest.mark.parametrize("cascade,k", [(Cascade(), 0.6), (Cascade(), 1.4),
+                                       (Cascade(stagger_deg=57.5, gap=0.72), 1.0),
+                                       (Cascade(mach=1.3), 1.0)])
+def test_reflection_limited_jumps_as_accurate_as_the_whole_closure(cascade, k):
+    """Jump points beyond 3 reflections (176 of 179 at the default geometry) act as local
+    refinement, not as jumps that must be resolved: at the same cells the whole closure is at
+    most 1.7x more accurate (k = 0.6), and twice the cells with 3 reflections, still fewer
+    unknowns than the whole closure, beat it."""
+    ref = _cm(cascade, k, Discretisation(cells=400, periods=80, reflections=None))
+    for cells in (50, 100):
+        whole = CascadeSolver(cascade, k, Discretisation(cells=cells, periods=80,
+                                                         reflections=None))
+        limited = CascadeSolver(cascade, k, Discretisation(cells=cells, periods=80))
+        doubled = CascadeSolver(cascade, k, Discretisation(cells=2 * cells, periods=80))
+        e_whole, e_limited, e_doubled = (_err(s.tuned(SIGMA).cm, ref)
+                                         for s in (whole, limited, doubled))
+        assert e_limited < 1.8 * e_whole + 2e-5, (cells, e_limited, e_whole)
+        assert e_doubled < e_whole, (cells, e_doubled, e_whole)
+        if cascade == Cascade():
+            assert doubled.edges.size < whole.edges.size
+
+
+@pytest.mark.parametrize("mach,k", [(1.15, 1.0), (1.5, 0.3), (2.0, 2.0)])
+def test_batched_kernels_equal_the_per_source_quadrature(mach, k):
+    """All sources in one pass (h integrated in X with the Gauss integration matrix) against
+    antiderivatives() with velocity_kernel / pressure_kernel one source at a time."""
+    c = Cascade(mach=mach, stagger_deg=80.0 if mach > 1.5 else 59.53)
+    s = CascadeSolver(c, k, Discretisation(cells=20, periods=12))
+    w = Wavenumbers.of(c.mach, k)
+    grid = UGrid.build(1.0 / 100.0, sorted({x.shift for x in s.sources}))
+    shift, dx, y, ys = (np.array([getattr(x, f) for x in s.sources])
+                        for f in ("shift", "dx", "y", "y_signed"))
+    g1, g2 = velocity_antiderivatives(grid, shift, dx, y, w, order=6)
+    p1, p2 = pressure_antiderivatives(grid, shift, dx, ys, w, order=6)
+    for i, x in enumerate(s.sources):
+        a1, a2 = antiderivatives(grid, x.shift, x.dx, lambda u: velocity_kernel(u, x.y, w))
+        scale = np.abs(a1).max() + 1e-300
+        assert_allclose(g1[i], a1, atol=1e-11 * scale)
+        assert_allclose(g2[i], a2, atol=1e-11 * scale)
+        if x.y > 0:
+            b1, _ = antiderivatives(grid, x.shift, x.dx,
+                                    lambda u: pressure_kernel(u, x.y_signed, w))
+            assert_allclose(p1[i], b1, atol=1e-12 * (np.abs(b1).max() + 1e-300))
+        else:
+            assert not np.any(p1[i]) and not np.any(p2[i])
+
+
+def test_vectorised_tail_equals_one_phase_at_a_time():
+    rng = np.random.default_rng(1)
+    js = np.arange(51, 81, dtype=float)
+    tail = WaveTail.fit(js, rng.normal(size=(30, 7)) + 1j * rng.normal(size=(30, 7)), 1.3, 0.7,
+                        0.2)
+    phi = np.linspace(-3, 3, 9)
+    many = tail.sum(phi, 2.1)
+    for p, row in zip(phi, many):
+        assert_allclose(row, tail.sum(float(p), 2.1), rtol=1e-13)
+
+
+def test_batched_phases_equal_one_phase_at_a_time():
+    s = CascadeSolver(Cascade(spacing_detuning=0.133), 1.0, Discretisation(cells=30, periods=20))
+    beta = np.radians([0.0, 60.0, 200.0])
+    many = s.pair(beta).cm_matrix
+    for b, m in zip(beta, many):
+        assert_allclose(s.pair([b]).cm_matrix[0], m, rtol=1e-12)
+
+
+def test_cell_edges_have_no_slivers():
+    """Jump points that coincide up to rounding (commensurate geometry) are one cell edge."""
+    for reflections in (3, None):
+        s = CascadeSolver(Cascade(stagger_deg=57.5, gap=0.72), 1.0,
+                          Discretisation(cells=50, periods=20, reflections=reflections))
+        assert np.diff(s.edges).min() > 1e-8
