@@ -38,8 +38,8 @@ from .record import DampingTrack, ModeEstimate
 SAMPLES_PER_PERIOD = 10     # after decimation, per reference period 2 pi / k_ref (tau)
 HANKEL_COLUMNS = 60         # target width (block rows x channels) of the pencil's Hankel matrix
 EXTRA_ORDER = 4             # poles beyond 2 per mode (white-noise method): aerodynamic states, noise
-DECAY_EXTRA_ORDER = 12      # free decays: the oscillatory aerodynamic poles of the per-group fits
-                            # (~10 per group) must not corrupt the structural ones
+DECAY_EXTRA_ORDER = 24      # free decays: the oscillatory aerodynamic poles of the per-group fits
+                            # (6-24 per group) must not be taken for, or corrupt, the structural ones
 LAG_PERIODS = 24            # default correlation lags, reference periods (white-noise method)
 REFINE_STEPS = 100          # Levenberg-Marquardt trials on the pencil's poles (free-decay method)
 REFINE_XTOL = 1e-10         # stop when a step moves the modal poles less than this, relative

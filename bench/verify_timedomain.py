@@ -1,0 +1,124 @@
+"""Verification of the time-domain model against the exact continued roots (the acceptance table).
+
+For each paper case (calibrated parameters) at k_ref = 0.9, 1.0, 1.1, 1.2 on the SWEEP_DISC
+tables: the per-group fit and its state space; every structural eigenvalue against the root of
+the continued aerodynamics (continuation.py, independent of the fit), the least-stable mode,
+the stability verdict against p-k, the largest real part of the non-structural eigenvalues, and
+a 400-tau pluck identified from the blade angles alone (identify_decay) against the model's
+eigenvalues and the exact root.  Writes bench/results/timedomain_verification.json, from which
+`python -m bench.readme` renders the README table.
+
+    .venv/bin/python -m bench.verify_timedomain [--cases 1,2,3,4,5] [--k 0.9,1.0,1.1,1.2]
+"""
+import argparse
+import json
+from pathlib import Path
+import time
+
+import detune_sim  # noqa: F401
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from detune_sim.aero.resonance import resonance_crossings
+from detune_sim.aero.tables import RotorAero
+from detune_sim.cases import CALIBRATED, build
+from detune_sim.continuation import continued_roots
+from detune_sim.identify import ModalBasis, identify_decay
+from detune_sim.stability import k_method
+from detune_sim.timedomain import Simulator, pluck
+from detune_sim.timedomain.rfa import fit_aero
+
+RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
+COMMAND = ".venv/bin/python -m bench.verify_timedomain"
+
+
+def _match(p_model, p_ref, shapes_model, shapes_ref):
+    mac = np.abs(shapes_model.conj().T @ shapes_ref) ** 2 / (
+        np.linalg.norm(shapes_model, axis=0)[:, None] ** 2
+        * np.linalg.norm(shapes_ref, axis=0)[None] ** 2)
+    cost = (1.0 - mac) + np.abs(p_model[:, None] - p_ref[None, :]) / 1e-2
+    rows, cols = linear_sum_assignment(cost)
+    return cols[np.argsort(rows)]
+
+
+def verify(case, k_ref, tables):
+    cascade, structure = build(case, CALIBRATED)
+    aero = tables.setdefault(cascade, RotorAero(cascade, 12))
+    t0 = time.perf_counter()
+    sim = Simulator(structure, aero, k_ref, 0.05, workers=2)
+    modes, model = sim.modes, sim.model
+    exact = continued_roots(structure, aero, k_ref, aero_many=aero.many,
+                            branch_points=resonance_crossings(cascade, 12, 0.5 * k_ref,
+                                                              1.6 * k_ref))
+    km = k_method(structure, aero, k_ref)
+    j = _match(modes.p, exact.p, modes.shapes, exact.shapes)
+    jk = _match(modes.p, km.p, modes.shapes, km.shapes)
+    sim.reset(pluck(12, 0, 0.01))
+    angle = np.concatenate([[sim.output()[:12]], sim.step(8000).angle])
+    ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref,
+                                                ModalBasis.travelling_waves(12, model.period))}
+    structural = set(np.round(modes.s, 9))
+    others = [s for s in model.eigenvalues() if s.imag >= 0 and np.round(s, 9) not in structural]
+    rows = []
+    for i, lab in enumerate(modes.labels):
+        e = j[i]
+        rows.append({"label": lab, "d_model": modes.p[i].real, "nu_model": modes.p[i].imag,
+                     "d_exact": exact.p[e].real, "nu_exact": exact.p[e].imag,
+                     "exact_converged": bool(exact.converged[e]),
+                     "exact_estimate": float(exact.estimate[e]),
+                     "exact_method": exact.methods[e],
+                     "d_pk": exact.p_pk[e].real, "nu_pk": exact.p_pk[e].imag,
+                     "d_k_method": km.p[jk[i]].real, "nu_k_method": km.p[jk[i]].imag,
+                     "d_identified": ident[lab].damping, "nu_identified": ident[lab].frequency})
+    least = max(rows, key=lambda r: r["d_exact"])
+    conv = [r for r in rows if r["exact_converged"]]
+    out = {
+        "case": case, "k_ref": k_ref, "n_states": model.n_states,
+        "poles_per_group": [g.n_poles for g in sim.fit.groups],
+        "fit_max_error": sim.fit.max_error, "fit_held_out_error": sim.fit.held_out_error,
+        "max_dd_converged": max(abs(r["d_model"] - r["d_exact"]) for r in conv),
+        "max_dnu_converged": max(abs(r["nu_model"] - r["nu_exact"]) for r in conv),
+        "unconverged": [r["label"] for r in rows if not r["exact_converged"]],
+        "least_label": least["label"], "least_d_exact": least["d_exact"],
+        "least_d_model": max(r["d_model"] for r in rows), "least_d_pk": max(r["d_pk"] for r in rows),
+        "least_d_k_method": max(r["d_k_method"] for r in rows),
+        "least_d_identified": max(r["d_identified"] for r in rows),
+        "max_dd_identified_vs_model": max(abs(r["d_identified"] - r["d_model"]) for r in rows),
+        "max_dd_pk_vs_exact": max(abs(r["d_pk"] - r["d_exact"]) for r in rows),
+        "max_re_nonstructural": max(s.real for s in others) / k_ref,
+        "seconds": time.perf_counter() - t0, "modes": rows}
+    tol = max(0.05 * abs(out["least_d_exact"]), 2e-5)
+    out["least_ok"] = abs(out["least_d_model"] - out["least_d_exact"]) <= tol
+    out["verdict_ok"] = (out["least_d_model"] > 0) == (out["least_d_pk"] > 0)
+    out["all_modes_ok"] = out["max_dd_converged"] <= 1e-4 and out["max_dnu_converged"] <= 1e-4
+    out["ident_ok"] = out["max_dd_identified_vs_model"] <= 1e-5 and \
+        abs(out["least_d_identified"] - out["least_d_exact"]) <= tol
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="1,2,3,4,5")
+    ap.add_argument("--k", default="0.9,1.0,1.1,1.2")
+    args = ap.parse_args(argv)
+    tables, results = {}, []
+    for case in (int(c) for c in args.cases.split(",")):
+        for k_ref in (float(k) for k in args.k.split(",")):
+            r = verify(case, k_ref, tables)
+            results.append(r)
+            print(f"case {case} k_ref {k_ref}: {r['n_states']} states, max |dd| {r['max_dd_converged']:.1e}"
+                  f" |dnu| {r['max_dnu_converged']:.1e}, least {r['least_d_model']:+.3e} vs exact "
+                  f"{r['least_d_exact']:+.3e} (p-k {r['least_d_pk']:+.3e}), ident "
+                  f"{r['max_dd_identified_vs_model']:.1e}, unconverged {r['unconverged']}, "
+                  f"max Re aero {r['max_re_nonstructural']:+.1e}, {r['seconds']:.0f} s", flush=True)
+    RESULTS.parent.mkdir(exist_ok=True)
+    RESULTS.write_text(json.dumps({"command": f"{COMMAND} --cases {args.cases} --k {args.k}",
+                                   "results": results}, indent=1, default=float))
+    ok = all(r["least_ok"] and r["verdict_ok"] and r["all_modes_ok"] and r["ident_ok"]
+             and r["max_re_nonstructural"] < 0 for r in results)
+    print(f"acceptance: {'met' if ok else 'NOT met'}; written {RESULTS}")
+    print(f"reproduce: {COMMAND} --cases {args.cases} --k {args.k}")
+
+
+if __name__ == "__main__":
+    main()
