@@ -1,9 +1,9 @@
 """Time-domain rotor on the cascade aerodynamics: fit, stepping and identification speed.
 
 Per paper case (calibrated parameters, k_ref = 1, dt = 0.05 tau, SWEEP_DISC tables): the
-per-group rational fit from cached tables, the model build (state space, block discretisation),
-free / white-noise stepping of the block stepper and of the dense fallback (random mistuning,
-std 0.01), and identify_decay of the free decay; plus the ROS node's model planning (what the
+per-group rational fit from cached tables, the model build (state space, discretisation),
+free / white-noise stepping of the default (dense) stepper, of the block stepper and of a
+randomly mistuned rotor (std 0.01, dense only), and identify_decay of the free decay; plus the ROS node's model planning (what the
 node does before it publishes) from a cold and a warm table cache.  Every figure is measured in
 a fresh process (medians of --repeats inside it); results go to bench/results/timedomain.json.
 
@@ -58,6 +58,12 @@ def measure_case(case, repeats, n_steps):
     sim.reset(pluck(12, 0, 0.01))
     t = _median(lambda: sim.step(n_steps), repeats)
     out["free_blade_steps_per_s"] = 12 * n_steps / t
+    block = Simulator(structure, fit, 1.0, 0.05, stepper="block")
+    block.reset(pluck(12, 0, 0.01))
+    t = _median(lambda: block.step(n_steps), repeats)
+    out["block_blade_steps_per_s"] = 12 * n_steps / t
+    t = _median(lambda: [block.step(1) for _ in range(2000)], repeats)
+    out["block_step1_us"] = t / 2000 * 1e6
     t = _median(lambda: sim.step(n_steps, noise_intensity=1e-6), repeats)
     out["noise_blade_steps_per_s"] = 12 * n_steps / t
     t = _median(lambda: [sim.step(1) for _ in range(2000)], repeats)
@@ -91,6 +97,42 @@ def measure_planner(case, cache_dir):
     return {"case": case, "seconds": time.perf_counter() - t0}
 
 
+def measure_node(case, cache_dir, timeout=120.0):
+    """Wall time from starting `python -m ros_node` to its first /blade_states message (a
+    subscriber in this process; own ROS domain, localhost only; the node is stopped by its pid)."""
+    import signal
+    import rclpy
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import JointState
+
+    domain = str(100 + os.getpid() % 100)
+    env = dict(os.environ, ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               DETUNE_SIM_CACHE=cache_dir)
+    os.environ.update(ROS_DOMAIN_ID=domain, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    rclpy.init()
+    node = rclpy.create_node("bench_startup")
+    got = []
+    node.create_subscription(JointState, "/blade_states", lambda m: got.append(m),
+                             qos_profile_sensor_data)
+    t0 = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "ros_node", "--ros-args", "-p",
+                             f"case:={case}"], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, cwd=Path(__file__).parent.parent)
+    try:
+        while not got and time.perf_counter() - t0 < timeout:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        seconds = time.perf_counter() - t0 if got else None
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        node.destroy_node()
+        rclpy.shutdown()
+    return {"case": case, "seconds": seconds}
+
+
 def _fresh(args):
     res = subprocess.run([sys.executable, "-m", "bench.bench_timedomain", *args],
                          capture_output=True, text=True, check=True,
@@ -105,6 +147,7 @@ def main(argv=None):
     ap.add_argument("--cases", default="1,2,3,4,5")
     ap.add_argument("--one-case", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--planner", nargs=2, metavar=("CASE", "CACHE"), help=argparse.SUPPRESS)
+    ap.add_argument("--node", nargs=2, metavar=("CASE", "CACHE"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one_case:
         print(json.dumps(measure_case(args.one_case, args.repeats, args.steps)))
@@ -112,29 +155,43 @@ def main(argv=None):
     if args.planner:
         print(json.dumps(measure_planner(int(args.planner[0]), args.planner[1])))
         return
+    if args.node:
+        print(json.dumps(measure_node(int(args.node[0]), args.node[1])))
+        return
     cases = [int(c) for c in args.cases.split(",")]
     rows = [_fresh(["--one-case", str(c), "--repeats", str(args.repeats),
                     "--steps", str(args.steps)]) for c in cases]
     cold_dir = tempfile.mkdtemp(prefix="detune_bench_cache_")
     planner = {"cold": _fresh(["--planner", "1", cold_dir]),
                "warm": _fresh(["--planner", "1", cold_dir])}
+    node_dir = tempfile.mkdtemp(prefix="detune_bench_cache_")
+    try:
+        node = {"cold": _fresh(["--node", "5", node_dir]), "warm": _fresh(["--node", "5", node_dir])}
+    except (subprocess.CalledProcessError, ImportError) as e:     # no rclpy: skipped
+        node = {"error": str(e)}
     command = (f".venv/bin/python -m bench.bench_timedomain --repeats {args.repeats} "
                f"--steps {args.steps} --cases {args.cases}")
     print(f"{'case':>4} {'states':>6} {'fit s':>7} {'build s':>8} {'free b-steps/s':>15} "
-          f"{'noise':>9} {'dense':>9} {'step(1) us':>10} {'ident s':>8} {'ident err':>9}")
+          f"{'block':>9} {'noise':>9} {'mistuned':>9} {'step(1) us':>10} {'ident s':>8} "
+          f"{'ident err':>9}")
     for r in rows:
         print(f"{r['case']:>4} {r['states']:>6} {r['fit_s']:7.3f} {r['build_s']:8.3f} "
-              f"{r['free_blade_steps_per_s']:15.3g} {r['noise_blade_steps_per_s']:9.3g} "
+              f"{r['free_blade_steps_per_s']:15.3g} {r['block_blade_steps_per_s']:9.3g} "
+              f"{r['noise_blade_steps_per_s']:9.3g} "
               f"{r['dense_blade_steps_per_s']:9.3g} {r['stream_step1_us']:10.1f} "
               f"{r['identify_8000_s']:8.3f} {r['identify_max_error']:9.1e}")
     print(f"ROS node model planning, case 1: cold {planner['cold']['seconds']:.1f} s, "
           f"cached {planner['warm']['seconds']:.2f} s (fresh processes)")
-    slowest = min(r["free_blade_steps_per_s"] for r in rows)
+    if "error" not in node:
+        print(f"ROS node start to first /blade_states, case 5: cold {node['cold']['seconds']:.1f} s, "
+              f"cached {node['warm']['seconds']:.2f} s")
+    slowest = min(min(r["free_blade_steps_per_s"], r["block_blade_steps_per_s"]) for r in rows)
     print(f"target >= {TARGET_BLADE_STEPS:.0e} blade-steps/s free: "
           f"{'met' if slowest >= TARGET_BLADE_STEPS else 'NOT met'} (slowest {slowest:.2e})")
     print(f"reproduce: {command}")
     RESULTS.parent.mkdir(exist_ok=True)
     RESULTS.write_text(json.dumps({"command": command, "cases": rows, "planner": planner,
+                                   "node": node,
                                    "cpu_count": os.cpu_count()}, indent=1))
 
 

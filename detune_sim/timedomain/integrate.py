@@ -168,16 +168,27 @@ class BlockStepper:
     def block(self) -> int:
         return self.powers.shape[1] - 1
 
+    @property
+    def cell_map(self) -> np.ndarray:
+        """(G c, N): padded cell coordinates from blade values, W^T maps back (zero rows pad)."""
+        return (self.basis[:, self.coords] * self.mask).reshape(self.basis.shape[0], -1).T
+
     def to_cells(self, blade_values: np.ndarray) -> np.ndarray:
         """(..., N) blade values -> (..., G, c) cell coordinates (0 where padded)."""
-        xi = blade_values @ self.basis
-        return np.where(self.mask, xi[..., self.coords], 0.0)
+        return (blade_values @ self._w.T).reshape(blade_values.shape[:-1] + self.coords.shape)
 
     def to_blades(self, cell_values: np.ndarray) -> np.ndarray:
         """(..., G, c) -> (..., N)."""
-        flat = np.zeros(cell_values.shape[:-2] + (self.basis.shape[0],))
-        flat[..., self.coords[self.mask]] = cell_values[..., self.mask]
-        return flat @ self.basis.T
+        flat = cell_values.reshape(cell_values.shape[:-2] + (-1,))
+        return flat @ self._w
+
+    @property
+    def _w(self) -> np.ndarray:
+        w = self.__dict__.get("_w_cache")
+        if w is None:
+            w = self.cell_map
+            object.__setattr__(self, "_w_cache", w)
+        return w
 
     def initial_state(self, angle, rate) -> np.ndarray:
         """(G, n) state with blade angles and rates, aerodynamic states at rest."""
@@ -220,8 +231,9 @@ class BlockStepper:
             drive = ub @ self.reach.transpose(0, 2, 1)                            # (G, B, n)
         starts = np.empty((n_blocks + 1, g, n))
         starts[0] = x0
+        phi = self.phi_block
         for i in range(n_blocks):
-            starts[i + 1] = np.einsum("gij,gj->gi", self.phi_block, starts[i])
+            starts[i + 1] = (phi @ starts[i][:, :, None])[:, :, 0]
             if u is not None:
                 starts[i + 1] += drive[:, i]
         st = starts[:-1].transpose(1, 0, 2)                                         # (G, B, n)

@@ -19,6 +19,9 @@ from .rfa import RotorFit, fit_aero
 from .statespace import StateSpaceModel, build_state_space
 
 
+DENSE_MAX_STATES = 600
+
+
 class _DenseStepper:
     """Stepper of the whole (dense) model with BlockStepper's interface."""
 
@@ -88,12 +91,16 @@ class Simulator:
     aero: a ready RotorFit, or what timedomain.rfa.fit_aero samples (a callable k -> (N, N)
     complex moment matrix, or an aero.tables.RotorAero) on `band` (default rfa.band_for).
     forcing: optional EngineOrderForcing applied on every step; seed: for white noise.
-    The model is stepped block by block in the cell-phase basis when the structure repeats with
-    the aerodynamics (BlockStepper), else as one dense system (Stepper).
+    stepper: "block" (BlockStepper, in the cell-phase basis; needs a structure that repeats with
+    the aerodynamics), "dense" (Stepper on the whole model) or "auto": dense up to
+    DENSE_MAX_STATES states, where one large matrix product per block of steps beats the batched
+    small ones (12 blades, 124 states: 4.6e7 vs 2.4e7 blade-steps/s, bench/bench_timedomain.py),
+    block beyond.  Both are the same exact discretisation (tests/test_timedomain.py).
     """
 
     def __init__(self, structure: RotorStructure, aero, k_ref: float, dt_tau: float, band=None,
-                 forcing: EngineOrderForcing | None = None, seed=None, workers: int = 1):
+                 forcing: EngineOrderForcing | None = None, seed=None, workers: int = 1,
+                 stepper: str = "auto"):
         kappa = structure.freq_ratio * positive("k_ref", k_ref)
         self.fit = aero if isinstance(aero, RotorFit) else fit_aero(aero, structure, k_ref, band,
                                                                      workers=workers)
@@ -107,7 +114,15 @@ class Simulator:
             check_time_step(dt_tau, forcing.frequency * self.model.k_ref, "engine-order forcing")
         self.modes = self.model.modes()
         check_time_step(dt_tau, float(np.abs(self.modes.s.imag).max()))
-        self.stepper = (BlockStepper.from_model(self.model, dt_tau) if self.model.basis is not None
+        if stepper not in ("auto", "block", "dense"):
+            raise ValueError(f"stepper must be 'auto', 'block' or 'dense', got {stepper!r}")
+        if stepper == "auto":
+            stepper = ("block" if self.model.basis is not None
+                       and self.model.n_states > DENSE_MAX_STATES else "dense")
+        if stepper == "block" and self.model.basis is None:
+            raise ValueError("stepper 'block' needs a structure that repeats with the "
+                             "aerodynamics (use 'dense' for a mistuned rotor)")
+        self.stepper = (BlockStepper.from_model(self.model, dt_tau) if stepper == "block"
                         else _DenseStepper(self.model, dt_tau))
         self.forcing = forcing
         self.rng = np.random.default_rng(seed)
