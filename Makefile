@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(VENV)/bin/python || $(PY) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip==26.3
-	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[ros,test]'
+	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[ros,test,studies]'
 	touch $(STAMP)
 
 run: $(STAMP)
