@@ -469,7 +469,23 @@ def build_parser():
     _run_parser(sub)
     _replay_parser(sub)
     _logs_parser(sub)
+    _study_parser(sub)
     return parser
+
+
+def _study_parser(sub):
+    """`detune-sim study ...` (detune_sim/studies/cli.py; needs the [studies] extra)."""
+    try:
+        from .studies.cli import add_parser
+    except ImportError as e:                      # the studies extra is not installed
+        p = sub.add_parser("study", help="distributed studies on Dask (needs the [studies] extra)")
+        message = f"{e}; install the [studies] extra"
+
+        def missing(args):
+            raise ValueError(message)
+        p.set_defaults(func=missing)
+        return
+    add_parser(sub)
 
 
 def _join_negative_values(argv):
