@@ -1,60 +1,241 @@
-"""Aerodynamics benchmark: converged C_M for a 12-blade rotor at one k.
+"""Aerodynamics benchmark: C_M of a 12-blade rotor at M = 1.15, k = 1, per accuracy preset.
 
-Run:  .venv/bin/python bench/bench_aero.py
-Prints median wall times (set-up + solves) over repeats, the accuracy against a finer reference
-and the peak memory, for the 12 interblade phase angles (uniform cascade) and the 6 pair-phase
-2x2 matrices (alternate spacing 13.3 %), at the default geometry, M = 1.15, k = 1.
+Every sample is a fresh process (``import detune_sim`` first, so one BLAS thread): it times
+the first solve of the geometry ("cold": sources, cell edges, Mach-wave shifts and Galerkin
+tables built) and then the median of further solves at the same geometry ("warm", as in a k
+sweep); the figures are medians over the samples.  Errors are max |C_M - C_M(ref)| /
+max |C_M| over the 12 interblade phase angles (uniform cascade) or the 6 pair-phase 2x2
+matrices (alternate spacing 13.3 %), the reference being 800 cells / 160 periods with the whole
+Mach-wave jump closure.  ``--baseline REV`` also runs the package as of git revision REV
+(extracted to a temporary directory with ``git archive``) in the same run, so before/after
+ratios come from one run.  ``--blas-check`` adds the cause of the slow long-lived benchmark
+process (issue 11): the same warm solve with two OpenBLAS threads, and 200 solves in one
+process (time and memory of the first and last ones).
+
+    .venv/bin/python bench/bench_aero.py [--samples 5] [--baseline REV] [--blas-check]
+                                         [--json bench/results/aero.json]
 """
-import resource
+import argparse
+import json
+import os
+import platform
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
-import numpy as np
+ROOT = Path(__file__).resolve().parents[1]
+COMMAND = ".venv/bin/python bench/bench_aero.py"
+REFERENCE = {"cells": 800, "periods": 160, "du": 0.01, "reflections": None}
+# what the rows measure: (label, case, discretisation or preset name, code: 'current'/'baseline')
+ROWS = [
+    ("CLI default (100 cells, 80 periods)", "uniform", {"cells": 100, "periods": 80}, "baseline"),
+    ("25 cells, 30 periods (~3e-3)", "uniform", {"cells": 25, "periods": 30}, "baseline"),
+    ("preset fast", "uniform", "fast", "current"),
+    ("preset default (= CLI default)", "uniform", "default", "current"),
+    ("preset fine", "uniform", "fine", "current"),
+    ("CLI default, alternate spacing", "pair", {"cells": 100, "periods": 80}, "baseline"),
+    ("preset default, alternate spacing", "pair", "default", "current"),
+]
+WARM_REPEATS = 7
 
-import detune_sim  # noqa: F401  (one BLAS thread)
 
-from detune_sim.aero import cascade as cascade_module
-from detune_sim.aero.cascade import CascadeSolver, Discretisation
-from detune_sim.aero.influence import rotor_phases
-from detune_sim.geometry import Cascade
+# ---------------------------------------------------------------- worker (fresh process)
+def _worker(spec: dict) -> dict:
+    import detune_sim  # noqa: F401  (before numpy: one BLAS thread unless set)
+    import numpy as np
 
-REPEATS = 5
-REFERENCE = Discretisation(cells=400, periods=160)
+    from detune_sim.aero.cascade import CascadeSolver, Discretisation
+    from detune_sim.aero.influence import rotor_phases
+    from detune_sim.geometry import Cascade
 
+    disc = spec["disc"]
+    if isinstance(disc, str):
+        disc = Discretisation.preset(disc)
+    else:
+        kw = {k: v for k, v in disc.items() if v is not None or k == "reflections"}
+        if "reflections" in kw and "reflections" not in Discretisation.__dataclass_fields__:
+            kw.pop("reflections")            # older code: the whole closure anyway
+        disc = Discretisation(**kw)
+    cascade = Cascade() if spec["case"] == "uniform" else Cascade(spacing_detuning=0.133)
+    phases = rotor_phases(12, cascade.period)
 
-def timed(fn, cold):
-    """Median wall time; cold: the geometry's layout (cells, shifts, Galerkin map) is rebuilt
-    every time, as for the first k of a geometry; warm: it is reused, as in a k sweep."""
-    fn()                     # warm-up: first-call imports are not part of the figure
-    times, out = [], None
-    for _ in range(REPEATS):
-        if cold:
-            cascade_module._LAYOUTS.clear()
+    def solve():
+        s = CascadeSolver(cascade, 1.0, disc)
+        return s.tuned(phases).cm if cascade.period == 1 else s.pair(phases).cm_matrix
+
+    t = time.perf_counter()
+    value = solve()
+    cold = time.perf_counter() - t
+    warm = []
+    for _ in range(spec.get("warm", WARM_REPEATS)):
         t = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times), out
+        solve()
+        warm.append(time.perf_counter() - t)
+    out = {"cold_s": cold, "warm_s": statistics.median(warm) if warm else None,
+           "module": detune_sim.__file__,
+           "value": [np.real(value).ravel().tolist(), np.imag(value).ravel().tolist()]}
+    if spec.get("long_run"):
+        import resource
+        times = []
+        rss = [resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024]
+        for _ in range(spec["long_run"]):
+            t = time.perf_counter()
+            solve()
+            times.append(time.perf_counter() - t)
+        rss.append(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+        out["long_run"] = {"solves": len(times),
+                           "first10_median_s": statistics.median(times[:10]),
+                           "last10_median_s": statistics.median(times[-10:]),
+                           "peak_rss_mb_before": rss[0], "peak_rss_mb_after": rss[1]}
+    return out
 
 
-def main():
+def _run_worker(spec, pythonpath=None, env_extra=None) -> dict:
+    env = dict(os.environ)
+    if pythonpath:
+        env["PYTHONPATH"] = str(pythonpath)
+    env.update(env_extra or {})
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", json.dumps(spec)]
+    done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=str(pythonpath or ROOT),
+                          check=False)
+    if done.returncode:
+        raise RuntimeError(f"benchmark worker failed: {done.stderr.strip()[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------- machine description
+def machine_info() -> dict:
+    import numpy as np
+    import scipy
+    info = {"python": platform.python_version(), "platform": platform.platform(),
+            "cpus": os.cpu_count(), "numpy": np.__version__, "scipy": scipy.__version__,
+            "loadavg_start": os.getloadavg(),
+            "env": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                   "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE")}}
+    try:
+        with open("/proc/cpuinfo") as f:
+            info["cpu"] = next(line.split(":", 1)[1].strip() for line in f
+                               if line.startswith("model name"))
+    except (OSError, StopIteration):
+        info["cpu"] = platform.processor()
+    info["blas_core"] = _blas_core()
+    return info
+
+
+def _blas_core():
+    """OpenBLAS kernel in use (scipy-openblas wheels export *_get_corename)."""
+    import ctypes
+    import glob
+    import numpy as np
+    for lib in glob.glob(str(Path(np.__file__).parent.parent / "numpy.libs" / "*openblas*")):
+        dll = ctypes.CDLL(lib)
+        for name in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename",
+                     "openblas_get_corename64_", "openblas_get_corename"):
+            fn = getattr(dll, name, None)
+            if fn is not None:
+                fn.restype = ctypes.c_char_p
+                return fn().decode()
+    return None
+
+
+def _extract(rev: str, where: Path) -> Path:
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "detune_sim"],
+                             capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(where)], input=archive, check=True)
+    return where
+
+
+def _error(value, ref):
+    import numpy as np
+    v = np.array(value[0]) + 1j * np.array(value[1])
+    r = np.array(ref[0]) + 1j * np.array(ref[1])
+    return float(np.abs(v - r).max() / np.abs(r).max())
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=5, help="fresh processes per row (>= 5)")
+    parser.add_argument("--baseline", metavar="REV", help="also measure detune_sim at REV")
+    parser.add_argument("--blas-check", action="store_true",
+                        help="two BLAS threads and a 200-solve process (issue 11)")
+    parser.add_argument("--json", type=Path, default=ROOT / "bench" / "results" / "aero.json")
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker:
+        print(json.dumps(_worker(json.loads(args.worker))))
+        return
+    command = " ".join([COMMAND] + [a for a in (argv if argv is not None else sys.argv[1:])])
+    info = machine_info()
     print(__doc__.strip().splitlines()[0])
-    for name, cascade, method, phases in (
-            ("12 IBPAs, uniform", Cascade(), "tuned", rotor_phases(12, 1)),
-            ("6 pair phases, d = 0.133", Cascade(spacing_detuning=0.133), "pair", rotor_phases(12, 2))):
-        ref = getattr(CascadeSolver(cascade, 1.0, REFERENCE), method)(phases)
-        ref = ref.cm if method == "tuned" else ref.cm_matrix
-        for disc in (Discretisation(cells=25, periods=30), Discretisation(cells=50, periods=40),
-                     Discretisation(cells=100, periods=80)):
-            run = lambda: getattr(CascadeSolver(cascade, 1.0, disc), method)(phases)
-            cold, r = timed(run, True)
-            warm, _ = timed(run, False)
-            val = r.cm if method == "tuned" else r.cm_matrix
-            err = np.abs(val - ref).max() / np.abs(ref).max()
-            print(f"{name:26s} cells={disc.cells:4d} periods={disc.periods:3d}: median {cold * 1e3:6.1f} ms "
-                  f"cold, {warm * 1e3:6.1f} ms warm, max error {err:.1e} of max|C_M|")
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak resident memory (incl. the reference runs): {peak:.0f} MB")
-    print("reproduce: .venv/bin/python bench/bench_aero.py")
+    refs = {case: _run_worker({"case": case, "disc": REFERENCE, "warm": 0})["value"]
+            for case in ("uniform", "pair")}
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        old = _extract(args.baseline, Path(tmp)) if args.baseline else None
+        jobs = [(label, case, disc, code) for label, case, disc, code in ROWS
+                if code == "current" or old is not None]
+        samples = {i: [] for i in range(len(jobs))}
+        for _ in range(args.samples):               # interleaved: load changes hit every row
+            for i, (label, case, disc, code) in enumerate(jobs):
+                samples[i].append(_run_worker({"case": case, "disc": disc},
+                                              old if code == "baseline" else None))
+        for i, (label, case, disc, code) in enumerate(jobs):
+            s = samples[i]
+            if code == "baseline":        # the old package, not the installed one, was timed
+                assert all(x["module"].startswith(str(old)) for x in s), s[0]["module"]
+            rows.append({
+                "label": label, "case": case, "code": args.baseline if code == "baseline"
+                else "current", "discretisation": disc,
+                "cold_ms": 1e3 * statistics.median(x["cold_s"] for x in s),
+                "warm_ms": 1e3 * statistics.median(x["warm_s"] for x in s),
+                "cold_ms_samples": [1e3 * x["cold_s"] for x in s],
+                "warm_ms_samples": [1e3 * x["warm_s"] for x in s],
+                "error": _error(s[0]["value"], refs[case])})
+    result = {"what": "12-blade rotor C_M at M = 1.15, k = 1, default geometry",
+              "reference": REFERENCE, "samples": args.samples, "command": command,
+              "machine": info, "rows": rows}
+    if args.blas_check:
+        result["blas_check"] = _blas_check(args.samples)
+    result["machine"]["loadavg_end"] = os.getloadavg()
+    print(f"{'row':38s} {'code':>9s} {'cold ms':>8s} {'warm ms':>8s} {'error':>8s}")
+    for r in rows:
+        print(f"{r['label']:38s} {r['code']:>9s} {r['cold_ms']:8.1f} {r['warm_ms']:8.1f} "
+              f"{r['error']:8.1e}")
+    by = {(r["label"], r["code"]): r for r in rows}
+    if args.baseline:
+        old_row = by[("CLI default (100 cells, 80 periods)", args.baseline)]
+        new_row = by[("preset default (= CLI default)", "current")]
+        print(f"CLI default speed-up (same run): warm {old_row['warm_ms'] / new_row['warm_ms']:.1f}x, "
+              f"cold {old_row['cold_ms'] / new_row['cold_ms']:.1f}x")
+    if "blas_check" in result:
+        b = result["blas_check"]
+        print(f"default preset warm, 1 vs 2 OpenBLAS threads: {b['one_thread_warm_ms']:.1f} vs "
+              f"{b['two_threads_warm_ms']:.1f} ms (medians of {args.samples}); 200 solves in one "
+              f"process: first 10 {b['long_run']['first10_median_s'] * 1e3:.1f} ms, last 10 "
+              f"{b['long_run']['last10_median_s'] * 1e3:.1f} ms, peak RSS "
+              f"{b['long_run']['peak_rss_mb_before']:.0f} -> {b['long_run']['peak_rss_mb_after']:.0f} MB")
+    print(f"load average {info['loadavg_start']} -> {result['machine']['loadavg_end']}")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"wrote {args.json.relative_to(ROOT) if args.json.is_relative_to(ROOT) else args.json}")
+    print(f"reproduce: {command}")
+
+
+def _blas_check(samples: int) -> dict:
+    one, two = [], []
+    for _ in range(samples):
+        one.append(_run_worker({"case": "uniform", "disc": "default"},
+                               env_extra={"OPENBLAS_NUM_THREADS": "1"})["warm_s"])
+        two.append(_run_worker({"case": "uniform", "disc": "default"},
+                               env_extra={"OPENBLAS_NUM_THREADS": "2"})["warm_s"])
+    long_run = _run_worker({"case": "uniform", "disc": "default", "long_run": 200})["long_run"]
+    return {"one_thread_warm_ms": 1e3 * statistics.median(one),
+            "two_threads_warm_ms": 1e3 * statistics.median(two),
+            "one_thread_samples_ms": [1e3 * x for x in one],
+            "two_threads_samples_ms": [1e3 * x for x in two], "long_run": long_run}
 
 
 if __name__ == "__main__":

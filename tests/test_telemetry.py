@@ -515,3 +515,21 @@ def test_numpy_chunks_are_mcaps_bytes(tmp_path, record, monkeypatch, compression
     theirs = write_mcap(record, tmp_path / "mcap.mcap", compression=compression,
                         chunk_size=chunk_size, block=block)
     assert ours.read_bytes() == theirs.read_bytes()
+
+
+def test_numpy_chunks_take_any_array_layout(tmp_path, record):
+    """Fortran-ordered, strided and float32 blocks are encoded like C-ordered float64 ones."""
+    path = tmp_path / "layouts.mcap"
+    n = 400
+    angle = np.asfortranarray(record.angle[:n])
+    velocity = record.velocity[:n].astype(np.float32)
+    moment = np.repeat(record.moment[:n], 2, axis=1)[:, ::2]
+    with TelemetryWriter(path, N_BLADES, moment_unit="C_M", handle_signals=False) as writer:
+        writer.write_states(record.time_s[:n], angle, velocity, moment)
+    _, summary, messages, _ = _decoded(path)
+    assert summary.statistics.message_count == n
+    np.testing.assert_array_equal([d.position for _, _, d in messages], record.angle[:n])
+    np.testing.assert_array_equal([d.velocity for _, _, d in messages],
+                                  velocity.astype(float))
+    np.testing.assert_array_equal([d.effort for _, _, d in messages], record.moment[:n])
+    assert [m.sequence for _, m, _ in messages] == list(range(n))

@@ -245,7 +245,10 @@ class _ChunkedWriter:
         self._compression = compression
         if compression == CompressionType.ZSTD:
             import zstandard
-            self._compress, self._compression_name = zstandard.compress, "zstd"
+            # zstandard.compress(data) is ZstdCompressor(level=3).compress(data) (what mcap's
+            # Writer calls), without a new compression context per chunk
+            self._compress = zstandard.ZstdCompressor(level=3).compress
+            self._compression_name = "zstd"
         elif compression == CompressionType.LZ4:
             import lz4.frame
             self._compress, self._compression_name = lz4.frame.compress, "lz4"
@@ -297,16 +300,23 @@ class _ChunkedWriter:
         if self._n_chunk == 0:
             return
         self._chunk_count += 1
-        data = b"".join(self._pieces)
-        compressed = self._compress(data) if self._compress else data
+        if self._compress:
+            data = b"".join(self._pieces)
+            crc, pieces = zlib.crc32(data), [self._compress(data)]
+        else:                              # the pieces go to the file as they are
+            crc, pieces = 0, self._pieces
+            for piece in pieces:
+                crc = zlib.crc32(piece, crc)
+        stored = sum(len(p) for p in pieces)
         name = self._compression_name.encode()
-        head = struct.pack("<BQQQQI", Opcode.CHUNK, 8 * 3 + 4 + 4 + len(name) + 8 + len(compressed),
-                           self._chunk_start, self._chunk_end, len(data), zlib.crc32(data))
-        head += struct.pack("<I", len(name)) + name + struct.pack("<Q", len(compressed))
+        head = struct.pack("<BQQQQI", Opcode.CHUNK, 8 * 3 + 4 + 4 + len(name) + 8 + stored,
+                           self._chunk_start, self._chunk_end, self._size, crc)
+        head += struct.pack("<I", len(name)) + name + struct.pack("<Q", stored)
         chunk_offset = self._stream.tell()
         self._stream.write(head)
-        self._stream.write(compressed)
-        index_start = chunk_offset + len(head) + len(compressed)
+        for piece in pieces:
+            self._stream.write(piece)
+        index_start = chunk_offset + len(head) + stored
         offsets, parts, position = {}, [], index_start
         for channel, entries in self._index.items():
             pairs = np.empty((sum(t.size for t, _ in entries), 2), dtype="<u8")
@@ -324,10 +334,10 @@ class _ChunkedWriter:
         self._stream.write(b"".join(parts))
         self._chunk_indexes.append(ChunkIndex(
             message_start_time=self._chunk_start, message_end_time=self._chunk_end,
-            chunk_start_offset=chunk_offset, chunk_length=len(head) + len(compressed),
+            chunk_start_offset=chunk_offset, chunk_length=len(head) + stored,
             message_index_offsets=offsets, message_index_length=position - index_start,
-            compression=self._compression_name, compressed_size=len(compressed),
-            uncompressed_size=len(data)))
+            compression=self._compression_name, compressed_size=stored,
+            uncompressed_size=self._size))
         self._reset_chunk()
 
     # ------------------------------------------------------------ Writer's interface
