@@ -199,6 +199,8 @@ def test_block_stepper_equals_plain_recursion():
     assert_allclose(x_end, x, rtol=0, atol=1e-12 * np.abs(x).max())
     y_free, _ = st.run(x0, None, n)
     assert_allclose(y_free, st.run(x0, np.zeros((n, N)), n)[0], atol=1e-15)
+    y5, x5 = st.run(x0, u[:5], 5)                          # short call (live use): own path
+    assert_allclose(y5, np.array(ys[:5]), rtol=0, atol=1e-12 * np.abs(ys).max())
     # the block stepper in the cell-phase basis: the same outputs from the same blade state
     blocks = BlockStepper.from_model(model, 0.05)
     angle, rate = rng.standard_normal(N), rng.standard_normal(N)

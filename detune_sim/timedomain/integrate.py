@@ -87,6 +87,8 @@ class Stepper:
 
         Returns (outputs (n_steps, p), final state (n,)).
         """
+        if n_steps < self.block:                 # short calls (live use): only what is asked
+            return self._short(x0, u, n_steps)
         n, p, m, big = self.phi.shape[0], self.c.shape[0], self.gamma.shape[1], self.block
         n_blocks = -(-n_steps // big)
         pad = n_blocks * big - n_steps
@@ -109,6 +111,17 @@ class Stepper:
         x_end = self.powers[tail] @ starts[-2]
         if u is not None:
             x_end += self.reach[:, (big - tail) * m:] @ ub[-1, :tail * m]
+        return y, x_end
+
+    def _short(self, x0, u, n_steps):
+        """Stepper.run for n_steps < block: y_i = C Phi^(i+1) x0 + sum_(j<=i) H_(i-j) u_j."""
+        p, m = self.c.shape[0], self.gamma.shape[1]
+        y = (self.observe[:n_steps] @ x0).reshape(n_steps, p)
+        x_end = self.powers[n_steps] @ x0
+        if u is not None:
+            t = self.toeplitz.reshape(self.block, p, self.block, m)[:n_steps, :, :n_steps]
+            y += np.einsum("ipjm,jm->ip", t, u)
+            x_end += self.reach[:, (self.block - n_steps) * m:] @ u.reshape(-1)
         return y, x_end
 
 
