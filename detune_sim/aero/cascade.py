@@ -160,8 +160,8 @@ class CascadeSolver:
         (self.sources, self.edges, self.jump_points, self.grid, self._galerkin,
          self._shift_mats) = _LAYOUTS[key]
         self._src = _SourceArrays.of(self.sources)
-        self._g1, self._g2 = velocity_antiderivatives(self.grid, self._src.shift, self._src.dx,
-                                                      self._src.y, self.waves)
+        self._g1, self._g2 = self._src.unique_call(velocity_antiderivatives, self.grid,
+                                                   self._src.y, self.waves)
         self._pressure = None
         self._rhs = self._motion_rhs()
         self._groups = self._group_sources()
@@ -428,8 +428,8 @@ class CascadeSolver:
 
     def _pressure_antiderivatives(self):
         if self._pressure is None:
-            self._pressure = pressure_antiderivatives(self.grid, self._src.shift, self._src.dx,
-                                                      self._src.y_signed, self.waves)
+            self._pressure = self._src.unique_call(pressure_antiderivatives, self.grid,
+                                                   self._src.y_signed, self.waves)
         return self._pressure
 
     def _pressure_shifts(self):
@@ -452,6 +452,16 @@ class _SourceArrays:
     def of(cls, sources):
         return cls(*(np.array([getattr(s, f) for s in sources], dtype=float)
                      for f in ("shift", "dx", "y", "y_signed")))
+
+    def unique_call(self, fn, grid, y, waves):
+        """fn(grid, shift, dx, y, waves) -> (G1, G2) per source, evaluated once per distinct
+        (shift, dx, y): with alternate spacing the odd reference blade sees the odd set where
+        the even one sees the even set, so half the kernels repeat."""
+        key = np.round(np.stack([self.shift, self.dx, y], axis=1), 12)
+        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        g1, g2 = fn(grid, self.shift[first], self.dx[first], y[first], waves)
+        inverse = inverse.ravel()
+        return g1[inverse], g2[inverse]
 
 
 @dataclass

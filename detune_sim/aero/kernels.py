@@ -128,9 +128,10 @@ def antiderivatives(grid: UGrid, shift: float, dx: float, kernel):
 # (integrals from the interval's start to each node, exact for polynomials of degree order-1);
 # J0(nu r) is then evaluated once per point for both terms and exp(-i kappa X) is a product
 # of a node factor and a source factor.  From the Mach line to a source's first u-node (far
-# blades below) h is integrated in rho with 16-point Gauss panels of at most _HEAD_PHASE rad.
-_HEAD_U, _HEAD_W = np.polynomial.legendre.leggauss(16)
-_HEAD_PHASE = 10.0
+# blades below) h is integrated in rho with 64-point Gauss panels of at most _HEAD_PHASE rad
+# (0.8 points per radian; 16 points per 10 rad agree to 2e-14, k = 0.3-2, alternate spacing).
+_HEAD_U, _HEAD_W = np.polynomial.legendre.leggauss(64)
+_HEAD_PHASE = 80.0
 
 
 def _integration_matrix(order: int):
