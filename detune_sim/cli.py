@@ -224,7 +224,8 @@ def cmd_reproduce(args):
             tag = "calibrated" if rep.params.label.startswith("calibrated") else "defaults"
             written += plots.figures(rep, out, tag)
             written.append(plots.pressure_figure(
-                {c.case: design_pressures(c, rep.params) for c in rep.cases if c.case <= 3}, out, tag))
+                {c.case: design_pressures(c, rep.params) for c in rep.cases if c.case <= 3}, out, tag,
+                rep=rep))
     if args.json:
         print(json.dumps(reps[0].as_json(), default=float))
         return 0
