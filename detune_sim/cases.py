@@ -3,7 +3,7 @@
 The paper gives M = 1.15, k = 1.0 (design point), 12 blades, 8 % alternate frequency detuning and
 13.3 % alternate spacing, and nothing else.  Everything below that the paper does not state is a
 documented choice:
-* geometry: PHYSICS.md's working default for Verdon's cascade B (stagger 59.53 deg, gap 0.7889,
+* geometry: a working default recalled for Verdon's cascade B, unverified (stagger 59.53 deg, gap 0.7889,
   elastic axis at mid-chord);
 * mass ratio mu = 200: a 4 %-thick titanium plate in sea-level air, m/(pi rho b^2) =
   4500 * 0.04 / (pi * 1.225 / 4) ~ 190, rounded;  r_alpha = 1/sqrt(3): a uniform plate about
@@ -77,7 +77,8 @@ class ModelParameters:
 
 DEFAULTS = ModelParameters(
     "documented defaults",
-    provenance="PHYSICS.md working default geometry; mu, r_alpha from a 4 % titanium plate; g = 0")
+    provenance="geometry: a recollection of Verdon's cascade B (unverified; stagger 59.53 deg, "
+               "solidity 1.268, mid-chord axis); mu, r_alpha from a 4 % titanium plate; g = 0")
 
 CALIBRATED = ModelParameters(
     "calibrated on case 1 (x0 = 0.3275)", x0=0.3275,

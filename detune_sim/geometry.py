@@ -1,6 +1,6 @@
 """Cascade geometry and flow condition, validated on construction.
 
-Default geometry: the working default of ``shared/PHYSICS.md`` for Verdon's cascade B (stagger
+Default geometry: a working default recalled for Verdon's cascade B, unverified (stagger
 59.53 deg, gap/chord 0.7889, elastic axis at mid-chord), which the paper's text does not state;
 M = 1.15 is the paper's design point.
 """
