@@ -1,0 +1,66 @@
+"""What every study shares: option checks (one-line ValueErrors naming the option, raised before
+any expensive work), the k grid with the rotor's resonance crossings, and the default output."""
+from pathlib import Path
+
+import numpy as np
+
+from ..aero.cascade import Discretisation
+from ..aero.resonance import resonance_crossings
+from ..cases import CALIBRATED, DEFAULTS, get_case
+from ..ranges import parse_values
+
+DEFAULT_OUT = Path("logs") / "studies"
+K_MAX_POINTS = 2001
+
+
+def check_case(case) -> int:
+    try:
+        return get_case(case).number
+    except ValueError:
+        raise ValueError(f"--case must be one of 1, 2, 3, 4, 5, got {case!r}") from None
+
+
+def params_for(defaults: bool):
+    return DEFAULTS if defaults else CALIBRATED
+
+
+def k_values(k) -> np.ndarray:
+    """The user's k grid (paper's k): 'start:stop:step', 'a,b,c' or an array; >= 2 increasing > 0."""
+    ks = parse_values(k, "--k") if isinstance(k, str) else np.atleast_1d(np.asarray(k, dtype=float))
+    if ks.size < 2 or ks.size > K_MAX_POINTS:
+        raise ValueError(f"--k needs 2 to {K_MAX_POINTS} values, got {ks.size}")
+    if not (np.all(np.isfinite(ks)) and ks[0] > 0 and np.all(np.diff(ks) > 0)):
+        raise ValueError(f"--k values must be finite, > 0 and increasing, got {k!r}")
+    if ks[-1] > 10:
+        raise ValueError(f"--k values must be in (0, 10], got up to {ks[-1]}")
+    return ks
+
+
+def k_grid(cascade, ks, k_scale, n_blades) -> np.ndarray:
+    """ks plus every k in their range where an allowed phase sits on an acoustic resonance (the
+    least damping has a cusp there a uniform grid would step over; as reproduce.sweep_grid)."""
+    cross = [k / k_scale for k, _, _ in resonance_crossings(cascade, n_blades, k_scale * ks[0],
+                                                             k_scale * ks[-1])]
+    return np.unique(np.round(np.concatenate([ks, cross]), 10))
+
+
+def check_int(name, value, lo, hi) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+        raise ValueError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+    return int(value)
+
+
+def check_float(name, value, lo, hi, lo_open=False, hi_open=True) -> float:
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool) \
+        and np.isfinite(value) and (value > lo if lo_open else value >= lo) \
+        and (value < hi if hi_open else value <= hi)
+    if not ok:
+        rng = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
+        raise ValueError(f"{name} must be in {rng}, got {value!r}")
+    return float(value)
+
+
+def disc_for(cells, periods) -> Discretisation:
+    cells = check_int("--cells", cells, 8, 400)
+    periods = check_int("--periods", periods, 4, 400)
+    return Discretisation(cells=cells, periods=periods)

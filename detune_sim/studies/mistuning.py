@@ -1,0 +1,249 @@
+"""Monte-Carlo random blade-frequency mistuning of a paper case (``study mistuning``).
+
+Sample j of sigma index i: blade frequencies f = f_case + sigma z, z ~ N(0, 1) per blade (additive,
+on top of the case's own detuning; for the tuned case this is rotor.random_mistuning(12, sigma,
+seed)), z drawn from numpy's default_rng(seed_ij) with seed_ij from
+SeedSequence(seed, spawn_key=(i, j)): a sample's draws depend on the seed and its (sigma, sample)
+indices only -- never on the block, the worker or the order of completion -- so an interrupted
+and resumed study equals an uninterrupted one bit for bit.  seed_ij is the ``seed`` column.
+
+Per sample: the least damping over the k range (kernel.py, k-method eq. 8 on the sweep grid with
+the resonance crossings), where it occurs and the dominant IBPA of that mode.  The case's table is
+computed once (tasks, on-disk cache) and broadcast to the workers once; a task evaluates a block
+of samples with one stacked eigen-solve.
+"""
+from dataclasses import dataclass, field
+from pathlib import Path
+import sys
+
+import numpy as np
+
+from ..aero.tables import SWEEP_DISC
+from ..cases import CALIBRATED, N_BLADES, build
+from .cluster import connect, task_id
+from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values
+from .kernel import least_damping
+from .store import BlockStore, open_study
+from .tables import Tables
+
+SIGMA_MAX = 0.3
+PERCENTILES = (5.0, 50.0, 95.0)
+SAMPLE_COST_S = 7.5e-5       # measured seconds per sample and k point (stacked 12 x 12 eig)
+TARGET_TASK_S = 0.3
+
+
+@dataclass(frozen=True)
+class Quantile:
+    q: float
+    value: float
+    ci: tuple              # distribution-free 95 % interval (binomial order statistics)
+
+
+@dataclass(frozen=True)
+class SigmaSummary:
+    sigma: float
+    n: int
+    p_flutter: float       # fraction of samples with least damping d > 0
+    p_flutter_ci: tuple    # Wilson 95 % interval
+    mean: float
+    mean_se: float
+    quantiles: tuple       # Quantile at PERCENTILES
+
+    def as_json(self):
+        return {"sigma": self.sigma, "n": self.n, "p_flutter": self.p_flutter,
+                "p_flutter_ci95": list(self.p_flutter_ci), "mean": self.mean, "mean_se": self.mean_se,
+                "percentiles": {f"{q.q:g}": {"value": q.value, "ci95": list(q.ci)}
+                                for q in self.quantiles}}
+
+
+@dataclass
+class MistuningResult:
+    case: int
+    sigma: tuple
+    samples: object                 # pandas DataFrame, one row per sample
+    summary: list                   # SigmaSummary per sigma
+    case_damping: float             # the case's own least damping (sigma = 0)
+    case_k: float
+    tuned_damping: float            # the tuned rotor (case 1) on the same k grid
+    k: np.ndarray                   # paper's k grid (with resonance crossings)
+    out: Path | None
+    files: list = field(default_factory=list)
+    blocks_computed: int = 0
+    blocks_reused: int = 0
+    cluster: str = ""
+
+    def as_json(self):
+        return {"study": "mistuning", "case": self.case, "sigma": list(self.sigma),
+                "samples_per_sigma": int(self.summary[0].n) if self.summary else 0,
+                "case_least_damping": self.case_damping, "case_least_k": self.case_k,
+                "tuned_least_damping": self.tuned_damping,
+                "k_range": [float(self.k[0]), float(self.k[-1])], "k_points": int(self.k.size),
+                "summary": [s.as_json() for s in self.summary],
+                "blocks_computed": self.blocks_computed, "blocks_reused": self.blocks_reused,
+                "cluster": self.cluster, "files": [str(p) for p in self.files],
+                "convention": "d > 0 unstable; least damping = largest least-stable d over k"}
+
+
+def sample_seeds(seed, i_sigma, samples) -> np.ndarray:
+    """seed_ij of each sample j (int64): SeedSequence(seed, spawn_key=(i_sigma, j))."""
+    return np.array([np.random.SeedSequence(seed, spawn_key=(i_sigma, int(j)))
+                     .generate_state(1, np.uint64)[0] >> np.uint64(1) for j in samples], dtype=np.int64)
+
+
+def sample_frequencies(base, sigma, seeds) -> np.ndarray:
+    """(S, N) frequency ratios f_case + sigma z, z from default_rng(seed_ij)."""
+    base = np.asarray(base, dtype=float)
+    z = np.array([np.random.default_rng(int(s)).standard_normal(base.size) for s in seeds])
+    return base + sigma * z.reshape(len(seeds), base.size)
+
+
+def evaluate_block(table, inertia, g, base, sigma, i_sigma, seed, start, stop) -> dict:
+    """Task: samples start..stop-1 of one sigma, one stacked eigen-solve."""
+    samples = np.arange(start, stop)
+    seeds = sample_seeds(seed, i_sigma, samples)
+    freq = sample_frequencies(base, sigma, seeds)
+    r = least_damping(table, inertia, freq, g)
+    return {"sample": samples, "seed": seeds, "freq": freq, "least_damping": r.damping,
+            "least_k": r.k, "least_mode": r.mode_ibpa_deg}
+
+
+def block_frame(sigma, block: dict):
+    import pandas as pd
+
+    cols = {"sigma": np.full(block["sample"].size, float(sigma)), "sample": block["sample"],
+            "seed": block["seed"]}
+    cols.update({f"freq_{j:02d}": block["freq"][:, j] for j in range(block["freq"].shape[1])})
+    cols.update({k: block[k] for k in ("least_damping", "least_k", "least_mode")})
+    return pd.DataFrame(cols)
+
+
+def auto_block(n_k) -> int:
+    return int(np.clip(round(TARGET_TASK_S / (SAMPLE_COST_S * n_k)), 10, 5000))
+
+
+def _check_sigma(sigma) -> tuple:
+    if isinstance(sigma, str):
+        from ..ranges import parse_values
+        sigma = parse_values(sigma, "--sigma")
+    s = tuple(float(x) for x in np.atleast_1d(np.asarray(sigma, dtype=float)))
+    if not s or len(s) > 100:
+        raise ValueError(f"--sigma needs 1 to 100 values, got {len(s)}")
+    for x in s:
+        check_float("--sigma", x, 0.0, SIGMA_MAX)
+    if len(set(s)) != len(s):
+        raise ValueError(f"--sigma values must be distinct, got {','.join(f'{x:g}' for x in s)}")
+    return s
+
+
+def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), samples=2000, seed=1,
+                    out=None, resume=False, scheduler=None, workers=None, block=None,
+                    params=CALIBRATED, disc=SWEEP_DISC, plot=True, runner=None, on_block=None,
+                    cache_dir="default") -> MistuningResult:
+    """Monte-Carlo mistuning study of paper case `case` (module docstring); results under `out`
+    (default logs/studies/mistuning-case<N>), persisted block by block; `resume` continues an
+    interrupted study.  runner: an existing cluster.Runner (else ``connect(scheduler, workers)``).
+    on_block(done, total): called after each persisted block."""
+    case = check_case(case)
+    ks = k_values(k)
+    sigmas = _check_sigma(sigma)
+    samples = check_int("--samples", samples, 1, 10 ** 8)
+    seed = check_int("--seed", seed, 0, 2 ** 63 - 1)
+    cascade, structure = build(case, params)
+    tuned_cascade, tuned = build(1, params)
+    grid = k_grid(cascade, ks, params.k_scale, N_BLADES)
+    block = auto_block(grid.size) if block is None else check_int("--block", block, 1, 10 ** 6)
+    out = Path(out) if out is not None else DEFAULT_OUT / f"mistuning-case{case}"
+    config = {"study": "mistuning", "case": case, "k": ks, "sigma": sigmas, "samples": samples,
+              "seed": seed, "block": block, "params": params.as_dict(), "disc": disc.__dict__}
+    out = open_study(out, config, resume)
+    store = BlockStore(out / "samples")
+    todo = [(i, b) for i in range(len(sigmas)) for b in range(-(-samples // block))]
+    done = store.done()
+    own = runner is None
+    runner = connect(scheduler, workers) if own else runner
+    try:
+        tables = Tables(runner, N_BLADES, disc,
+                        lambda c: k_grid(c, ks, params.k_scale, N_BLADES), params.k_scale, cache_dir)
+        table = tables.table(cascade)
+        base = least_damping(table, structure.inertia, structure.freq_ratio[None], structure.damping)
+        t_table = tables.table(tuned_cascade)
+        t_res = least_damping(t_table, tuned.inertia, tuned.freq_ratio[None], tuned.damping)
+        missing = [t for t in todo if t not in done]
+        shared = runner.scatter(table) if missing else None
+        futures, which = [], {}
+        for i, b in missing:
+            start, stop = b * block, min(samples, (b + 1) * block)
+            f = runner.submit(evaluate_block, shared, structure.inertia, structure.damping,
+                              structure.freq_ratio, sigmas[i], i, seed, start, stop,
+                              name="mistuning-block")
+            futures.append(f)
+            which[task_id(f)] = (i, b)
+        n_done = len(todo) - len(missing)
+        for f, res in runner.as_completed(futures):
+            i, b = which[task_id(f)]
+            store.write(i, b, block_frame(sigmas[i], res))
+            n_done += 1
+            if on_block:
+                on_block(n_done, len(todo))
+    finally:
+        if own:
+            runner.close()
+    frame = store.read()
+    summary = summarise(frame, sigmas)
+    result = MistuningResult(case, sigmas, frame, summary, float(base.damping[0]), float(base.k[0]),
+                             float(t_res.damping[0]), grid, out, [out / "samples"],
+                             len(missing), len(todo) - len(missing), runner.description)
+    result.files.append(_write_summary(result))
+    if plot:
+        from .plots import mistuning_figure
+        result.files.append(mistuning_figure(result, out / "sensitivity.png"))
+    return result
+
+
+def summarise(frame, sigmas) -> list:
+    from scipy.stats import binom, norm
+
+    z = norm.ppf(0.975)
+    out = []
+    for s in sigmas:
+        d = np.sort(frame.loc[frame["sigma"] == s, "least_damping"].to_numpy())
+        n = d.size
+        if n == 0:
+            continue
+        p = float(np.mean(d > 0))
+        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+        qs = []
+        for q in PERCENTILES:
+            lo = int(binom.ppf(0.025, n, q / 100))             # ranks (1-based) of the interval
+            hi = int(binom.ppf(0.975, n, q / 100)) + 1
+            ci = (float(d[lo - 1]) if lo >= 1 else -np.inf, float(d[hi - 1]) if hi <= n else np.inf)
+            qs.append(Quantile(q, float(np.percentile(d, q)), ci))
+        out.append(SigmaSummary(s, n, p, (float(max(0.0, centre - half)), float(min(1.0, centre + half))),
+                                float(d.mean()), float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else np.nan,
+                                tuple(qs)))
+    return out
+
+
+def _write_summary(result) -> Path:
+    import json
+
+    path = result.out / "summary.json"
+    path.write_text(json.dumps(result.as_json(), indent=1, default=float))
+    return path
+
+
+def print_summary(result, file=sys.stdout):
+    print(f"# case {result.case}: least damping d (> 0 unstable) over k = {result.k[0]:g}..{result.k[-1]:g} "
+          f"({result.k.size} points); case {result.case_damping:+.3e} at k = {result.case_k:.3f}, "
+          f"tuned {result.tuned_damping:+.3e}", file=file)
+    print(f"{'sigma':>8} {'n':>7} {'P(flutter)':>11} {'95% CI':>17} {'p5':>11} {'median':>11} "
+          f"{'p95':>11}", file=file)
+    for s in result.summary:
+        q = {x.q: x.value for x in s.quantiles}
+        print(f"{s.sigma:8.4f} {s.n:7d} {s.p_flutter:11.4f} [{s.p_flutter_ci[0]:.4f}, {s.p_flutter_ci[1]:.4f}] "
+              f"{q[5.0]:+11.3e} {q[50.0]:+11.3e} {q[95.0]:+11.3e}", file=file)
+    print(f"# {result.blocks_computed} block(s) computed, {result.blocks_reused} reused; {result.cluster}",
+          file=file)
+    for p in result.files:
+        print(f"written: {p}", file=file)
