@@ -9,9 +9,12 @@ integral equation on the chord,
 with the Mach-line shifts s_n (exact delta terms) and smooth kernels G_n.  Only the nearest blade
 above and every blade below reach the reference blade; the sum over blades below is carried
 explicitly for ``periods`` periods and its remainder is estimated by a geometric tail
-(``Discretisation.tail``).  The chord is cut into cells whose edges include every point where D
-jumps (Mach waves from neighbours' edges and their reflections), D is constant per cell and the
-equation is averaged over each cell (Galerkin).
+(``Discretisation.tail``).  The chord is cut into cells whose edges include the points where D
+jumps (Mach waves from neighbours' edges and their reflections, up to
+``Discretisation.reflections``), D is constant per cell and the equation is averaged over each
+cell (Galerkin).  The kernels of all sources are computed in one vectorised pass
+(kernels.velocity_antiderivatives) and all phases are assembled and solved as one batch.
+Accuracy presets: ``Discretisation.preset('fast' | 'default' | 'fine')``.
 """
 from dataclasses import dataclass
 import warnings
@@ -281,17 +284,20 @@ class CascadeSolver:
         """System matrices (n_phi, types*Nc, types*Nc) for the phases phi."""
         phi = np.atleast_1d(np.asarray(phi, dtype=float))
         nc = self.edges.size - 1
-        a = np.zeros((phi.size, self.types * nc, self.types * nc), complex)
+        a = np.empty((phi.size, self.types * nc, self.types * nc), complex)
         ph = self._phases(phi)
         for key, (g1, g2) in self._kernel_sums(phi, self._g1, self._g2, self._tails).items():
-            block = self._galerkin.apply_many(g2, g1)
+            target, kind = key
+            block = a[:, target * nc:(target + 1) * nc, kind * nc:(kind + 1) * nc]
+            self._galerkin.apply_many(g2, g1, out=block)       # written in place
             shifted = [i for i in self._groups[key] if i in self._shift_mats]
             pattern = self._galerkin.shifts(key, [self._shift_mats[i] for i in shifted])
             if pattern is not None:
-                flat = block.reshape(phi.size, -1)
-                flat[:, pattern[0]] += ph[:, shifted] @ pattern[1]
-            target, kind = key
-            a[:, target * nc:(target + 1) * nc, kind * nc:(kind + 1) * nc] = block
+                rows, cols = np.divmod(pattern[0], nc)
+                block[:, rows, cols] += ph[:, shifted] @ pattern[1]
+        missing = {(t, k) for t in range(self.types) for k in range(self.types)} - set(self._groups)
+        for target, kind in missing:                               # no source of that kind
+            a[:, target * nc:(target + 1) * nc, kind * nc:(kind + 1) * nc] = 0.0
         return a
 
     def _matrix(self, phi):
@@ -499,15 +505,21 @@ class _GalerkinMap:
         self.basis = np.array([2 * t ** 3 - 3 * t ** 2 + 1, (t ** 3 - 2 * t ** 2 + t) * h,
                                -2 * t ** 3 + 3 * t ** 2, (t ** 3 - t ** 2) * h])
         self.width = np.diff(edges)
+        self.inv_width = 1.0 / self.width
 
-    def apply_many(self, g2, g1):
-        """Blocks (n, *shape) for stacks g2, g1 of node values (n, n_nodes)."""
+    def apply_many(self, g2, g1, out=None):
+        """Blocks (n, *shape) for stacks g2, g1 of node values (n, n_nodes), into out if given
+        (a view of the system matrices: no temporary block)."""
         i, b = self.idx, self.basis
         v = g2[:, i] * b[0] + g1[:, i] * b[1] + g2[:, i + 1] * b[2] + g1[:, i + 1] * b[3]
-        v = v[:, self.inverse].reshape(-1, self.ne, self.ne)
-        block = v[:, 1:, :-1] - v[:, :-1, :-1] - v[:, 1:, 1:] + v[:, :-1, 1:]
-        block /= self.width[:, None]
-        return block
+        v = np.take(v, self.inverse, axis=1).reshape(-1, self.ne, self.ne)
+        if out is None:
+            out = np.empty((g2.shape[0],) + self.shape, complex)
+        np.subtract(v[:, 1:, :-1], v[:, :-1, :-1], out=out)
+        out -= v[:, 1:, 1:]
+        out += v[:, :-1, 1:]
+        out *= self.inv_width[:, None]
+        return out
 
     def apply(self, g2, g1):
         return self.apply_many(g2[None, :], g1[None, :])[0]
