@@ -20,7 +20,7 @@ import numpy as np
 
 from ..aero.tables import SWEEP_DISC
 from ..cases import CALIBRATED, N_BLADES, build
-from .cluster import connect, task_id
+from .cluster import check_workers, connect, task_id
 from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values
 from .kernel import least_damping
 from .store import BlockStore, open_study
@@ -155,12 +155,19 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
     out = Path(out) if out is not None else DEFAULT_OUT / f"mistuning-case{case}"
     config = {"study": "mistuning", "case": case, "k": ks, "sigma": sigmas, "samples": samples,
               "seed": seed, "block": block, "params": params.as_dict(), "disc": disc.__dict__}
-    out = open_study(out, config, resume)
+    open_study(out, config, resume, create=False)          # before any expensive work
+    check_workers(workers)
+    own = runner is None
+    runner = connect(scheduler, workers) if own else runner
+    try:
+        out = open_study(out, config, resume)
+    except BaseException:
+        if own:
+            runner.close()
+        raise
     store = BlockStore(out / "samples")
     todo = [(i, b) for i in range(len(sigmas)) for b in range(-(-samples // block))]
     done = store.done()
-    own = runner is None
-    runner = connect(scheduler, workers) if own else runner
     try:
         tables = Tables(runner, N_BLADES, disc,
                         lambda c: k_grid(c, ks, params.k_scale, N_BLADES), params.k_scale, cache_dir)

@@ -55,3 +55,89 @@ def mistuning_figure(result, path) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _label(name):
+    from .maps import PARAMETERS
+    long, units, _ = PARAMETERS[name]
+    return f"{name}: {long}" + ("" if units == "1" else f" ({units})")
+
+
+def map_figure(result, path) -> Path:
+    """Heat map of the least damping (1 parameter: a curve) with the zero-damping contour and the
+    paper case's design point."""
+    plt = _plt()
+    from matplotlib.colors import TwoSlopeNorm
+
+    d = result.least_damping
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    design = result.design
+    if len(result.names) == 1:
+        (name,), (x,) = result.names, result.values
+        ax.plot(x, d, "o-", color="tab:blue", ms=3, label="least damping d over k")
+        ax.axhline(0.0, color="k", lw=0.8)
+        ax.axvline(design[name], color="tab:red", ls="--", label=f"paper case {result.case}: {name} = {design[name]:g}")
+        ax.set_xlabel(_label(name))
+        ax.set_ylabel("least damping d (> 0 unstable)")
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    else:
+        (nx, ny), (x, y) = result.names, result.values
+        lim = float(np.nanmax(np.abs(d))) or 1.0
+        norm = TwoSlopeNorm(vcenter=0.0, vmin=min(float(np.nanmin(d)), -1e-12 * lim),
+                            vmax=max(float(np.nanmax(d)), 1e-12 * lim))
+        mesh = ax.pcolormesh(x, y, d.T, cmap="RdBu_r", norm=norm, shading="nearest")
+        cb = fig.colorbar(mesh, ax=ax)
+        cb.set_label("least damping d over k (> 0 unstable, red)")
+        cb.formatter.set_powerlimits((-2, 2))
+        if x.size > 1 and y.size > 1 and np.nanmin(d) < 0 < np.nanmax(d):
+            cs = ax.contour(x, y, d.T, levels=[0.0], colors="k", linewidths=1.5)
+            ax.clabel(cs, fmt={0.0: "d = 0"}, fontsize=8)
+        ax.plot(design[nx], design[ny], marker="*", ms=16, color="gold", mec="k",
+                label=f"paper case {result.case} design point ({nx} = {design[nx]:g}, {ny} = {design[ny]:g})",
+                ls="none")
+        ax.set_xlabel(_label(nx))
+        ax.set_ylabel(_label(ny))
+        ax.legend(fontsize=8, loc="upper right", framealpha=0.85)
+    ax.set_title(f"Stability map of case {result.case} (k-method, least damping over the k range)",
+                 fontsize=10)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def optimise_figure(result, path) -> Path:
+    """The optimised pattern's least-stable d(k) against the paper's five cases, and the pattern."""
+    plt = _plt()
+    from ..cases import CASES
+
+    fig, (ax, axf) = plt.subplots(2, 1, figsize=(7.5, 7.0), gridspec_kw={"height_ratios": [3, 1.3]})
+    colours = ["tab:gray", "tab:orange", "tab:green", "tab:purple", "tab:brown"]
+    for (n, (d, k, curve)), col in zip(result.cases.items(), colours):
+        ax.plot(k, curve, color=col, lw=1.2, label=f"case {n}: {CASES[n].title} (worst {d:+.2e})")
+    ax.plot(result.k, result.curve, color="tab:blue", lw=2.4,
+            label=f"optimised {result.pattern} (worst {result.least_damping:+.2e})")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("reduced frequency k (paper's)")
+    ax.set_ylabel("least-stable d (> 0 unstable)")
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
+    ax.legend(fontsize=7.5, loc="best")
+    ax.grid(alpha=0.3)
+    extra = f", robust to sigma = {result.robust:g}" if result.robust else ""
+    ax.set_title(f"Optimised detuning for case {result.case}: {result.pattern}, spread <= "
+                 f"{result.max_detuning:g}, spacing detuning {result.spacing:g}{extra}", fontsize=9.5)
+    j = np.arange(result.freq.size)
+    axf.bar(j, result.freq - 1.0, color=np.where(j % 2, "tab:blue", "tab:cyan"))
+    axf.axhline(0.0, color="k", lw=0.8)
+    axf.set_xticks(j)
+    axf.set_xlabel("blade")
+    axf.set_ylabel("f - 1 (frequency\nratio - 1)")
+    axf.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

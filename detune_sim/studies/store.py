@@ -20,8 +20,9 @@ def _jsonable(x):
     return json.loads(json.dumps(x, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)))
 
 
-def open_study(out, config: dict, resume: bool) -> Path:
-    """Create or reopen the study folder; FileExistsError / ValueError (one line) on conflicts."""
+def open_study(out, config: dict, resume: bool, create=True) -> Path:
+    """Create (create=False: only check) or reopen the study folder; FileExistsError / ValueError
+    (one line) on conflicts."""
     out = Path(out)
     manifest = out / MANIFEST
     config = _jsonable(config)
@@ -38,6 +39,10 @@ def open_study(out, config: dict, resume: bool) -> Path:
     else:
         if out.exists() and any(out.iterdir()) and not resume:
             raise FileExistsError(f"--out: {out} exists and is not empty; choose another --out")
+        if out.exists() and not out.is_dir():
+            raise FileExistsError(f"--out: {out} is a file; choose another --out")
+        if not create:
+            return out
         out.mkdir(parents=True, exist_ok=True)
         _atomic_write(manifest, json.dumps(config, indent=1).encode())
     return out

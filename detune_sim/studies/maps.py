@@ -1,0 +1,270 @@
+"""Stability map of a paper case over one or two parameters (``study map``).
+
+Parameters (``--vary name=values[,name=values]``, values 'start:stop:step' or 'a,b,c'):
+geometry and flow -- mach, stagger (deg), gap (chords), x0 (elastic axis, chords from the LE),
+spacing (alternate spacing detuning d); structure -- freq (alternate frequency detuning delta,
+high set as the case's), mu (mass ratio), g (structural damping).  The others keep the case's
+values.  Per point: the least damping over the k range (k-method, kernel.py), its k, the dominant
+IBPA of that critical mode, and the flutter boundary k's (zero crossings of the least-stable d(k),
+linear between grid points).  Points sharing a geometry share one table (computed once, as tasks,
+kept in the on-disk cache); one task evaluates all the structures of a geometry.  Results go to a
+Zarr store point by point (``points.zarr``, resumable), then to an xarray Dataset (``map.zarr``,
+CF-style attributes) and a heat map.
+"""
+from dataclasses import dataclass, field, replace
+from itertools import product
+from pathlib import Path
+import sys
+
+import numpy as np
+
+from ..aero.tables import SWEEP_DISC
+from ..cases import CALIBRATED, CASES, FREQ_DETUNING, N_BLADES, SPACING_DETUNING, build
+from ..ranges import parse_values
+from ..rotor import RotorStructure
+from .cluster import check_workers, connect, task_id
+from .common import DEFAULT_OUT, check_case, k_grid, k_values
+from .kernel import boundaries, least_damping
+from .store import GridStore, open_study
+from .tables import Tables
+
+N_BOUNDARIES = 4
+MAX_POINTS = 10 ** 5
+
+# name: (long name, units, kind)  kind: 'aero' changes the table, 'structure' does not
+PARAMETERS = {
+    "mach": ("relative inlet Mach number", "1", "aero"),
+    "stagger": ("stagger angle", "degree", "aero"),
+    "gap": ("gap to chord ratio along the leading-edge locus", "1", "aero"),
+    "x0": ("elastic axis position from the leading edge, in chords", "1", "aero"),
+    "spacing": ("alternate spacing detuning d (gaps s(1-d), s(1+d))", "1", "aero"),
+    "freq": ("alternate frequency detuning delta (1 +- delta/2)", "1", "structure"),
+    "mu": ("mass ratio m/(pi rho b^2)", "1", "structure"),
+    "g": ("structural damping g", "1", "structure"),
+}
+
+
+@dataclass
+class MapResult:
+    case: int
+    names: tuple
+    values: tuple                   # coordinate arrays
+    least_damping: np.ndarray       # shape of the grid
+    least_k: np.ndarray
+    critical_ibpa_deg: np.ndarray
+    boundary_k: np.ndarray          # grid shape + (N_BOUNDARIES,), NaN-padded
+    design: dict                    # the paper case's value of each parameter
+    dataset: object = None          # xarray.Dataset
+    out: Path | None = None
+    files: list = field(default_factory=list)
+    points_computed: int = 0
+    points_reused: int = 0
+    tables_computed: int = 0        # k solves (not found in the on-disk cache)
+    cluster: str = ""
+
+    def as_json(self):
+        d = self.least_damping
+        return {"study": "map", "case": self.case, "parameters": list(self.names),
+                "shape": list(d.shape), "design_point": self.design,
+                "least_damping": {"min": float(np.nanmin(d)), "max": float(np.nanmax(d))},
+                "unstable_fraction": float(np.mean(d > 0)),
+                "points_computed": self.points_computed, "points_reused": self.points_reused,
+                "k_solves": self.tables_computed, "cluster": self.cluster,
+                "files": [str(p) for p in self.files],
+                "convention": "d > 0 unstable; least damping = largest least-stable d over k"}
+
+
+def parse_vary(vary) -> dict:
+    """'mach=1.1:1.4:0.02,gap=0.7,0.8' (or a dict) -> {name: values}; 1 or 2 parameters."""
+    if isinstance(vary, dict):
+        items = {str(k): v for k, v in vary.items()}
+    else:
+        items, name = {}, None
+        for tok in str(vary).split(","):
+            tok = tok.strip()
+            if "=" in tok:
+                name, text = (x.strip() for x in tok.split("=", 1))
+                if name in items:
+                    raise ValueError(f"--vary: parameter '{name}' given twice")
+                items[name] = text
+            elif name is None or not tok:
+                raise ValueError(f"--vary: expected name=values[,name=values], got '{vary}'")
+            else:
+                items[name] += "," + tok
+    if not 1 <= len(items) <= 2:
+        raise ValueError(f"--vary takes one or two parameters, got {len(items)}")
+    out = {}
+    for name, v in items.items():
+        if name not in PARAMETERS:
+            raise ValueError(f"--vary: unknown parameter '{name}' (one of {', '.join(PARAMETERS)})")
+        vals = parse_values(v, f"--vary {name}") if isinstance(v, str) else \
+            np.atleast_1d(np.asarray(v, dtype=float))
+        if vals.size < 1 or not np.all(np.isfinite(vals)):
+            raise ValueError(f"--vary {name}: need finite values, got {v!r}")
+        if np.unique(vals).size != vals.size:
+            raise ValueError(f"--vary {name}: values must be distinct")
+        out[name] = np.sort(vals)
+    return out
+
+
+def design_values(case, params) -> dict:
+    c = CASES[case]
+    return {"mach": params.mach, "stagger": params.stagger_deg, "gap": params.gap, "x0": params.x0,
+            "spacing": SPACING_DETUNING if c.spacing else 0.0,
+            "freq": FREQ_DETUNING if c.frequency else 0.0, "mu": params.mass_ratio,
+            "g": params.damping_g}
+
+
+def point_model(case, params, point: dict):
+    """(Cascade, RotorStructure) of the case with the point's parameter values."""
+    c = CASES[case]
+    v = {**design_values(case, params), **point}
+    cascade, _ = build(case, params)
+    sign = 1.0 if params.narrow == "above-even" else -1.0
+    cascade = replace(cascade, mach=float(v["mach"]), stagger_deg=float(v["stagger"]),
+                      gap=float(v["gap"]), x0=float(v["x0"]), spacing_detuning=sign * float(v["spacing"]))
+    if v["freq"] != 0.0:
+        structure = RotorStructure.alternate(N_BLADES, float(v["freq"]), c.high, float(v["mu"]),
+                                             params.r_alpha, float(v["g"]))
+    else:
+        structure = RotorStructure.tuned(N_BLADES, float(v["mu"]), params.r_alpha, float(v["g"]))
+    return cascade, structure
+
+
+def evaluate_geometry(table, structures) -> list:
+    """Task: per structure (least damping, its k, critical IBPA, boundary k's) on one table."""
+    out = []
+    for s in structures:
+        r = least_damping(table, s.inertia, s.freq_ratio[None], s.damping)
+        out.append((float(r.damping[0]), float(r.k[0]), float(r.mode_ibpa_deg[0]),
+                    boundaries(table.k_paper, r.curve[0], N_BOUNDARIES)[0]))
+    return out
+
+
+def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01", out=None,
+              resume=False, scheduler=None, workers=None, params=CALIBRATED, disc=SWEEP_DISC,
+              plot=True, runner=None, on_point=None, cache_dir="default") -> MapResult:
+    """Stability map (module docstring); results under `out` (default logs/studies/map-case<N>)."""
+    case = check_case(case)
+    ks = k_values(k)
+    axes = parse_vary(vary)
+    names = tuple(axes)
+    shape = tuple(axes[n].size for n in names)
+    if int(np.prod(shape)) > MAX_POINTS:
+        raise ValueError(f"--vary: the grid has {int(np.prod(shape))} points, at most {MAX_POINTS}")
+    models, groups = {}, {}
+    for index in product(*(range(n) for n in shape)):
+        point = {n: float(axes[n][i]) for n, i in zip(names, index)}
+        try:
+            cascade, structure = point_model(case, params, point)
+        except ValueError as exc:
+            where = ", ".join(f"{n} = {v:g}" for n, v in point.items())
+            raise ValueError(f"--vary: {where} is outside the model: {exc}") from None
+        models[index] = (cascade, structure)
+        groups.setdefault(cascade, []).append(index)
+    out = Path(out) if out is not None else DEFAULT_OUT / f"map-case{case}"
+    config = {"study": "map", "case": case, "vary": {n: axes[n] for n in names}, "k": ks,
+              "params": params.as_dict(), "disc": disc.__dict__}
+    open_study(out, config, resume, create=False)          # before any expensive work
+    check_workers(workers)
+    own = runner is None
+    runner = connect(scheduler, workers) if own else runner
+    try:
+        out = open_study(out, config, resume)
+    except BaseException:
+        if own:
+            runner.close()
+        raise
+    store = GridStore(out / "points.zarr", shape,
+                      {"least_damping": ((), "f8"), "least_k": ((), "f8"),
+                       "critical_ibpa": ((), "f8"), "boundary_k": ((N_BOUNDARIES,), "f8")}, resume)
+    done = store.done()
+    todo = {c: idx for c, idx in groups.items() if not all(done[i] for i in idx)}
+    computed = 0
+    try:
+        tables = Tables(runner, N_BLADES, disc, lambda c: k_grid(c, ks, params.k_scale, N_BLADES),
+                        params.k_scale, cache_dir)
+        futures, which = [], {}
+        for cascade, idx in todo.items():
+            f = runner.submit(evaluate_geometry, tables.future(cascade), [models[i][1] for i in idx],
+                              name="map-geometry")
+            futures.append(f)
+            which[task_id(f)] = cascade
+        n_done = int(done.sum())
+        for f, res in runner.as_completed(futures):
+            cascade = which[task_id(f)]
+            chunks = tables.chunk_futures(cascade)
+            if chunks:
+                tables.store(cascade, runner.results(chunks))
+            for i, (d, kk, ibpa, bk) in zip(groups[cascade], res):
+                store.write(i, {"least_damping": d, "least_k": kk, "critical_ibpa": ibpa, "boundary_k": bk})
+            computed += len(groups[cascade])
+            n_done += len(groups[cascade])
+            if on_point:
+                on_point(n_done, int(np.prod(shape)))
+        k_solves = tables.computed
+    finally:
+        if own:
+            runner.close()
+    result = MapResult(case, names, tuple(axes[n] for n in names), store.read("least_damping"),
+                       store.read("least_k"), store.read("critical_ibpa"), store.read("boundary_k"),
+                       {n: float(design_values(case, params)[n]) for n in names}, out=out,
+                       points_computed=computed, points_reused=int(np.prod(shape)) - computed,
+                       tables_computed=k_solves, cluster=runner.description)
+    result.dataset = to_dataset(result, ks, params, disc)
+    path = out / "map.zarr"
+    result.dataset.to_zarr(path, mode="w", consolidated=False)
+    result.files.append(path)
+    import json
+    summary = out / "summary.json"
+    summary.write_text(json.dumps(result.as_json(), indent=1, default=float))
+    result.files.append(summary)
+    if plot:
+        from .plots import map_figure
+        result.files.append(map_figure(result, out / "map.png"))
+    return result
+
+
+def to_dataset(result: MapResult, ks, params, disc):
+    """xarray Dataset: dimensions named after the parameters, CF-style attributes."""
+    import xarray as xr
+
+    dims = list(result.names)
+    coords = {n: (n, v, {"long_name": PARAMETERS[n][0], "units": PARAMETERS[n][1]})
+              for n, v in zip(result.names, result.values)}
+    coords["boundary"] = ("boundary", np.arange(N_BOUNDARIES),
+                          {"long_name": "index of the zero crossing of the least-stable d(k)",
+                           "units": "1"})
+    nondim = "1"
+    data = {
+        "least_damping": (dims, result.least_damping, {
+            "long_name": "least damping over the k range: largest least-stable k-method d",
+            "units": nondim, "comment": "d = Re(i omega/omega_0) of paper eq. 8; d > 0 unstable"}),
+        "least_k": (dims, result.least_k, {
+            "long_name": "reduced frequency (paper's k) of the least damping", "units": nondim}),
+        "critical_ibpa": (dims, result.critical_ibpa_deg, {
+            "long_name": "dominant interblade phase angle of the critical mode", "units": "degree",
+            "comment": "> 0 forward travelling (conventions.py)"}),
+        "flutter_boundary_k": (dims + ["boundary"], result.boundary_k, {
+            "long_name": "reduced frequencies (paper's k) where the least-stable d crosses 0",
+            "units": nondim, "comment": "NaN: no further crossing; linear between grid points"}),
+    }
+    attrs = {"Conventions": "CF-1.10", "title": f"stability map of paper case {result.case}",
+             "institution": "detune_sim", "source": "detune_sim study map (k-method, paper eq. 8)",
+             "references": "README 'Studies'", "case": result.case,
+             "k_range": [float(ks[0]), float(ks[-1])], "k_points": int(ks.size),
+             "design_point": str(result.design), "parameters_fixed": str(params.as_dict()),
+             "discretisation": str(disc.__dict__),
+             "history": "created by detune-sim study map"}
+    return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def print_summary(result, file=sys.stdout):
+    d = result.least_damping
+    print(f"# case {result.case}: map over {' x '.join(f'{n} ({v.size})' for n, v in zip(result.names, result.values))}; "
+          f"least damping {np.nanmin(d):+.3e} .. {np.nanmax(d):+.3e}, unstable at {np.mean(d > 0):.0%} "
+          f"of the points", file=file)
+    print(f"# {result.points_computed} point(s) computed, {result.points_reused} reused, "
+          f"{result.tables_computed} k solve(s); {result.cluster}", file=file)
+    for p in result.files:
+        print(f"written: {p}", file=file)
