@@ -17,7 +17,7 @@ from distributed import as_completed as _dask_as_completed
 
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 SYNCHRONOUS = "synchronous"
-CONNECT_TIMEOUT = "10s"
+CONNECT_TIMEOUT = "5s"
 MAX_WORKERS = 256
 
 
@@ -84,7 +84,7 @@ class Runner:
             return
         if self.progress and futures:
             _progress_bar(futures, self.client)
-        for f, result in _dask_as_completed(futures, with_results=True):
+        for f, result in _dask_as_completed(futures, loop=self.client.loop, with_results=True):
             yield f, result
 
     def results(self, futures):

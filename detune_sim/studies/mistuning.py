@@ -71,6 +71,7 @@ class MistuningResult:
     blocks_computed: int = 0
     blocks_reused: int = 0
     cluster: str = ""
+    k_solves: int = 0               # aerodynamic k solves computed (not found in the disk cache)
 
     def as_json(self):
         return {"study": "mistuning", "case": self.case, "sigma": list(self.sigma),
@@ -80,7 +81,7 @@ class MistuningResult:
                 "k_range": [float(self.k[0]), float(self.k[-1])], "k_points": int(self.k.size),
                 "summary": [s.as_json() for s in self.summary],
                 "blocks_computed": self.blocks_computed, "blocks_reused": self.blocks_reused,
-                "cluster": self.cluster, "files": [str(p) for p in self.files],
+                "k_solves": self.k_solves, "cluster": self.cluster, "files": [str(p) for p in self.files],
                 "convention": "d > 0 unstable; least damping = largest least-stable d over k"}
 
 
@@ -199,7 +200,7 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
     summary = summarise(frame, sigmas)
     result = MistuningResult(case, sigmas, frame, summary, float(base.damping[0]), float(base.k[0]),
                              float(t_res.damping[0]), grid, out, [out / "samples"],
-                             len(missing), len(todo) - len(missing), runner.description)
+                             len(missing), len(todo) - len(missing), runner.description, tables.computed)
     result.files.append(_write_summary(result))
     if plot:
         from .plots import mistuning_figure

@@ -31,7 +31,7 @@ def open_study(out, config: dict, resume: bool, create=True) -> Path:
             raise FileExistsError(f"--out: {out} already holds a study; pass --resume to continue it "
                                   f"or choose another --out")
         old = json.loads(manifest.read_text())
-        diff = [k for k in sorted(set(old) | set(config)) if old.get(k) != config.get(k)]
+        diff = [k for k in list(config) + [k for k in old if k not in config] if old.get(k) != config.get(k)]
         if diff:
             k = diff[0]
             raise ValueError(f"--resume: {out} was started with {k} = {old.get(k)!r}, "
