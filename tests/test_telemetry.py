@@ -495,19 +495,20 @@ class _McapReferenceWriter:
     def __getattr__(self, name):
         return getattr(self._w, name)
 
-    def add_fixed_messages(self, channel_id, records):
+    def add_fixed_messages(self, channel_id, records, reused=False):
         for r in records:
             self._w.add_message(channel_id, int(r["log_time"]), r["data"].tobytes(),
                                 int(r["publish_time"]), int(r["sequence"]))
 
 
 @pytest.mark.parametrize("compression,chunk_size,block", [
-    ("zstd", 1 << 20, 10_000), ("lz4", 64 * 1024, 7), ("none", 5000, 333), ("zstd", 100, 50)])
+    ("zstd", 1 << 20, 10_000), ("lz4", 64 * 1024, 7), ("none", 5000, 333), ("zstd", 100, 50),
+    ("none", 1 << 20, 1000)])
 def test_numpy_chunks_are_mcaps_bytes(tmp_path, record, monkeypatch, compression, chunk_size,
                                       block):
     """The numpy-built chunks (message records, indexes, chunk boundaries, summary) are byte for
     byte what mcap's Writer writes for the same messages, at any chunk size, mixed topics
-    included."""
+    included, and with chunks that span blocks (the record buffer is reused per block)."""
     from detune_sim.telemetry import mcap_writer
     ours = write_mcap(record, tmp_path / "ours.mcap", compression=compression,
                       chunk_size=chunk_size, block=block)

@@ -379,9 +379,11 @@ class _ChunkedWriter:
         if self._size > self._chunk_size:
             self._finalize_chunk()
 
-    def add_fixed_messages(self, channel_id: int, records: np.ndarray):
+    def add_fixed_messages(self, channel_id: int, records: np.ndarray, reused: bool = False):
         """Message records built with ``_message_dtype`` (log_time filled in), in order;
-        the same bytes and chunk boundaries as one add_message per row."""
+        the same bytes and chunk boundaries as one add_message per row.  reused: the caller
+        will overwrite ``records`` (a reused buffer), so what stays in the open chunk is
+        copied (at most one chunk)."""
         size = records.dtype.itemsize
         flat = records.view(np.uint8).reshape(-1)
         log_times = records["log_time"]
@@ -397,6 +399,10 @@ class _ChunkedWriter:
                 i += take
             if self._size > self._chunk_size:
                 self._finalize_chunk()
+        if reused:
+            self._pieces = [bytes(p) if isinstance(p, np.ndarray) else p for p in self._pieces]
+            self._index = {ch: [(t.copy(), o) for t, o in entries]
+                           for ch, entries in self._index.items()}
 
     def finish(self):
         self._finalize_chunk()
@@ -470,6 +476,7 @@ class TelemetryWriter:
                           for name, topic in TOPICS.items()}
         self._sequence = dict.fromkeys(TOPICS, 0)
         self._last_state_ns = -1
+        self._records = None                 # reused Message-record buffer (_state_records)
         self.message_count = 0
         self.closed = False
         self._writer.add_metadata(METADATA_PARAMS, metadata_strings(params or {}))
@@ -510,24 +517,29 @@ class TelemetryWriter:
             raise ValueError(f"angle, velocity and moment must have shape {shape}")
         with self._writing():
             self._writer.add_fixed_messages(self._channels[TOPIC_BLADES],
-                                            self._state_records(t_ns, arrays))
+                                            self._state_records(t_ns, arrays), reused=True)
             self._sequence[TOPIC_BLADES] += t_ns.size
             self.message_count += t_ns.size
             self._last_state_ns = int(t_ns[-1])
 
     def _state_records(self, t_ns, arrays) -> np.ndarray:
-        """MCAP Message records of a block of JointState messages, CDR bodies included."""
+        """MCAP Message records of a block of JointState messages, CDR bodies included, in a
+        buffer reused from block to block (the constant fields, names and frame are filled in
+        once; a fresh multi-MB array per block costs its page faults again)."""
         enc, m = self._encoder, t_ns.size
-        rec = np.empty(m, dtype=_message_dtype(enc.size))
-        rec["opcode"] = Opcode.MESSAGE
-        rec["length"] = 22 + enc.size
-        rec["channel"] = self._channels[TOPIC_BLADES]
+        if self._records is None or self._records.size < m:
+            rec = np.empty(max(m, 1), dtype=_message_dtype(enc.size))
+            rec["opcode"] = Opcode.MESSAGE
+            rec["length"] = 22 + enc.size
+            rec["channel"] = self._channels[TOPIC_BLADES]
+            rec["data"] = enc.template
+            self._records = rec
+        rec = self._records[:m]
         seq = self._sequence[TOPIC_BLADES]
         rec["sequence"] = np.arange(seq, seq + m, dtype=np.int64) & 0xFFFFFFFF
         rec["log_time"] = t_ns
         rec["publish_time"] = t_ns
         body = rec["data"]
-        body[:] = enc.template
         sec, nanosec = np.divmod(t_ns, 1_000_000_000)
         body[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(m, 4)
         body[:, 8:12] = nanosec.astype("<u4").view(np.uint8).reshape(m, 4)
