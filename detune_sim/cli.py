@@ -311,8 +311,18 @@ def _run_parser(sub):
     p.add_argument("--chord", type=float, default=1.0, help="chord, m (for seconds)")
     p.add_argument("--speed", type=float, default=1.0, help="relative speed, m/s (for seconds)")
     p.add_argument("--density", type=float, help="air density, kg/m^3 (moments in N m/m)")
-    p.add_argument("--out", default="logs/run", help="output prefix: PREFIX.npz, .mcap, .rrd")
+    p.add_argument("--out", default="logs/run",
+                   help="output prefix: PREFIX.parts/ (numpy parts), PREFIX.mcap, PREFIX.rrd")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress line (there is none when stderr is not a terminal)")
+    p.add_argument("--max-size", metavar="SIZE",
+                   help="refuse to start if the outputs would exceed SIZE (e.g. 500M, 2G); "
+                        "the free disk space is always checked")
+    p.add_argument("--cells", type=int, default=50,
+                   help="aerodynamic tables: cells on the chord (20 is coarse and fast)")
+    p.add_argument("--periods", type=int, default=40,
+                   help="aerodynamic tables: periods summed before the far-field tail")
     p.add_argument("--defaults", action="store_true",
                    help="documented defaults instead of the parameters calibrated on case 1")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -351,27 +361,102 @@ def cmd_cache(args):
     return 0
 
 
+def _size(text):
+    """'500M', '2G', '123456' -> bytes."""
+    units = {"": 1, "K": 1e3, "M": 1e6, "G": 1e9, "T": 1e12}
+    t = str(text).strip().upper().removesuffix("B")
+    unit = t[-1:] if t[-1:] in units else ""
+    try:
+        v = float(t[:len(t) - len(unit)]) * units[unit]
+    except ValueError:
+        raise ValueError(f"--max-size: expected a size like 500M or 2G, got '{text}'") from None
+    if not (np.isfinite(v) and v > 0):
+        raise ValueError(f"--max-size: must be > 0, got '{text}'")
+    return v
+
+
+class _RunProgress:
+    """tau done, rate, ETA and bytes written on a terminal's stderr, at most twice a second."""
+
+    def __init__(self, enabled, n_blades=12, dt=0.05):
+        self.enabled, self.n_blades, self.dt = enabled, n_blades, dt
+        self.start = self.last = None
+
+    def setup(self, done, total):
+        if self.enabled:
+            sys.stderr.write(f"\rset-up: aerodynamic table samples {done}/{total}")
+            if done == total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    def __call__(self, tau, total, size):
+        import time
+        now = time.perf_counter()
+        if self.start is None:
+            self.start, self.last = now, now
+        if not self.enabled or (now - self.last < 0.5 and tau < total):
+            return
+        self.last = now
+        elapsed = max(now - self.start, 1e-9)
+        rate = tau / elapsed
+        eta = (total - tau) / rate if rate > 0 else float("inf")
+        sys.stderr.write(f"\rrun: tau {tau:.6g}/{total:.6g} ({100 * tau / total:5.1f} %), "
+                         f"{rate / self.dt * self.n_blades:.3g} blade-steps/s, ETA "
+                         f"{eta:5.0f} s, {size / 1e6:.1f} MB written ")
+        if tau >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
 def cmd_run(args):
+    from .run import SignalGuard
+    with SignalGuard() as guard:          # first: a signal at any later moment is handled
+        return _run(args, guard)
+
+
+def _run(args, guard):
     from . import cases
-    from .run import RunConfig, check_outputs, run, save, summary, verdict_line
+    from .aero.cascade import Discretisation
+    from .run import EXIT_ANALYSIS, RunConfig, stream, verdict_line
     from .timedomain import Scales
 
+    for name in ("cells", "periods"):
+        if getattr(args, name) < 4:
+            raise ValueError(f"--{name} must be an integer >= 4, got {getattr(args, name)}")
+    max_size = None if args.max_size is None else _size(args.max_size)
     cfg = RunConfig(args.case, args.k, args.duration, args.dt, args.excitation, args.blade,
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
                     scales=Scales(args.chord, args.speed, args.density),
                     params=cases.DEFAULTS if args.defaults else cases.CALIBRATED,
+                    disc=Discretisation(cells=args.cells, periods=args.periods),
                     cache=_cache_dir(args.cache))
-    check_outputs(args.out, args.overwrite)      # before the (slow) run, not only before writing
-    rec = run(cfg)
-    written = save(rec, args.out, overwrite=args.overwrite)
-    out = summary(rec, written)
+    progress = _RunProgress(not args.quiet and sys.stderr.isatty(), dt=args.dt)
+    out = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
+                 setup_progress=progress.setup, max_size=max_size)
+    span = out["span_tau"]
+    for w in out["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    if out["interrupted"]:
+        print(f"detune-sim run: interrupted ({out['signal'] or 'signal'}) at tau = {span[1]:.6g} "
+              f"of {out['duration_tau_requested']:.6g}; files left, valid, tau {span[0]:g} to "
+              f"{span[1]:.6g}: {', '.join(out['files'])}", file=sys.stderr)
     if args.json:
         print(json.dumps(out, default=float))
-        return 0
+    else:
+        _print_run(args, out)
+    if out["interrupted"]:
+        return 128 + (guard.signum or 2)
+    return EXIT_ANALYSIS if out["analysis_failed"] else 0
+
+
+def _print_run(args, out):
+    from .run import verdict_line
     fit = out["fit"]
-    print(f"case {args.case}, k = {args.k}, {args.excitation}: {rec.tau.size} samples; "
-          f"aerodynamic fit on k = {fit['band'][0]:.3f}..{fit['band'][1]:.3f}, "
-          f"{fit['n_states']} states, max in-band error {fit['max_error']:.1e} of max |C_M|")
+    span = out["span_tau"]
+    print(f"case {args.case}, k = {args.k}, {args.excitation}: {out['samples']} samples "
+          f"(tau {span[0]:g}..{span[1]:.6g}); aerodynamic fit on k = {fit['band'][0]:.3f}.."
+          f"{fit['band'][1]:.3f}, {fit['n_states']} states, max in-band error "
+          f"{fit['max_error']:.1e} of max |C_M|")
     print(f"{'mode':14} {'d (model)':>11} {'d (exact)':>11} {'d (p-k)':>11} {'d (k-meth.)':>11} "
           f"{'d (ident.)':>11} {'nu (model)':>10}")
     fmt = lambda v: f"{v:+11.3e}" if v is not None else f"{'-':>11}"
@@ -379,10 +464,9 @@ def cmd_run(args):
         print(f"{m['label']:14} {fmt(m['damping_eig'])} {fmt(m.get('damping_exact'))} "
               f"{fmt(m.get('damping_pk'))} {fmt(m.get('damping_k_method'))} "
               f"{fmt(m['damping_identified'])} {m['frequency_eig']:10.5f}")
-    for p in written:
+    for p in out["files"]:
         print(f"written: {p}")
     print(verdict_line(out))
-    return 0
 
 
 def _replay_parser(sub):
@@ -514,6 +598,15 @@ def main(argv=None):
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
         print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except Exception as exc:
+        from .run import RunInterrupted
+        if isinstance(exc, RunInterrupted):
+            print(f"detune-sim {args.command}: {exc}", file=sys.stderr)
+            return 128 + (exc.signum or 2)
+        if isinstance(exc, OSError):
+            print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
+            return 1
+        raise
     except KeyboardInterrupt:
         print(f"detune-sim {args.command}: interrupted", file=sys.stderr)
         return 130

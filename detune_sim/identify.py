@@ -130,13 +130,19 @@ class _Poles:
 
 
 def identify_decay(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None = None,
-                   extra_order: int = DECAY_EXTRA_ORDER) -> list:
-    """Modes of a free decay (or growth) record alpha (n_t, N) -> [ModeEstimate] in basis order."""
+                   extra_order: int = DECAY_EXTRA_ORDER, expected: dict | None = None) -> list:
+    """Modes of a free decay (or growth) record alpha (n_t, N) -> [ModeEstimate] in basis order.
+
+    expected: optional {label: d + i nu} (e.g. the model's eigenvalues).  With it, a group in
+    which fewer modes are visible than it holds (an unstable run: the growing mode outgrows its
+    decaying partner by many orders of magnitude) gives the modes it resolves, matched to the
+    nearest expected value, and NaN for the others instead of failing."""
     q, dt, basis = _coordinates(angle, dt_tau, k_ref, basis)
     out = []
     for g, group in enumerate(basis.groups):
-        poles = _fit_group(q[:, group], dt, len(group), extra_order, basis.labels[g], True)
-        out += _estimates(poles, g, basis, k_ref)
+        poles = _fit_group(q[:, group], dt, len(group), extra_order, basis.labels[g], True,
+                           allow_fewer=expected is not None)
+        out += _estimates(poles, g, basis, k_ref, expected)
     return _in_basis_order(out, basis)
 
 
@@ -242,17 +248,17 @@ def _correlations(y, n_lag):
     return (r / (n - np.arange(1, n_lag + 1))[:, None, None]).reshape(n_lag, g * g)
 
 
-def _fit_group(y, dt, n_modes, extra_order, labels, refine=False) -> _Poles:
+def _fit_group(y, dt, n_modes, extra_order, labels, refine=False, allow_fewer=False) -> _Poles:
     """_fit_exponentials for the coordinates of one group; a failure of the linear algebra
     (which only a record that is no sum of exponentials should cause) as a ValueError."""
     try:
-        return _fit_exponentials(y, dt, n_modes, extra_order, refine)
+        return _fit_exponentials(y, dt, n_modes, extra_order, refine, allow_fewer)
     except np.linalg.LinAlgError as e:
         raise ValueError(f"identification of {', '.join(labels)} failed ({e}): the record is "
                          f"not a sum of {2 * n_modes + extra_order} exponentials") from e
 
 
-def _fit_exponentials(y, dt, n_modes, extra_order, refine=False) -> _Poles:
+def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=False) -> _Poles:
     """Matrix pencil on y (n, ch) ~ sum_i R_i exp(s_i dt t); keep the n_modes poles of largest
     energy among the oscillating ones of positive frequency (|Re s| < Im s).
 
@@ -292,14 +298,18 @@ def _fit_exponentials(y, dt, n_modes, extra_order, refine=False) -> _Poles:
     energy[~np.isfinite(energy)] = -1.0          # a column the fit cannot use
     energy[np.abs(s.real) >= s.imag] = -1.0      # not an oscillating mode of positive frequency
     pick = np.argsort(energy)[::-1][:n_modes]
-    if pick.size < n_modes or np.any(energy[pick] <= 0):
+    if allow_fewer:
+        pick = pick[energy[pick] > 0]
+        if pick.size == 0:
+            raise ValueError(f"found no oscillating mode, expected {n_modes}")
+    elif pick.size < n_modes or np.any(energy[pick] <= 0):
         raise ValueError(f"found {np.sum(energy[pick] > 0)} oscillating modes, expected {n_modes}")
     if not refine:
-        return _Poles(s[pick], np.full(n_modes, np.nan))
+        return _Poles(s[pick], np.full(pick.size, np.nan))
     s, err, jac = _refine(y, t, s, pick)
     sigma2 = np.linalg.norm(err) ** 2 / max(n * ch - s.size * (ch + 1), 1)
     var = sigma2 * np.linalg.pinv(jac.conj().T @ jac).diagonal().real[pick] / 2.0
-    return _Poles(s[pick], var)
+    return _Poles(s[pick], np.where(var >= 0, var, np.nan))   # rounding can make it < 0
 
 
 def _refine(y, t, s, watch):
@@ -363,12 +373,26 @@ def _lstsq(a, b):
     return scipy.linalg.lstsq(a, b, lapack_driver="gelsy", check_finite=False)[0]
 
 
-def _estimates(poles: _Poles, g: int, basis: ModalBasis, k_ref: float) -> list:
-    """ModeEstimates for group g's poles, labelled in order of increasing frequency."""
+def _estimates(poles: _Poles, g: int, basis: ModalBasis, k_ref: float,
+               expected: dict | None = None) -> list:
+    """ModeEstimates for group g's poles, labelled in order of increasing frequency; with fewer
+    poles than labels, by the nearest expected value (NaN for the labels left over)."""
     p = poles.s / k_ref
-    std = np.sqrt(poles.var) / k_ref
-    return [ModeEstimate(name, float(p[i].real), float(p[i].imag), float(std[i]), float(std[i]))
-            for i, name in zip(np.argsort(p.imag), basis.labels[g])]
+    with np.errstate(invalid="ignore"):
+        std = np.sqrt(poles.var) / k_ref
+    labels = basis.labels[g]
+    if p.size == len(labels):
+        return [ModeEstimate(name, float(p[i].real), float(p[i].imag), float(std[i]),
+                             float(std[i])) for i, name in zip(np.argsort(p.imag), labels)]
+    nan = float("nan")
+    out = {name: ModeEstimate(name, nan, nan) for name in labels}
+    target = np.array([complex(expected.get(name, np.nan)) for name in labels])
+    cost = np.abs(p[:, None] - target[None, :])
+    cost[~np.isfinite(cost)] = 1e300
+    for i, j in zip(*linear_sum_assignment(cost)):
+        out[labels[j]] = ModeEstimate(labels[j], float(p[i].real), float(p[i].imag),
+                                      float(std[i]), float(std[i]))
+    return list(out.values())
 
 
 def _in_basis_order(estimates, basis) -> list:

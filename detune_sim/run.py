@@ -1,5 +1,11 @@
 """One time-domain run of a paper case: simulate, identify, save .npz / .mcap / .rrd.
 
+``stream`` is what ``detune-sim run`` uses: the simulation goes in blocks, each block is written
+as it is produced (PREFIX.parts/ .npz parts, PREFIX.mcap, PREFIX.rrd), the damping track is
+identified online on a sliding window in a worker process, and memory is bounded by the block,
+the part and the window, whatever the duration.  ``run`` + ``save`` is the in-memory batch form
+(a SimulationRecord, PREFIX.npz).
+
 The aerodynamics are the cascade solver's rotor matrices on the lattice of the fit band
 (aero.tables.RotorAero, cached in memory and on disk), fitted per cell-phase group by
 timedomain.rfa.  Beside the model's eigenvalues and the identified modes, every mode carries
@@ -7,8 +13,14 @@ the frequency-domain references computed from the same tables: the p-k root, the
 (paper eq. 8 at k = k_ref) and the exact root of the continued aerodynamics (continuation.py),
 which is what the time-domain eigenvalues converge to.
 """
-from dataclasses import dataclass, field
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
 import json
+import os
+import shutil
+import signal
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -159,18 +171,91 @@ def references(structure, aero, k_ref, rec) -> dict:
 
 def output_paths(prefix) -> dict:
     p = Path(prefix)
-    return {ext: p.with_name(p.name + "." + ext) for ext in ("npz", "mcap", "rrd")}
+    return {ext: p.with_name(p.name + "." + ext) for ext in ("npz", "parts", "mcap", "rrd")}
 
 
 FORMATS = ("npz", "mcap", "rrd")
+STREAM_FORMATS = ("parts", "mcap", "rrd")
 
 
-def check_outputs(prefix, overwrite=False, formats=FORMATS) -> dict:
-    """The output paths; FileExistsError if one exists and not overwrite (nothing is touched)."""
+def describe_existing(path) -> str:
+    """'PATH' plus what it is when it comes from a run that did not finish."""
+    path = Path(path)
+    note = ""
+    try:
+        if path.suffix == ".parts" and (path / PARTS_META).is_file():
+            meta = json.loads((path / PARTS_META).read_text())
+            note = _partial_note(meta)
+        elif path.suffix == ".mcap" and path.is_file():
+            from .telemetry.replay import replay_summary
+            summ = replay_summary(path)
+            if summ.problem:
+                note = "partial: unfinished file, " + summ.problem
+            else:
+                note = _partial_note({k: _loads(v) for k, v in summ.results.items()})
+    except Exception:      # noqa: BLE001 - only a description; the refusal stands anyway
+        note = ""
+    return f"{path} ({note})" if note else str(path)
+
+
+def _loads(text):
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError):
+        return text
+
+
+def _partial_note(meta: dict) -> str:
+    if meta.get("status") == "running":
+        return "partial: unfinished run"
+    if meta.get("interrupted"):
+        span = meta.get("span_tau") or [0, 0]
+        return (f"partial: interrupted at tau = {span[1]:.6g} of "
+                f"{meta.get('duration_tau_requested', float('nan')):.6g}")
+    return ""
+
+
+def existing_ancestor(path) -> Path:
+    """The nearest ancestor of path (or path itself) that exists."""
+    p = Path(os.path.abspath(path))
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def writable_location(path, option: str) -> Path:
+    """Check that `path` (a file to create, its folders made if needed) can be written; a
+    one-line ValueError naming `option` if not.  Nothing is created."""
+    path = Path(path)
+    if path.is_dir() and path.suffix not in (".parts",):
+        raise ValueError(f"{option}: {path} is a directory, expected a file name or prefix")
+    base = existing_ancestor(path.parent)
+    if not base.is_dir():
+        raise ValueError(f"{option}: {base} is not a directory (in {path})")
+    if not os.access(base, os.W_OK | os.X_OK):
+        why = "read-only file system" if _read_only(base) else "permission denied"
+        raise ValueError(f"{option}: cannot write in {base} ({why})")
+    if _read_only(base):
+        raise ValueError(f"{option}: cannot write in {base} (read-only file system)")
+    return base
+
+
+def _read_only(folder) -> bool:
+    try:
+        return bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except OSError:
+        return False
+
+
+def check_outputs(prefix, overwrite=False, formats=FORMATS, option="--out") -> dict:
+    """The output paths; FileExistsError if one exists and not overwrite (nothing is touched),
+    ValueError naming `option` if the place cannot be written."""
     paths = output_paths(prefix)
-    existing = [str(paths[f]) for f in formats if paths[f].exists()]
+    writable_location(paths[formats[0]], option)
+    existing = [describe_existing(paths[f]) for f in formats if paths[f].exists()]
     if existing and not overwrite:
-        raise FileExistsError(f"{', '.join(existing)} exist(s); pass --overwrite to replace")
+        raise FileExistsError(f"{option}: {', '.join(existing)} already exist(s); pass "
+                              f"--overwrite to replace, or choose another {option} prefix")
     return paths
 
 
@@ -219,3 +304,602 @@ def verdict_line(out) -> str:
     exact = "" if v.get("damping_exact") is None else f", exact root {v['damping_exact']:+.3e}"
     return (f"{'STABLE' if v['stable'] else 'UNSTABLE'}: least-stable mode {v['least_stable']}, "
             f"d = {v['damping_eig']:+.3e} (time-domain model{exact})")
+
+
+# ---------------------------------------------------------------- streaming run
+
+BLOCK_STEPS = 4000          # steps per simulated block: tens of ms, the interrupt latency
+PART_SAMPLES = 50_000       # samples per .npz part of PREFIX.parts (12 blades: 15 MB)
+ID_SPAN_TAU = 500.0         # the summary's identification: the first ID_SPAN_TAU of the run
+MAX_IN_FLIGHT = 8           # track windows queued for the identification worker (bounded)
+PARTS_META = "meta.json"
+EXIT_ANALYSIS = 3           # files complete, an analysis step failed (warnings[])
+
+
+class SignalGuard:
+    """SIGINT / SIGTERM while installed: KeyboardInterrupt (set-up, analysis), or inside
+    ``deferred()`` only noted (streaming, closing files): the loop stops after its block.
+    ``signum`` is the first signal received."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.signum = None
+        self._defer = False
+        self._previous = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, previous in self._previous.items():
+            signal.signal(sig, previous)
+        self._previous = {}
+
+    def _handle(self, signum, frame):
+        if self.signum is None:
+            self.signum = signum
+        if not self._defer:
+            raise KeyboardInterrupt
+
+    @property
+    def stopped(self) -> bool:
+        return self.signum is not None
+
+    @contextmanager
+    def deferred(self):
+        old, self._defer = self._defer, True
+        try:
+            yield
+        finally:
+            self._defer = old
+
+
+class RunInterrupted(Exception):
+    """Stopped by a signal before anything was simulated (nothing written)."""
+
+    def __init__(self, message, signum):
+        super().__init__(message)
+        self.signum = signum
+
+
+def _worker_signals():
+    """In worker processes: Ctrl-C (sent to the whole terminal group) is the parent's to
+    handle; SIGTERM ends them quietly."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _kill_pool(pool):
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        try:
+            proc.terminate()
+        except (OSError, AttributeError):
+            pass
+
+
+def prefetch_tables(aero, ks, workers=WORKERS, progress=None):
+    """Compute the missing table samples of `aero` at ks in `workers` processes that ignore
+    Ctrl-C; an interrupt kills them at once and keeps (caches) the samples already done."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from multiprocessing import get_context
+
+    from .aero.tables import _rotor_matrices
+
+    todo = sorted({round(float(k), 12) for k in ks} - set(aero.cache))
+    if not todo:
+        return 0
+    x0 = aero.cascade.x0
+    try:
+        if workers < 2 or len(todo) < 4:
+            for i, k in enumerate(todo):
+                aero(k)
+                if progress:
+                    progress(i + 1, len(todo))
+            return len(todo)
+        pool = ProcessPoolExecutor(workers, mp_context=get_context("fork"),
+                                   initializer=_worker_signals)
+        try:
+            futures = {pool.submit(_rotor_matrices, aero.cascade, aero.n_blades, aero.disc,
+                                   [x0], k): k for k in todo}
+            pending = set(futures)
+            while pending:
+                done, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
+                for f in done:
+                    aero.cache[futures[f]] = f.result()[x0]
+                if progress and done:
+                    progress(len(todo) - len(pending), len(todo))
+        except BaseException:
+            _kill_pool(pool)
+            raise
+        pool.shutdown(wait=True)
+        return len(todo)
+    finally:
+        aero._save_all()
+
+
+@dataclass
+class Setup:
+    cascade: object
+    structure: object
+    aero: object
+    sim: object
+    k_ref: float
+    initial: object
+    kicks: tuple
+    noise: float
+    forcing: object
+
+
+def prepare(cfg: RunConfig, progress=None) -> Setup:
+    """The aerodynamic tables (computed where missing, cached), the fit and the Simulator."""
+    from .timedomain import Simulator, band_for, sample_points
+
+    cascade, structure = build(cfg.case, cfg.params)
+    n = structure.n_blades
+    aero = RotorAero(cascade, n, cfg.disc, cache_dir=cfg.cache)
+    k_ref = cfg.params.k_scale * cfg.k
+    prefetch_tables(aero, sample_points(band_for(structure.freq_ratio, k_ref)), WORKERS, progress)
+    init, kicks, noise, forcing = _excite(cfg, n, k_ref)
+    sim = Simulator(structure, aero, k_ref, cfg.dt, forcing=forcing, seed=cfg.seed)
+    return Setup(cascade, structure, aero, sim, k_ref, init, kicks, noise, forcing)
+
+
+def run_params(cfg: RunConfig, setup: Setup, n_steps: int) -> dict:
+    """The run's parameters as simulate() records them, plus the case and versions."""
+    sim, scales = setup.sim, cfg.scales
+    to_s = scales.seconds_per_tau
+    return {
+        "k_ref": float(setup.k_ref), "dt_tau": sim.dt_tau, "duration_tau": n_steps * sim.dt_tau,
+        "duration_tau_requested": n_steps * sim.dt_tau,
+        "omega_0_rad_s": float(setup.k_ref) / to_s, "period": sim.model.period,
+        "fit": {**sim.fit.as_json(), "n_states": sim.model.n_states},
+        "structure": {f: getattr(setup.structure, f).tolist()
+                      for f in ("mass_ratio", "r_alpha", "freq_ratio", "damping")},
+        "initial": None if setup.initial is None else {"angle": setup.initial.angle.tolist(),
+                                                       "rate": setup.initial.rate.tolist()},
+        "kicks": [asdict(k) for k in setup.kicks], "noise_intensity": float(setup.noise),
+        "forcing": None if setup.forcing is None else asdict(setup.forcing), "seed": cfg.seed,
+        "scales": asdict(scales), "seconds_per_tau": to_s,
+        "structural_damping": "equivalent viscous 2 g kappa alpha' (exact at the blade frequency)",
+        "case": cfg.case, "mach": setup.cascade.mach, "k": cfg.k,
+        "spacing_detuning": setup.cascade.spacing_detuning,
+        "freq_detuning": float(np.ptp(setup.structure.freq_ratio)),
+        "excitation": cfg.excitation, "model": cfg.params.as_dict(),
+        "disc": asdict(cfg.disc), "detune_sim_version": __version__,
+    }
+
+
+def estimate_size(n_samples: int, n_blades: int) -> dict:
+    """Upper estimates of the output sizes in bytes (measured ratios, bench/bench_run.py)."""
+    from .telemetry.mcap_writer import blade_names
+    from .telemetry.ros2_schemas import JointStateEncoder
+    enc = JointStateEncoder(blade_names(n_blades), "rotor")
+    parts = n_samples * (2 + 3 * n_blades) * 8
+    mcap = n_samples * (enc.size + 31 + 16)            # uncompressed: zstd only shrinks it
+    rrd = n_samples * 2 * n_blades * 17 + 20_000_000   # time + value per scalar, frames
+    return {"parts": parts, "mcap": mcap, "rrd": rrd, "total": parts + mcap + rrd}
+
+
+# ------------------------------------------------------------ PREFIX.parts
+
+class PartsWriter:
+    """PREFIX.parts/: part-NNNNNN.npz (tau, time_s, angle, velocity, moment of consecutive
+    samples, uncompressed) written atomically (temporary name, then rename) as the run goes,
+    and meta.json (params, span, interrupted, summary) rewritten at the end; ``load_parts``
+    reads it back."""
+
+    def __init__(self, path, meta: dict, overwrite=False, part_samples=PART_SAMPLES):
+        self.path = Path(path)
+        if self.path.exists():
+            if not overwrite:
+                raise FileExistsError(f"{self.path} exists")
+            if self.path.is_dir() and not (self.path / PARTS_META).exists() and any(
+                    self.path.iterdir()):
+                raise FileExistsError(f"{self.path} is a folder that is not a run's parts; "
+                                      "not replacing it")
+            shutil.rmtree(self.path) if self.path.is_dir() else self.path.unlink()
+        self.path.mkdir(parents=True)
+        self.part_samples = part_samples
+        self.meta = dict(meta, status="running")
+        self._buffer, self._count, self.parts, self.bytes, self.samples = [], 0, 0, 0, 0
+        self._write_meta()
+
+    def _write_meta(self):
+        tmp = self.path / (PARTS_META + ".tmp")
+        tmp.write_text(json.dumps(self.meta, default=float))
+        os.replace(tmp, self.path / PARTS_META)
+
+    def append(self, tau, time_s, angle, velocity, moment) -> bool:
+        """Buffer one block; True when a part was written."""
+        self._buffer.append((tau, time_s, angle, velocity, moment))
+        self._count += tau.size
+        if self._count >= self.part_samples:
+            self.flush()
+            return True
+        return False
+
+    def flush(self):
+        if not self._buffer:
+            return
+        cols = [np.concatenate(c) for c in zip(*self._buffer)]
+        self._buffer, self._count = [], 0
+        name = self.path / f"part-{self.parts:06d}.npz"
+        tmp = self.path / f".part-{self.parts:06d}.tmp"
+        with open(tmp, "wb") as f:
+            np.savez(f, **dict(zip(("tau", "time_s", "angle", "velocity", "moment"), cols)))
+        os.replace(tmp, name)
+        self.parts += 1
+        self.samples += cols[0].size
+        self.bytes += name.stat().st_size
+
+    def close(self, **meta):
+        self.flush()
+        self.meta.update(meta, parts=self.parts, samples=self.samples)
+        self._write_meta()
+
+
+def load_parts(path) -> dict:
+    """PREFIX.parts -> {tau, time_s, angle, velocity, moment: concatenated arrays, meta}."""
+    path = Path(path)
+    meta = json.loads((path / PARTS_META).read_text())
+    files = sorted(path.glob("part-*.npz"))
+    out = {"meta": meta}
+    cols = {k: [] for k in ("tau", "time_s", "angle", "velocity", "moment")}
+    for f in files:
+        with np.load(f) as z:
+            for k in cols:
+                cols[k].append(z[k])
+    for k, v in cols.items():
+        out[k] = np.concatenate(v) if v else np.zeros((0,) if k in ("tau", "time_s") else (0, 0))
+    return out
+
+
+# ------------------------------------------------------------ online identification
+
+def _warm():
+    return True
+
+
+def _identify_job(angle, dt, k_ref, period, method, expected):
+    """In the identification worker: [(label, d, f, d_std, f_std)] of one window."""
+    from .identify import ModalBasis, identify_decay, identify_noise
+    basis = ModalBasis.travelling_waves(angle.shape[1], period)
+    if method == "noise":
+        modes = identify_noise(angle, dt, k_ref, basis)
+    else:
+        modes = identify_decay(angle, dt, k_ref, basis, expected=expected)
+    return [(m.label, m.damping, m.frequency, m.damping_std, m.frequency_std) for m in modes]
+
+
+class OnlineIdentification:
+    """Sliding-window identification fed block by block: windows of n_win samples ending every
+    n_step samples (as damping_track), and the summary's identification on the first id_span
+    samples, computed in one worker process.  At most MAX_IN_FLIGHT windows wait for it; a
+    window due while it is busy is skipped (counted): the simulation never waits for the
+    analysis.  Memory: the last n_win samples and the summary record."""
+
+    def __init__(self, n_blades, dt, k_ref, period, method, window_tau, step_tau, id_samples,
+                 expected, seconds_per_tau, track=True):
+        from concurrent.futures import ProcessPoolExecutor
+        from multiprocessing import get_context
+        self.dt, self.k_ref, self.period, self.method = dt, k_ref, period, method
+        self.expected, self.to_s = expected, seconds_per_tau
+        self.n_win = int(round(window_tau / dt))
+        self.n_step = max(1, int(round(step_tau / dt)))
+        self.track = track
+        self.next_end = self.n_win
+        self.total = 0
+        self.hist = np.zeros((0, n_blades))
+        self.id_samples = id_samples
+        self.id_parts, self.id_count, self.id_future = [], 0, None
+        self.pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"),
+                                        initializer=_worker_signals)
+        self.pool.submit(_warm)              # the worker imports while the simulation runs
+        self.inflight = []                   # (time_s, future)
+        self.windows = self.skipped = 0
+        self.failures = {}                   # reason -> count
+
+    def _submit(self, angle):
+        return self.pool.submit(_identify_job, np.ascontiguousarray(angle), self.dt, self.k_ref,
+                                self.period, self.method, self.expected)
+
+    def feed(self, angle):
+        if self.id_count < self.id_samples:
+            take = angle[:self.id_samples - self.id_count]
+            self.id_parts.append(take.copy())
+            self.id_count += take.shape[0]
+            if self.id_count >= self.id_samples:
+                self._submit_summary()
+        before = self.total
+        self.total += angle.shape[0]
+        if not self.track:
+            return
+        full = np.concatenate([self.hist, angle])
+        origin = before - self.hist.shape[0]           # absolute index of full[0]
+        while self.next_end <= self.total:
+            start = self.next_end - self.n_win - origin
+            self.windows += 1
+            if sum(not f.done() for _, f in self.inflight) < MAX_IN_FLIGHT:
+                t = (self.next_end - 1) * self.dt * self.to_s
+                self.inflight.append((t, self._submit(full[start:start + self.n_win])))
+            else:
+                self.skipped += 1
+            self.next_end += self.n_step
+        self.hist = full[-self.n_win:].copy()
+
+    def _submit_summary(self):
+        if self.id_future is None and self.id_parts:
+            record = np.concatenate(self.id_parts)
+            self.id_parts = []
+            self.id_future = self.pool.submit(_identify_job, record, self.dt, self.k_ref,
+                                              self.period, self.method, self.expected)
+
+    def poll(self):
+        """Finished track windows [(time_s, labels, d, f)] in time order."""
+        out, keep = [], []
+        for t, f in self.inflight:
+            if not f.done():
+                keep.append((t, f))
+                continue
+            try:
+                rows = f.result()
+            except Exception as exc:   # noqa: BLE001 - one window's failure is reported
+                reason = " ".join(str(exc).split())[:120] or type(exc).__name__
+                self.failures[reason] = self.failures.get(reason, 0) + 1
+                continue
+            labels, d, fr = zip(*[(r[0], r[1], r[2]) for r in rows])
+            out.append((t, list(labels), np.array(d), np.array(fr)))
+        self.inflight = keep
+        return sorted(out, key=lambda r: r[0])
+
+    def finish(self):
+        """Wait (interruptibly) for the queued windows and the summary identification; the
+        summary's [(label, d, f, d_std, f_std)] (raises its failure)."""
+        from concurrent.futures import wait
+        self._submit_summary()
+        futures = [f for _, f in self.inflight] + ([self.id_future] if self.id_future else [])
+        pending = set(futures)
+        while pending:
+            _, pending = wait(pending, timeout=0.1)
+        return None if self.id_future is None else self.id_future.result()
+
+    def close(self, kill=False):
+        if kill:
+            _kill_pool(self.pool)
+        else:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+# ------------------------------------------------------------ the streaming run
+
+def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None = None,
+           progress=None, setup_progress=None, block_steps=BLOCK_STEPS,
+           part_samples=PART_SAMPLES, max_size=None, setup: Setup | None = None) -> dict:
+    """Simulate cfg and write PREFIX.parts/, PREFIX.mcap and PREFIX.rrd block by block.
+
+    Returns the summary (as ``summary``) plus files, span_tau, interrupted, signal, warnings,
+    analysis_failed.  A signal (with ``guard`` installed) during the set-up raises
+    RunInterrupted (nothing written); during the simulation it ends the run after the current
+    block, and the files are finished with what was simulated; during the final analysis the
+    analysis is dropped.  A failing analysis step is a warning, never a lost simulation.
+    progress(tau, tau_total, bytes_written): after each block.
+    """
+    from .telemetry.mcap_writer import TelemetryWriter, assess_damping
+    guard = guard or SignalGuard()
+    paths = check_outputs(prefix, overwrite, STREAM_FORMATS)
+    n_blades = build(cfg.case, cfg.params)[1].n_blades
+    n_total = int(round(cfg.duration / cfg.dt))
+    check_space(paths["mcap"], estimate_size(n_total + 1, n_blades)["total"], max_size)
+    if setup is None:
+        try:
+            setup = prepare(cfg, setup_progress)
+        except KeyboardInterrupt:
+            raise RunInterrupted("interrupted during the set-up (aerodynamic tables and fit; "
+                                 "the table samples computed so far are cached): nothing "
+                                 "simulated, no files written", guard.signum) from None
+    if guard.stopped:
+        raise RunInterrupted("interrupted during the set-up: nothing simulated, no files "
+                             "written", guard.signum)
+    sim, n = setup.sim, setup.sim.n_blades
+    dt = sim.dt_tau
+    n_steps = int(round(cfg.duration / dt))
+    scales, to_s = cfg.scales, cfg.scales.seconds_per_tau
+    factor = scales.moment_factor
+    params = run_params(cfg, setup, n_steps)
+    eig = sim.eigen_modes()
+    eig_args = ([m.label for m in eig], [m.damping for m in eig], [m.frequency for m in eig])
+    eig_status = assess_damping("eigen", *eig_args)
+    method = "noise" if cfg.excitation in ("noise", "eo") else "decay"
+    window = cfg.window or min(cfg.duration / 2, 40 * 2 * np.pi / setup.k_ref)
+    warnings, failed = [], False
+    parts = writer = rec = logger = ident = None
+    written = []
+    state = {"steps": 0}
+    t_start = time.perf_counter()
+
+    def size_so_far():
+        total = parts.bytes if parts else 0
+        for p in (paths["mcap"], paths["rrd"]):
+            try:
+                total += p.stat().st_size
+            except OSError:
+                pass
+        return total
+
+    def emit(tau, angle, velocity, moment):
+        time_s = tau * to_s
+        velocity, moment = velocity / to_s, moment * factor
+        writer.write_states(time_s, angle, velocity, moment)
+        logger.log_states(time_s, angle, moment)
+        if parts.append(tau, time_s, angle, velocity, moment):
+            rec.flush(timeout_sec=10.0)
+        if ident is not None:
+            ident.feed(angle)
+            publish(ident.poll())
+
+    def publish(results):
+        for t, labels, d, f in results:
+            writer.write_damping(t, labels, d, f)
+            writer.write_diagnostics(t, [assess_damping("identified", labels, d, f), eig_status])
+            logger.log_identified([t], labels, [d], [f])
+
+    try:
+        with guard.deferred():
+            paths["mcap"].parent.mkdir(parents=True, exist_ok=True)
+            parts = PartsWriter(paths["parts"], params, overwrite, part_samples)
+            written.append(paths["parts"])
+            writer = TelemetryWriter(paths["mcap"], n, moment_unit=scales.moment_unit,
+                                     params=params, overwrite=overwrite, handle_signals=False)
+            written.append(paths["mcap"])
+            from .telemetry.rerun_log import RerunLogger, open_recording
+            rec = open_recording(paths["rrd"], overwrite=overwrite, name=paths["rrd"].stem)
+            written.append(paths["rrd"])
+            logger = RerunLogger(rec, n, moment_unit=scales.moment_unit,
+                                 span_s=n_steps * dt * to_s)
+            logger.log_params(params)
+            logger.log_eig(*eig_args)
+            writer.write_damping(0.0, *eig_args, eig=True)
+            writer.write_diagnostics(0.0, [eig_status])
+            if cfg.excitation != "eo":
+                ident = OnlineIdentification(
+                    n, dt, setup.k_ref, sim.model.period, method, window, window / 2,
+                    min(n_steps + 1, int(round(min(ID_SPAN_TAU, cfg.duration) / dt)) + 1),
+                    {m.label: complex(m.damping, m.frequency) for m in eig}, to_s,
+                    track=window < cfg.duration)
+            sim.reset(setup.initial)
+            for k in setup.kicks:               # run's kicks are at tau = 0
+                sim.kick(k.blade, k.amplitude)
+            first = sim.output()
+            emit(np.zeros(1), first[None, :n], first[None, n:2 * n], first[None, 2 * n:])
+            while sim.steps < n_steps and not guard.stopped:
+                b = sim.step(min(block_steps, n_steps - sim.steps), setup.noise)
+                emit(b.tau, b.angle, b.velocity, b.moment)
+                state["steps"] = sim.steps
+                if progress:
+                    progress(sim.tau, n_steps * dt, size_so_far())
+        interrupted = guard.stopped
+        span = [0.0, sim.steps * dt]
+        identified, refs, locus = [], None, None
+        if interrupted:
+            warnings.append(f"interrupted at tau = {span[1]:.6g} of {n_steps * dt:.6g}: the "
+                            "files hold the simulation up to there; identification of the "
+                            "whole run, references and root locus skipped")
+        else:
+            try:
+                try:
+                    rows = ident.finish() if ident is not None else None
+                finally:
+                    if ident is not None:
+                        with guard.deferred():
+                            publish(ident.poll())
+                if rows is not None:
+                    from .record import ModeEstimate
+                    identified = [ModeEstimate(*r) for r in rows]
+                    lost = [m.label for m in identified if not np.isfinite(m.damping)]
+                    if lost:
+                        warnings.append(f"identification: {len(lost)} mode(s) not visible in the "
+                                        f"record (outgrown or decayed): {', '.join(lost)}")
+            except KeyboardInterrupt:
+                interrupted = True
+                warnings.append("interrupted during the identification: skipped")
+            except Exception as exc:   # noqa: BLE001 - reported, never losing the data
+                failed = True
+                warnings.append(f"identification failed: {' '.join(str(exc).split())}")
+            rec_like = _summary_record(params, eig, sim, identified)
+            if not interrupted:
+                for name, job in (("references", lambda: references(
+                        setup.structure, setup.aero, setup.k_ref, rec_like)),
+                                  ("root locus", lambda: _locus(setup))):
+                    try:
+                        if name == "references":
+                            refs = job()
+                        else:
+                            locus = job()
+                    except KeyboardInterrupt:
+                        interrupted = True
+                        warnings.append(f"interrupted during the {name}: skipped")
+                        break
+                    except Exception as exc:   # noqa: BLE001
+                        failed = True
+                        warnings.append(f"{name} failed: {' '.join(str(exc).split())}")
+        if ident is not None:
+            if ident.skipped:
+                warnings.append(f"damping track: {ident.skipped} of {ident.windows} windows "
+                                "skipped (the identification is slower than the simulation)")
+            for reason, count in ident.failures.items():
+                warnings.append(f"damping track: {count} window(s) not identified ({reason})")
+        rec_like = _summary_record(params, eig, sim, identified, refs, locus)
+        out = summary(rec_like, written)
+        out.update(files=[str(p) for p in written], span_tau=span,
+                   duration_tau_requested=n_steps * dt, samples=sim.steps + 1,
+                   interrupted=bool(interrupted),
+                   signal=None if guard.signum is None else signal.Signals(guard.signum).name,
+                   warnings=warnings, analysis_failed=failed,
+                   elapsed_s=time.perf_counter() - t_start,
+                   blade_steps_per_s=sim.steps * n / max(time.perf_counter() - t_start, 1e-9))
+        final = {"span_tau": span, "duration_tau": span[1],
+                 "duration_tau_requested": n_steps * dt, "interrupted": bool(interrupted),
+                 "warnings": warnings}
+        with guard.deferred():
+            writer.write_damping(span[1] * to_s, *eig_args, eig=True)
+            if locus is not None:
+                logger.log_root_locus(locus)
+            writer.set_results(root_locus=locus, modes_eig=[asdict(m) for m in eig],
+                               modes_identified=[asdict(m) for m in identified],
+                               summary={"modes": out["modes"], "verdict": out["verdict"]},
+                               **final)
+            parts.close(**final, summary={"modes": out["modes"], "verdict": out["verdict"]})
+        return out
+    finally:
+        with guard.deferred():
+            if ident is not None:
+                ident.close(kill=True)
+            if writer is not None:
+                writer.close()
+            if logger is not None:
+                try:
+                    logger.finish()
+                except Exception:   # noqa: BLE001 - the data is flushed below regardless
+                    pass
+            if rec is not None:
+                rec.flush(timeout_sec=30.0)
+                rec.disconnect()
+            if parts is not None and parts.meta.get("status") == "running":
+                parts.flush()
+                parts.meta["status"] = "failed"
+                parts._write_meta()
+
+
+def _locus(setup):
+    loc = root_locus(setup.structure, setup.aero, setup.k_ref)
+    return {"k": float(loc.k), "ibpa_deg": np.asarray(loc.ibpa_deg).tolist(),
+            "damping": np.asarray(loc.damping).tolist(),
+            "frequency": np.asarray(loc.frequency).tolist(), "labels": list(loc.labels)}
+
+
+def _summary_record(params, eig, sim, identified, refs=None, locus=None):
+    from .record import SimulationRecord
+    n = sim.n_blades
+    empty = np.zeros((0, n))
+    return SimulationRecord(time_s=np.zeros(0), tau=np.zeros(0), angle=empty, velocity=empty,
+                            moment=empty, moment_unit="", params=params, modes_eig=eig,
+                            modes_identified=identified, root_locus=locus,
+                            mode_shapes=sim.modes.shapes, references=refs)
+
+
+def check_space(path, needed: int, max_size=None):
+    """ValueError if `needed` bytes exceed max_size or the free space where path goes."""
+    if max_size is not None and needed > max_size:
+        raise ValueError(f"--max-size: the outputs would take about {needed / 1e6:.4g} MB, "
+                         f"more than --max-size {max_size / 1e6:.4g} MB; shorten --duration, "
+                         "raise --dt or --max-size")
+    free = shutil.disk_usage(existing_ancestor(Path(path).parent)).free
+    if needed > free:
+        raise ValueError(f"--duration: the outputs would take about {needed / 1e6:.4g} MB, "
+                         f"only {free / 1e6:.4g} MB free in {existing_ancestor(Path(path).parent)}"
+                         "; shorten --duration or raise --dt")
