@@ -3,7 +3,8 @@
 Every sample is a fresh process (``import detune_sim`` first, so one BLAS thread): it times
 the first solve of the geometry ("cold": sources, cell edges, Mach-wave shifts and Galerkin
 tables built) and then the median of further solves at the same geometry ("warm", as in a k
-sweep); the figures are medians over the samples.  Errors are max |C_M - C_M(ref)| /
+sweep); the figures are medians over the samples, wall clock and process CPU time (which a
+shared machine's load disturbs less).  Errors are max |C_M - C_M(ref)| /
 max |C_M| over the 12 interblade phase angles (uniform cascade) or the 6 pair-phase 2x2
 matrices (alternate spacing 13.3 %), the reference being 800 cells / 160 periods with the whole
 Mach-wave jump closure.  ``--baseline REV`` also runs the package as of git revision REV
@@ -66,15 +67,17 @@ def _worker(spec: dict) -> dict:
         s = CascadeSolver(cascade, 1.0, disc)
         return s.tuned(phases).cm if cascade.period == 1 else s.pair(phases).cm_matrix
 
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     value = solve()
-    cold = time.perf_counter() - t
-    warm = []
+    cold, cold_cpu = time.perf_counter() - t, time.process_time() - c
+    warm, warm_cpu = [], []
     for _ in range(spec.get("warm", WARM_REPEATS)):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         solve()
         warm.append(time.perf_counter() - t)
+        warm_cpu.append(time.process_time() - c)
     out = {"cold_s": cold, "warm_s": statistics.median(warm) if warm else None,
+           "cold_cpu_s": cold_cpu, "warm_cpu_s": statistics.median(warm_cpu) if warm else None,
            "module": detune_sim.__file__,
            "value": [np.real(value).ravel().tolist(), np.imag(value).ravel().tolist()]}
     if spec.get("long_run"):
@@ -191,6 +194,8 @@ def main(argv=None):
                 else "current", "discretisation": disc,
                 "cold_ms": 1e3 * statistics.median(x["cold_s"] for x in s),
                 "warm_ms": 1e3 * statistics.median(x["warm_s"] for x in s),
+                "cold_cpu_ms": 1e3 * statistics.median(x["cold_cpu_s"] for x in s),
+                "warm_cpu_ms": 1e3 * statistics.median(x["warm_cpu_s"] for x in s),
                 "cold_ms_samples": [1e3 * x["cold_s"] for x in s],
                 "warm_ms_samples": [1e3 * x["warm_s"] for x in s],
                 "error": _error(s[0]["value"], refs[case])})
@@ -200,10 +205,11 @@ def main(argv=None):
     if args.blas_check:
         result["blas_check"] = _blas_check(args.samples)
     result["machine"]["loadavg_end"] = os.getloadavg()
-    print(f"{'row':38s} {'code':>9s} {'cold ms':>8s} {'warm ms':>8s} {'error':>8s}")
+    print(f"{'row':38s} {'code':>9s} {'cold ms':>8s} {'warm ms':>8s} {'error':>8s}"
+          f"   (CPU ms cold / warm)")
     for r in rows:
         print(f"{r['label']:38s} {r['code']:>9s} {r['cold_ms']:8.1f} {r['warm_ms']:8.1f} "
-              f"{r['error']:8.1e}")
+              f"{r['error']:8.1e}   ({r['cold_cpu_ms']:.1f} / {r['warm_cpu_ms']:.1f})")
     by = {(r["label"], r["code"]): r for r in rows}
     if args.baseline:
         old_row = by[("CLI default (100 cells, 80 periods)", args.baseline)]

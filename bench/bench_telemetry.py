@@ -6,7 +6,8 @@ file written to a temporary directory: (a) the bare mcap Writer with pre-encoded
 bytes, one add_message per message (the per-message bound of mcap's Python writer), (b)
 TelemetryWriter.write_states on the raw arrays in blocks of 10 000 (CDR encoding included,
 numpy-built chunks), and with ``--baseline REV`` (c) the TelemetryWriter of git revision REV
-(extracted with ``git archive``) in the same run.  Figures are medians over the samples;
+(extracted with ``git archive``) in the same run.  Figures are medians over the samples
+(wall clock, and per CPU second of the process, which a shared machine's load disturbs less);
 rows are interleaved so that load changes hit every row alike.
 
     .venv/bin/python bench/bench_telemetry.py [--steps 100000] [--samples 5] [--baseline REV]
@@ -57,7 +58,7 @@ def _worker(spec: dict) -> dict:
         blob = encoder.encode(t_ns, rec.angle, rec.velocity, rec.moment)
         messages = [blob[i * encoder.size:(i + 1) * encoder.size] for i in range(t_ns.size)]
         t_list = t_ns.tolist()
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         with open(path, "wb") as f:
             writer = Writer(f, compression=COMPRESSION[spec["compression"]])
             writer.start(profile="ros2")
@@ -68,25 +69,26 @@ def _worker(spec: dict) -> dict:
             for i, (t, data) in enumerate(zip(t_list, messages)):
                 writer.add_message(channel, t, data, t, i)
             writer.finish()
-        seconds = time.perf_counter() - start
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     elif spec["writer"] == "rrd":
         from detune_sim.telemetry import write_rrd
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         write_rrd(rec, path.with_suffix(".rrd"))
-        seconds = time.perf_counter() - start
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
         path = path.with_suffix(".rrd")
     else:
         from detune_sim.telemetry import TelemetryWriter
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         with TelemetryWriter(path, N_BLADES, moment_unit=rec.moment_unit, params=rec.params,
                              compression=spec["compression"]) as writer:
             for i in range(0, rec.time_s.size, BLOCK):
                 s = slice(i, i + BLOCK)
                 writer.write_states(rec.time_s[s], rec.angle[s], rec.velocity[s], rec.moment[s])
-        seconds = time.perf_counter() - start
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     size = path.stat().st_size
     path.unlink()
     return {"seconds": seconds, "rate": spec["steps"] / seconds, "bytes": size,
+            "cpu_seconds": cpu, "cpu_rate": spec["steps"] / cpu,
             "module": detune_sim.__file__}
 
 
@@ -151,6 +153,7 @@ def main(argv=None):
                          "msg_per_s": statistics.median(x["rate"] for x in s),
                          "seconds": statistics.median(x["seconds"] for x in s),
                          "msg_per_s_samples": [x["rate"] for x in s],
+                         "msg_per_cpu_s": statistics.median(x["cpu_rate"] for x in s),
                          "bytes": s[0]["bytes"],
                          "target_msg_per_s": TARGETS.get(c) if w == "ours" else None})
     info["loadavg_end"] = os.getloadavg()
@@ -168,7 +171,7 @@ def main(argv=None):
         verdict = "" if target is None else \
             f"  (target >= {target:,.0f}: {'met' if r['msg_per_s'] >= target else 'NOT met'})"
         print(f"  {names[r['writer']]:40s} {r['compression']:>5s} {r['msg_per_s']:12,.0f} msg/s"
-              f"{verdict}")
+              f" ({r['msg_per_cpu_s']:11,.0f} per CPU s){verdict}")
     print(f"load average {info['loadavg_start']} -> {info['loadavg_end']}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=1) + "\n")
