@@ -11,10 +11,11 @@ Mach-wave jump closure.  ``--baseline REV`` also runs the package as of git revi
 (extracted to a temporary directory with ``git archive``) in the same run, so before/after
 ratios come from one run.  ``--blas-check`` adds the cause of the slow long-lived benchmark
 process (issue 11): the same warm solve with two OpenBLAS threads, and 200 solves in one
-process (time and memory of the first and last ones).
+process (time and memory of the first and last ones).  ``--errors-k`` adds the accuracy of
+every preset at further k (no timing).
 
     .venv/bin/python bench/bench_aero.py [--samples 5] [--baseline REV] [--blas-check]
-                                         [--json bench/results/aero.json]
+                                         [--errors-k 0.6,1.0,1.4] [--json bench/results/aero.json]
 """
 import argparse
 import json
@@ -26,6 +27,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import detune_sim  # noqa: F401  (before numpy, here too: one BLAS thread, see --blas-check)
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = ".venv/bin/python bench/bench_aero.py"
@@ -164,6 +167,8 @@ def main(argv=None):
     parser.add_argument("--baseline", metavar="REV", help="also measure detune_sim at REV")
     parser.add_argument("--blas-check", action="store_true",
                         help="two BLAS threads and a 200-solve process (issue 11)")
+    parser.add_argument("--errors-k", metavar="K,K,...",
+                        help="also the error of every preset (and the old CLI default) at these k")
     parser.add_argument("--json", type=Path, default=ROOT / "bench" / "results" / "aero.json")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -204,6 +209,11 @@ def main(argv=None):
               "machine": info, "rows": rows}
     if args.blas_check:
         result["blas_check"] = _blas_check(args.samples)
+    if args.errors_k:
+        result["errors_by_k"] = _errors_by_k([float(k) for k in args.errors_k.split(",")])
+        for e in result["errors_by_k"]:
+            print(f"error at k = {e['k']:.2f}, {e['case']:8s}: " + ", ".join(
+                f"{name} {value:.1e}" for name, value in e["errors"].items()))
     result["machine"]["loadavg_end"] = os.getloadavg()
     print(f"{'row':38s} {'code':>9s} {'cold ms':>8s} {'warm ms':>8s} {'error':>8s}"
           f"   (CPU ms cold / warm)")
@@ -214,20 +224,45 @@ def main(argv=None):
     if args.baseline:
         old_row = by[("CLI default (100 cells, 80 periods)", args.baseline)]
         new_row = by[("preset default (= CLI default)", "current")]
-        print(f"CLI default speed-up (same run): warm {old_row['warm_ms'] / new_row['warm_ms']:.1f}x, "
-              f"cold {old_row['cold_ms'] / new_row['cold_ms']:.1f}x")
+        print(f"CLI default speed-up (same run): "
+              f"warm {old_row['warm_ms'] / new_row['warm_ms']:.1f}x, cold {old_row['cold_ms'] / new_row['cold_ms']:.1f}x")
     if "blas_check" in result:
         b = result["blas_check"]
         print(f"default preset warm, 1 vs 2 OpenBLAS threads: {b['one_thread_warm_ms']:.1f} vs "
               f"{b['two_threads_warm_ms']:.1f} ms (medians of {args.samples}); 200 solves in one "
               f"process: first 10 {b['long_run']['first10_median_s'] * 1e3:.1f} ms, last 10 "
               f"{b['long_run']['last10_median_s'] * 1e3:.1f} ms, peak RSS "
-              f"{b['long_run']['peak_rss_mb_before']:.0f} -> {b['long_run']['peak_rss_mb_after']:.0f} MB")
+              f"{b['long_run']['peak_rss_mb_before']:.0f} -> "
+              f"{b['long_run']['peak_rss_mb_after']:.0f} MB")
     print(f"load average {info['loadavg_start']} -> {result['machine']['loadavg_end']}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {args.json.relative_to(ROOT) if args.json.is_relative_to(ROOT) else args.json}")
     print(f"reproduce: {command}")
+
+
+def _errors_by_k(ks) -> list:
+    """Accuracy only (no timing): every preset and the old CLI discretisation (100 cells, 80
+    periods, du 1/100, the whole jump closure) against the reference, per k and case."""
+    import numpy as np
+    from detune_sim.aero.cascade import PRESETS, CascadeSolver, Discretisation
+    from detune_sim.aero.influence import rotor_phases
+    from detune_sim.geometry import Cascade
+    discs = dict(PRESETS, old_cli_default=Discretisation(cells=100, periods=80, du=0.01,
+                                                         reflections=None))
+    out = []
+    for case, cascade in (("uniform", Cascade()), ("pair", Cascade(spacing_detuning=0.133))):
+        phases = rotor_phases(12, cascade.period)
+
+        def cm(disc, k):
+            s = CascadeSolver(cascade, k, disc)
+            return s.tuned(phases).cm if cascade.period == 1 else s.pair(phases).cm_matrix
+        for k in ks:
+            ref = cm(Discretisation(**REFERENCE), k)
+            out.append({"case": case, "k": k, "errors": {
+                name: float(np.abs(cm(d, k) - ref).max() / np.abs(ref).max())
+                for name, d in discs.items()}})
+    return out
 
 
 def _blas_check(samples: int) -> dict:

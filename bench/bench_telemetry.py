@@ -24,6 +24,8 @@ import tempfile
 import time
 from pathlib import Path
 
+import detune_sim  # noqa: F401  (before numpy: one BLAS thread)
+
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = ".venv/bin/python bench/bench_telemetry.py"
 N_BLADES = 12
@@ -51,7 +53,8 @@ def _worker(spec: dict) -> dict:
     if spec["writer"] == "bare":
         from mcap.writer import Writer
 
-        from detune_sim.telemetry.mcap_writer import COMPRESSION, FRAME_ID, TOPICS, blade_names, to_ns
+        from detune_sim.telemetry.mcap_writer import (COMPRESSION, FRAME_ID, TOPICS, blade_names,
+                                                      to_ns)
         from detune_sim.telemetry.ros2_schemas import JointStateEncoder
         t_ns = to_ns(rec.time_s)
         encoder = JointStateEncoder(blade_names(N_BLADES), FRAME_ID)
@@ -161,7 +164,8 @@ def main(argv=None):
               "samples": args.samples, "command": command, "machine": info, "rows": rows}
     print(f"JointState ({N_BLADES} joints), {args.steps} messages per file, medians of "
           f"{args.samples} fresh processes:")
-    names = {"bare": "bare mcap Writer, pre-encoded bytes", "ours": "TelemetryWriter (numpy chunks)",
+    names = {"bare": "bare mcap Writer, pre-encoded bytes",
+             "ours": "TelemetryWriter (numpy chunks)",
              "baseline": f"TelemetryWriter at {args.baseline}", "rrd": "Rerun write_rrd"}
     for r in rows:
         if r["writer"] == "rrd":

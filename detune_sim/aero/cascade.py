@@ -312,7 +312,8 @@ class CascadeSolver:
         batch = max(1, min(_PHASE_BATCH, int(_BATCH_ENTRIES // n ** 2)))   # bounded memory
         for i in range(0, phi.size, batch):
             a = self._matrices(phi[i:i + batch])
-            out.append(np.linalg.solve(a, np.broadcast_to(rhs_cols, (a.shape[0],) + rhs_cols.shape)))
+            rhs = np.broadcast_to(rhs_cols, (a.shape[0],) + rhs_cols.shape)
+            out.append(np.linalg.solve(a, rhs))
         return np.concatenate(out)
 
     def _loads(self, d, x0=None):
