@@ -32,7 +32,10 @@ def _aero_parser(sub):
                    help="alternate spacing level d; gaps s(1-d) above even blades, s(1+d) above odd")
     p.add_argument("--narrow", choices=("above-even", "above-odd"), default="above-even",
                    help="which passage is the narrow one (with --spacing-detuning)")
-    p.add_argument("--pair-phase", default="0:300:60", help="pair phase angles beta, deg (alternate spacing)")
+    p.add_argument("--pair-phase", default=None,
+                   help="pair phase angles beta, deg: the 2x2 pair matrices (alternate spacing; "
+                        "at d = 0 by the two-blade formulation); default 0:300:60 with "
+                        "--spacing-detuning")
     p.add_argument("--isolated", action="store_true", help="single flat plate, analytic")
     p.add_argument("--cells", type=int, default=100, help="cells on the chord (accuracy: README)")
     p.add_argument("--periods", type=int, default=80, help="periods summed before the far-field tail")
@@ -49,18 +52,30 @@ def cmd_aero(args):
     from .aero.isolated import isolated_coefficients
     from .aero.resonance import resonance_phases, resonance_warnings
 
+    from .checks import finite
+
     d = abs(args.spacing_detuning) * (1 if args.narrow == "above-even" else -1)
-    cascade = Cascade(args.mach, args.stagger, args.gap, args.x0, d)
     k = validate_k(args.k)
-    base = {"mach": cascade.mach, "stagger_deg": cascade.stagger_deg, "gap": cascade.gap,
-            "x0": cascade.x0, "k": k}
     warnings = []
-    if args.isolated:
+    if args.isolated:            # a single plate: no gap, stagger or axial Mach number limit
+        cascade = None
+        base = {"mach": finite("mach", args.mach), "x0": finite("x0", args.x0), "k": k}
         ibpa = parse_values(args.ibpa, "--ibpa")
-        cl, cm = isolated_coefficients(cascade.mach, k, cascade.x0)
+        cl, cm = isolated_coefficients(args.mach, k, args.x0)
         results = [dict(base, ibpa_deg=float(a), cm=_pair(cm), cl=_pair(cl)) for a in ibpa]
         res_deg = []
-    elif cascade.period == 1:
+        _print = lambda: _print_isolated(args, k, results)
+        if args.json:
+            print(json.dumps({"conventions": conventions.SUMMARY, "resonance_deg": res_deg,
+                              "warnings": warnings, "results": results}, indent=1))
+        else:
+            _print()
+        return 0
+    cascade = Cascade(args.mach, args.stagger, args.gap, args.x0, d)
+    base = {"mach": cascade.mach, "stagger_deg": cascade.stagger_deg, "gap": cascade.gap,
+            "x0": cascade.x0, "k": k}
+    pair = cascade.period == 2 or args.pair_phase is not None
+    if not pair:
         ibpa = parse_values(args.ibpa, "--ibpa")
         solver = CascadeSolver(cascade, k, Discretisation(cells=args.cells, periods=args.periods))
         r = solver.tuned(np.radians(ibpa))
@@ -70,8 +85,9 @@ def cmd_aero(args):
         warnings = resonance_warnings(cascade, k, np.radians(ibpa))
         res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
     else:
-        beta = parse_values(args.pair_phase, "--pair-phase")
-        solver = CascadeSolver(cascade, k, Discretisation(cells=args.cells, periods=args.periods))
+        beta = parse_values(args.pair_phase or "0:300:60", "--pair-phase")
+        solver = CascadeSolver(cascade, k, Discretisation(cells=args.cells, periods=args.periods),
+                               period=2)
         r = solver.pair(np.radians(beta))
         base["spacing_detuning"] = cascade.spacing_detuning
         results = [dict(base, pair_phase_deg=float(b),
@@ -102,6 +118,16 @@ def cmd_aero(args):
     return 0
 
 
+def _print_isolated(args, k, results):
+    print(f"# isolated flat plate (analytic): M = {args.mach}, x0 = {args.x0}, k = {k}")
+    print("# C_M on 1/2 rho U^2 c^2 about x0, LE up, per rad; time factor exp(+i omega t); "
+          "Im C_M > 0 destabilising")
+    print(f"{'ibpa_deg':>9} {'Re C_M':>10} {'Im C_M':>10} {'Re C_L':>10} {'Im C_L':>10}")
+    for r in results:
+        print(f"{r['ibpa_deg']:9.2f} {r['cm'][0]:10.5f} {r['cm'][1]:10.5f} "
+              f"{r['cl'][0]:10.5f} {r['cl'][1]:10.5f}")
+
+
 def _influence(solver, n_blades):
     from .aero.influence import influence_coefficients
     if n_blades < 2 or n_blades % solver.types:
@@ -126,8 +152,9 @@ def _pressure_json(solver, phase_deg):
 
 def _print_aero_table(cascade, k, results, res_deg, warnings, isolated):
     kind = "isolated flat plate (analytic)" if isolated else (
-        "uniform cascade" if cascade.period == 1 else
-        f"alternate spacing d = {cascade.spacing_detuning:+.3f}")
+        f"alternate spacing d = {cascade.spacing_detuning:+.3f}" if cascade.period == 2 else
+        "uniform cascade" if "cm" in results[0] else
+        "uniform cascade as pairs (two-blade formulation, d = 0)")
     print(f"# {kind}: M = {cascade.mach}, stagger = {cascade.stagger_deg} deg, gap = {cascade.gap}, "
           f"x0 = {cascade.x0}, k = {k}")
     print("# C_M on 1/2 rho U^2 c^2 about x0, LE up, per rad; time factor exp(+i omega t); "
@@ -164,6 +191,17 @@ def _progress(label):
     return show
 
 
+def _check_folder(folder, option) -> Path:
+    """An output folder that exists and is writable, or can be created; ValueError naming the
+    option otherwise (nothing is created)."""
+    from .run import writable_location
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{option}: {folder} exists and is not a directory")
+    writable_location(folder / "_", option)
+    return folder
+
+
 def _reproduce_parser(sub):
     p = sub.add_parser("reproduce", help="the paper's five cases: plots, tables, comparison")
     p.add_argument("--defaults", action="store_true", help="documented defaults only (no calibrated set)")
@@ -176,7 +214,7 @@ def _reproduce_parser(sub):
     p.add_argument("--g", type=float, help="structural damping override")
     p.add_argument("--sensitivity", action="store_true",
                    help="also rerun the cases for mu, r_alpha and g variations (reuses the aerodynamics)")
-    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--no-plots", action="store_true", help="tables and JSON only, no figures")
     p.add_argument("--json", action="store_true", help="print the table as one JSON object")
     p.set_defaults(func=cmd_reproduce)
 
@@ -205,7 +243,7 @@ def cmd_reproduce(args):
     sets = [cases.with_overrides(cases.DEFAULTS, **over)]
     if not args.defaults:
         sets.insert(0, cases.with_overrides(cases.CALIBRATED, **over))
-    out = Path(args.out)
+    out = _check_folder(args.out, "--out")
     out.mkdir(parents=True, exist_ok=True)
     tables = prepare_tables(sets)
     reps = [reproduce(p, k_range, args.dk, progress=_progress(p.label), tables=tables) for p in sets]
@@ -257,14 +295,17 @@ def _sensitivity(base, k_range, dk, tables, out):
 
 def _calibrate_parser(sub):
     p = sub.add_parser("calibrate", help="scan the unknowns against the paper's case 1 (slow)")
-    p.add_argument("--gaps", default="0.72,0.7889,0.86")
-    p.add_argument("--staggers", default="57.53,59.53,61.53")
-    p.add_argument("--x0", default="0:1:0.1")
+    p.add_argument("--gaps", default="0.72,0.7889,0.86",
+                   help="gap / chord values scanned (list a,b,c or range start:stop:step)")
+    p.add_argument("--staggers", default="57.53,59.53,61.53",
+                   help="stagger angles scanned, deg (list or range)")
+    p.add_argument("--x0", default="0:1:0.1",
+                   help="elastic axis positions scanned, chords from the LE (list or range)")
     p.add_argument("--k-scales", default="1,2", help="full chord (1) and/or semichord (2) reading of k")
     p.add_argument("--methods", default="infinite,stack:6",
                    help="'infinite' and/or 'stack:N' (N periods below, no tail)")
-    p.add_argument("--dk", type=float, default=0.05)
-    p.add_argument("--out", default="logs")
+    p.add_argument("--dk", type=float, default=0.05, help="k sweep step, (0, 0.2]")
+    p.add_argument("--out", default="logs", help="output folder (calibration.json)")
     p.set_defaults(func=cmd_calibrate)
 
 
@@ -280,6 +321,7 @@ def cmd_calibrate(args):
     if not 0 < args.dk <= 0.2:
         raise ValueError(f"--dk must be in (0, 0.2], got {args.dk}")
     k_paper = np.round(np.arange(0.5, 1.6 + 1e-9, args.dk), 6)
+    _check_folder(args.out, "--out")
     res = scan(parse_values(args.gaps, "--gaps"), parse_values(args.staggers, "--staggers"),
                parse_values(args.x0, "--x0"), parse_values(args.k_scales, "--k-scales"), methods,
                k_paper, progress=_progress("calibrate"))
@@ -295,19 +337,27 @@ def cmd_calibrate(args):
 
 def _run_parser(sub):
     from .run import EXCITATIONS
-    p = sub.add_parser("run", help="time-domain simulation of a paper case, with telemetry")
+    p = sub.add_parser("run", help="time-domain simulation of a paper case, with telemetry",
+                       description="Simulate in blocks and write each block as it is produced: "
+                       "PREFIX.parts/ (numpy .npz parts and meta.json; detune_sim.run."
+                       "load_parts reads them), PREFIX.mcap (ROS 2), PREFIX.rrd (Rerun).",
+                       epilog="exit status: 0 done; 2 bad input (nothing written); 3 the "
+                       "simulation and files are complete but an analysis step failed "
+                       "(warnings[]); 130 / 143 stopped by SIGINT / SIGTERM (the files hold "
+                       "everything simulated so far, metadata interrupted: true)")
     p.add_argument("--case", type=int, default=5, help="paper case 1-5")
     p.add_argument("--k", type=float, default=1.0, help="reference reduced frequency omega_0 c/U")
     p.add_argument("--duration", type=float, default=400.0, help="length in tau = U t / c")
     p.add_argument("--dt", type=float, default=0.05, help="time step in tau")
-    p.add_argument("--excitation", choices=EXCITATIONS, default="pluck")
+    p.add_argument("--excitation", choices=EXCITATIONS, default="pluck",
+                   help="pluck | wave | random (initial states), kick (impulse), noise (white-noise moments), eo (engine-order forcing)")
     p.add_argument("--blade", type=int, default=0, help="blade plucked or kicked")
     p.add_argument("--amplitude", type=float, default=0.01,
                    help="rad (pluck, wave, random), C_M tau (kick), C_M (eo)")
     p.add_argument("--ibpa", type=float, default=60.0, help="travelling wave phase, deg (wave)")
     p.add_argument("--noise", type=float, default=1e-6, help="white-noise moment intensity (noise)")
-    p.add_argument("--engine-order", type=int, default=3)
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--engine-order", type=int, default=3, help="engine order of the forcing (eo)")
+    p.add_argument("--seed", type=int, default=1, help="random seed (random, noise)")
     p.add_argument("--chord", type=float, default=1.0, help="chord, m (for seconds)")
     p.add_argument("--speed", type=float, default=1.0, help="relative speed, m/s (for seconds)")
     p.add_argument("--density", type=float, help="air density, kg/m^3 (moments in N m/m)")
@@ -342,7 +392,7 @@ def _cache_dir(value):
 
 def _cache_parser(sub):
     p = sub.add_parser("cache", help="the on-disk aerodynamic tables: where they are, clear them")
-    p.add_argument("action", choices=("info", "clear"))
+    p.add_argument("action", choices=("info", "clear"), help="info: where and how large; clear: remove the tables")
     p.add_argument("--cache", default=None, metavar="DIR", help="cache directory (default: the "
                    "default one)")
     p.set_defaults(func=cmd_cache)
@@ -477,18 +527,60 @@ def _replay_parser(sub):
     p.add_argument("--connect", help="stream to a running viewer at this address")
     p.add_argument("--ros", action="store_true", help="republish on ROS 2 topics with the original timing")
     p.add_argument("--rate", type=float, default=1.0, help="replay rate factor (with --ros)")
-    p.add_argument("--summary-only", action="store_true")
-    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--summary-only", action="store_true", help="print the summary, convert nothing")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --rrd")
     p.set_defaults(func=cmd_replay)
+
+
+def check_connect(url, option="--connect", timeout=1.0):
+    """A Rerun gRPC url: syntax (rerun[+http|+https]://host:port/proxy) and a viewer listening
+    there; a one-line ValueError naming the option otherwise."""
+    import socket
+    from urllib.parse import urlsplit
+
+    schemes = ("rerun", "rerun+http", "rerun+https")
+    try:
+        parts = urlsplit(url)
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:
+        raise ValueError(f"{option}: '{url}' is not a url ({exc}); expected e.g. "
+                         "rerun+http://127.0.0.1:9876/proxy") from None
+    if parts.scheme not in schemes or not host or port is None:
+        raise ValueError(f"{option}: '{url}' is not a Rerun address; expected "
+                         "rerun+http://HOST:PORT/proxy (schemes rerun://, rerun+http://, "
+                         "rerun+https://)")
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as exc:
+        reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+        raise ValueError(f"{option}: no Rerun viewer at {host}:{port} ({reason}); start one "
+                         "with `rerun`, or use --spawn") from None
+    return url
 
 
 def cmd_replay(args):
     from pathlib import Path
 
+    from .run import describe_existing, writable_location
     from .telemetry.replay import TelemetryFileError, mcap_to_rerun, replay_summary
 
     if not (np.isfinite(args.rate) and args.rate > 0):
         raise ValueError(f"--rate must be > 0, got {args.rate}")
+    if not Path(args.log).is_file():
+        raise ValueError(f"log: {args.log}: no such file")
+    rrd = args.rrd
+    convert = not (args.ros or args.summary_only)
+    if convert:
+        if rrd is None and not (args.spawn or args.connect):
+            rrd = str(Path(args.log).with_suffix(".replay.rrd"))
+        if rrd is not None:
+            writable_location(rrd, "--rrd")
+            if Path(rrd).exists() and not args.overwrite:
+                raise FileExistsError(f"--rrd: {describe_existing(rrd)} exists; pass "
+                                      "--overwrite to replace it, or choose another --rrd")
+        if args.connect:
+            check_connect(args.connect)
     try:
         summ = replay_summary(args.log)
         print(summ)
@@ -499,11 +591,8 @@ def cmd_replay(args):
                 raise ValueError(f"--ros needs rclpy (pip install -e '.[ros]'): {exc}") from None
             republish(args.log, rate=args.rate)
             return 0
-        if args.summary_only:
+        if not convert:
             return 0
-        rrd = args.rrd
-        if rrd is None and not (args.spawn or args.connect):
-            rrd = str(Path(args.log).with_suffix(".replay.rrd"))
         mcap_to_rerun(args.log, rrd, spawn=args.spawn, connect=args.connect, overwrite=args.overwrite)
         if rrd:
             print(f"written: {rrd}  (open with: rerun {rrd})")
@@ -514,7 +603,7 @@ def cmd_replay(args):
 
 def _logs_parser(sub):
     p = sub.add_parser("logs", help="list the logs of a folder with the command that opens each")
-    p.add_argument("folder", nargs="?", default="logs")
+    p.add_argument("folder", nargs="?", default="logs", help="folder to list")
     p.set_defaults(func=cmd_logs)
 
 
@@ -540,12 +629,18 @@ def cmd_logs(args):
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
+        super().__init__(*args, **kwargs)
+
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def build_parser():
+    from . import __version__
     parser = _Parser(prog="detune-sim", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"detune-sim {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _aero_parser(sub)
     _reproduce_parser(sub)
@@ -590,7 +685,13 @@ def _join_negative_values(argv):
     return out
 
 
+def _one_line_warning(message, category, filename, lineno, line=None):
+    return f"warning: {' '.join(str(message).split())}\n"
+
+
 def main(argv=None):
+    import warnings
+    warnings.formatwarning = _one_line_warning       # one clean line on stderr, no source
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:

@@ -232,11 +232,16 @@ def writable_location(path, option: str) -> Path:
     base = existing_ancestor(path.parent)
     if not base.is_dir():
         raise ValueError(f"{option}: {base} is not a directory (in {path})")
-    if not os.access(base, os.W_OK | os.X_OK):
-        why = "read-only file system" if _read_only(base) else "permission denied"
-        raise ValueError(f"{option}: cannot write in {base} ({why})")
     if _read_only(base):
         raise ValueError(f"{option}: cannot write in {base} (read-only file system)")
+    import tempfile
+    try:                     # the only sure test (root, /proc, network file systems): try it
+        fd, probe = tempfile.mkstemp(dir=base, prefix=".detune-sim-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise ValueError(f"{option}: cannot write in {base} "
+                         f"({(exc.strerror or str(exc)).lower()})") from None
     return base
 
 
@@ -308,7 +313,7 @@ def verdict_line(out) -> str:
 
 # ---------------------------------------------------------------- streaming run
 
-BLOCK_STEPS = 4000          # steps per simulated block: tens of ms, the interrupt latency
+BLOCK_STEPS = 10_000        # steps per simulated block: ~0.1-0.2 s, the interrupt latency
 PART_SAMPLES = 50_000       # samples per .npz part of PREFIX.parts (12 blades: 15 MB)
 ID_SPAN_TAU = 500.0         # the summary's identification: the first ID_SPAN_TAU of the run
 MAX_IN_FLIGHT = 8           # track windows queued for the identification worker (bounded)

@@ -77,6 +77,19 @@ class ReplaySummary:
     def duration_s(self) -> float:
         return 0.0 if self.start_ns is None else (self.end_ns - self.start_ns) * 1e-9
 
+    def run_status(self) -> str | None:
+        """'interrupted ...' / 'complete ...' from a detune-sim run's results, else None."""
+        flag = _json(self.results, "interrupted")
+        if flag is None:
+            return None
+        span = _json(self.results, "span_tau") or [0.0, float("nan")]
+        asked = _json(self.results, "duration_tau_requested")
+        asked = float("nan") if asked is None else asked
+        if flag:
+            return (f"interrupted: simulated tau {span[0]:g} to {span[1]:.6g} of {asked:.6g} "
+                    "requested (interrupted: true)")
+        return f"complete: tau {span[0]:g} to {span[1]:.6g}"
+
     def layout_problems(self) -> list:
         """Differences from the detune_sim topic layout (missing topics, other types)."""
         problems = []
@@ -101,6 +114,9 @@ class ReplaySummary:
             lines.append(f"  {info.topic:<20} {info.schema_name:<38} {info.message_count:>9}  "
                          f"{qos_text}")
         lines += [f"  param {k} = {v}" for k, v in self.params.items()]
+        run = self.run_status()
+        if run:
+            lines.append(f"  RUN: {run}")
         if self.problem:
             lines.append(f"  PROBLEM: {self.problem}")
         return "\n".join(lines)

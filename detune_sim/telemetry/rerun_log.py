@@ -304,7 +304,8 @@ def open_recording(rrd_out=None, *, spawn: bool = False, connect: str | None = N
         rrd_out = Path(rrd_out)
         if rrd_out.exists() and not overwrite:
             raise FileExistsError(f"{rrd_out} exists; refusing to overwrite it "
-                                  "(pass overwrite=True to replace it)")
+                                  "(--overwrite, or overwrite=True in Python, replaces it)")
+        rrd_out.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(rrd_out))
     rec = rr.RecordingStream(APP_ID, recording_id=uuid.uuid4())
     if spawn:
