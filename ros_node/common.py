@@ -25,6 +25,39 @@ STREAM = to_rclpy_qos(STREAM_QOS)             # reliable, volatile, keep last 10
 LATCHED = to_rclpy_qos(LATCHED_QOS)           # reliable, transient local, keep last 1
 
 
+def node_cli(prog: str, summary: str, params: dict, argv=None) -> int | None:
+    """--help / --version of a node's command (before --ros-args), without starting ROS.
+
+    params: {name: (default, description)}.  Returns the exit status when it handled the
+    command line, None when the node should start."""
+    import sys
+
+    from detune_sim import __version__
+    argv = list(sys.argv[1:] if argv is None else argv)
+    own = argv[:argv.index("--ros-args")] if "--ros-args" in argv else argv
+    if "--version" in own:
+        print(f"{prog} (detune_sim {__version__})")
+        return 0
+    if "-h" in own or "--help" in own:
+        width = max(len(n) for n in params)
+        lines = [f"usage: {prog} [--help] [--version] [--ros-args -p NAME:=VALUE ...]", "",
+                 summary, "", "ROS parameters (-p NAME:=VALUE; default in brackets):"]
+        for name, (default, text) in params.items():
+            lines.append(f"  {name:<{width}}  {text} [{default!r}]")
+        lines += ["", f"example: {prog} --ros-args -p {next(iter(params))}:="
+                      f"{next(iter(params.values()))[0]!r}",
+                  "Ctrl-C or SIGTERM stops the node (exit status 0; 2 for bad start-up "
+                  "parameters)."]
+        print("\n".join(lines))
+        return 0
+    unknown = [a for a in own if a.startswith("-")]
+    if unknown:
+        print(f"{prog}: error: unknown option {unknown[0]} (ROS parameters go after --ros-args: "
+              f"--ros-args -p name:=value; see --help)", file=sys.stderr)
+        return 2
+    return None
+
+
 def run(make_node, args=None) -> int:
     """rclpy.init, spin make_node() until Ctrl-C / SIGTERM, tear down; 0 on a clean stop,
     2 (with the reason logged) if the node rejects its start-up parameters."""

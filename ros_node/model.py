@@ -89,6 +89,7 @@ def _table_sample(spec: CaseSpec, k: float) -> np.ndarray:
 
 def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C reaches the node, not its workers
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 class Planner:
@@ -120,11 +121,17 @@ class Planner:
         if not missing:                               # cached: fitted at once
             self._fit_now(spec, tables)
             return
-        if self._pool is None:
-            self._pool = ProcessPoolExecutor(self.workers, multiprocessing.get_context("spawn"),
-                                             initializer=_ignore_sigint)
-        self._jobs[spec] = (tables, missing,
-                            [self._pool.submit(_table_sample, spec, k) for k in missing])
+        # workers start with Ctrl-C blocked (the mask is inherited), so a Ctrl-C during their
+        # start-up (imports, before the initializer) cannot print their tracebacks
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            if self._pool is None:
+                self._pool = ProcessPoolExecutor(self.workers, multiprocessing.get_context("spawn"),
+                                                 initializer=_ignore_sigint)
+            self._jobs[spec] = (tables, missing,
+                                [self._pool.submit(_table_sample, spec, k) for k in missing])
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
     def fit(self, spec: CaseSpec, timeout: float | None = 0.0) -> RotorFit | None:
         """The fit for spec, waiting up to timeout s (None: until done) for its samples."""
@@ -142,7 +149,13 @@ class Planner:
 
     def close(self) -> None:
         if self._pool is not None:
+            processes = list((getattr(self._pool, "_processes", None) or {}).values())
             self._pool.shutdown(wait=False, cancel_futures=True)
+            for proc in processes:          # a sample in progress is not waited for
+                try:
+                    proc.terminate()
+                except (OSError, AttributeError):
+                    pass
 
 
 class LiveRotor:

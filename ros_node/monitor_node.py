@@ -85,6 +85,11 @@ class MonitorNode(Node):
         self.pub_damping = self.create_publisher(Float64MultiArray, "~/modal_damping", STREAM)
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, STREAM)
         self.timer = self.create_timer(self.params.update_period_s, self._update)
+        p = self.params
+        self.get_logger().info(
+            f"monitoring {TOPIC_BLADES}: {p.method} identification on {p.window_s:g} s windows "
+            f"every {p.update_period_s:g} s (k = {p.k:g}, period {p.period}); publishing "
+            f"{self.get_fully_qualified_name()}/modal_damping and {TOPIC_DIAGNOSTICS}")
 
     def _validate(self, parameters) -> SetParametersResult:
         known = {f.name for f in fields(MonitorParams)}
@@ -148,6 +153,13 @@ class MonitorNode(Node):
         self.pub_diag.publish(encode_diagnostic_array(stamp, FRAME_ID, [status]))
 
 def main(args=None) -> int:
+    from .common import node_cli
+    code = node_cli("detune-monitor-node", "Flutter monitoring from blade angles alone: "
+                    "identifies the modal damping of /blade_states on a sliding window.",
+                    {f.name: (f.default, DESCRIPTIONS[f.name]) for f in fields(MonitorParams)},
+                    args)
+    if code is not None:
+        return code
     return run(MonitorNode, args)
 
 

@@ -269,6 +269,14 @@ class RotorNode(Node):
         return DiagnosticStatus(level, f"{HARDWARE_ID}: model", message, HARDWARE_ID, values)
 
 def main(args=None) -> int:
+    from .common import node_cli
+    defaults = RotorParams()
+    code = node_cli("detune-rotor-node", "The paper's rotor simulated live on ROS 2 (topics "
+                    "/blade_states, /modal_damping_eig, /diagnostics, /rotor_config, /clock).",
+                    {f.name: (getattr(defaults, f.name), DESCRIPTIONS[f.name])
+                     for f in fields(RotorParams)}, args)
+    if code is not None:
+        return code
     planner = Planner()
     try:
         return run(lambda: RotorNode(planner), args)
