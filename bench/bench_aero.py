@@ -225,7 +225,8 @@ def main(argv=None):
         old_row = by[("CLI default (100 cells, 80 periods)", args.baseline)]
         new_row = by[("preset default (= CLI default)", "current")]
         print(f"CLI default speed-up (same run): "
-              f"warm {old_row['warm_ms'] / new_row['warm_ms']:.1f}x, cold {old_row['cold_ms'] / new_row['cold_ms']:.1f}x")
+              f"warm {old_row['warm_ms'] / new_row['warm_ms']:.1f}x, "
+              f"cold {old_row['cold_ms'] / new_row['cold_ms']:.1f}x")
     if "blas_check" in result:
         b = result["blas_check"]
         print(f"default preset warm, 1 vs 2 OpenBLAS threads: {b['one_thread_warm_ms']:.1f} vs "
