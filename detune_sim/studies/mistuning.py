@@ -108,14 +108,13 @@ def evaluate_block(table, inertia, g, base, sigma, i_sigma, seed, start, stop) -
             "least_k": r.k, "least_mode": r.mode_ibpa_deg}
 
 
-def block_frame(sigma, block: dict):
-    import pandas as pd
-
+def block_frame(sigma, block: dict) -> dict:
+    """The Parquet columns of one block, in the table's column order."""
     cols = {"sigma": np.full(block["sample"].size, float(sigma)), "sample": block["sample"],
             "seed": block["seed"]}
     cols.update({f"freq_{j:02d}": block["freq"][:, j] for j in range(block["freq"].shape[1])})
     cols.update({k: block[k] for k in ("least_damping", "least_k", "least_mode")})
-    return pd.DataFrame(cols)
+    return cols
 
 
 def auto_block(n_k) -> int:

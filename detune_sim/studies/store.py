@@ -72,13 +72,14 @@ class BlockStore:
             out.add((int(s), int(b)))
         return out
 
-    def write(self, series, block, frame):
+    def write(self, series, block, columns: dict):
+        """columns: name -> 1-D array, in column order (pyarrow directly: ~1 ms per block)."""
         import pyarrow as pa
         import pyarrow.parquet as pq
 
         path = self.folder / self._name(series, block)
         tmp = self.folder / f".{path.name}.{os.getpid()}.tmp"
-        pq.write_table(pa.Table.from_pandas(frame, preserve_index=False), tmp)
+        pq.write_table(pa.table(columns), tmp)
         os.replace(tmp, path)
 
     def read(self):
