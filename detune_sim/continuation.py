@@ -34,11 +34,27 @@ real-k samples (cached; one aero(k) call gives every group) in one of two ways:
   used for a group if the group's own branch points (acoustic resonance crossings) are >= 2 w from
   c (Bernstein ellipse rho >= 3.7) and w >= 3 delta; w is halved (down to w/8) before giving up.
 * 'puiseux': near a branch point k_cr of the mode's own group (Taylor infeasible, or Taylor not
-  converged), a Chebyshev polynomial in t = sqrt(s (k - k_cr)), s = sign(k0 - k_cr), fitted to
-  samples on the side of k0 only (k = k_cr + s t^2, t in [0, sqrt(H)]); evaluated at the principal
-  sqrt, i.e. the branch continued from the real side where k0 lies.
+  converged), a rational function of t = sqrt(s (k - k_cr)), s = sign(k0 - k_cr): least squares
+  with a common denominator of degree 2 (_POLES) for the group's matrix, numerator degree in
+  ``orders``, on 2 n_nodes samples on the side of k0 only (k = k_cr + s t^2, t Chebyshev points on
+  [0.02 T, T], T = sqrt(H)).  Rational, not polynomial: the cascade's far-field tail sums
+  Li_1/2(exp(i psi)) ~ psi^-1/2 ~ 1/t, so the solved A is meromorphic in t with a pole of small
+  residue a few 1e-3 from t = 0 (on the other sheet); a polynomial in t converges only like
+  ~1.15^-n there (coefficients plateau at ~1e-3), the 2-pole fit to ~1e-5 in A.  The first
+  samples stay clear of k_cr, where aero.tail floors |psi| (a constant, discontinuous value).
+  Sheet: A is analytic for Im k < 0 (Re s > 0, exp(+i omega t)), the real samples its boundary
+  values: A(k) = F(tau), tau = sqrt(k - k_cr) in the fourth quadrant, so the k < k_cr samples are
+  F(-i t) (checked on the cascade: a fit from k > k_cr reproduces them, the other sign fails by
+  O(1)).  A decaying mode (Im k > 0) is reached across the real axis at Re k = k0: t = the
+  principal sqrt(s (k - k_cr)), i.e. tau in the first quadrant for k0 > k_cr and the third for
+  k0 < k_cr (the two differ by tau -> -tau and give different roots); with the cut taken
+  vertically up from k_cr, the root's Re k must stay on that side, else the other side is taken.
+  For growing modes (Im k < 0) both sides give the Laplace-domain value itself.
 Newton on det M(p) (step -1/tr(M^-1 M')) from the p-k root, for each truncation degree in
-``orders``; the estimate is |d(highest) - d(next)| and ``converged`` is estimate <= converged_tol.
+``orders``; the estimate is |d(highest) - d(next)|, for Puiseux also the change with one more pole
+and with every other sample (a different sample set); ``converged`` is estimate <= converged_tol.
+Branch points given as resonance_crossings of a period-1 cascade (blade phases sigma, some odd
+multiples of 360/N) for a period-2 rotor are mapped to the pair phase beta = 2 sigma.
 
 Defaults from a convergence study on the cascade solver (cells=50, periods=40, case 1 at k = 1):
 the Chebyshev coefficients of C_M(sigma_r) on a half-width 0.02 window fall by ~5x per degree for
@@ -58,6 +74,10 @@ from .stability import AERO_FACTOR, pair_phase_coefficients, traveling_wave_coef
 _INNER = 0.75         # Taylor targets within _INNER w of the window centre (real part)
 _RATIO = 0.25         # rho(target) / rho(own branch point) <= _RATIO on a Taylor window
 _SHRINK = (1.0, 0.5, 0.25, 0.125)
+_T_LO = 0.02         # puiseux samples from t = _T_LO T (|k - k_cr| >= 4e-4 H)
+_OVERSAMPLE = 2       # puiseux: samples per node (least-squares rational fit)
+_POLES = 2            # puiseux: denominator degree
+_POLE_PENALTY = 1e-9
 
 
 # --------------------------------------------------------------------------- results
@@ -212,11 +232,16 @@ class _Window:
     scale: float               # taylor: w; puiseux: T = sqrt(H)
     side: int = 1              # puiseux: +1 (k > k_cr) or -1
 
+    @property
+    def t_lo(self):
+        """puiseux: smallest sampled t (the samples avoid the solver's regularised k_cr)."""
+        return _T_LO * self.scale
+
     def sample_k(self, n):
         x = _nodes(n)
         if self.kind == "taylor":
             return self.centre + self.scale * x
-        t = 0.5 * self.scale * (x + 1.0)
+        t = self.t_lo + 0.5 * (self.scale - self.t_lo) * (x + 1.0)
         return self.centre + self.side * t ** 2
 
     @property
@@ -231,12 +256,14 @@ class _Window:
         k = complex(k)
         if self.kind == "taylor":
             return (k - self.centre) / self.scale, 1.0 / self.scale
-        t = np.sqrt(complex(self.side * (k - self.centre)))        # principal branch
-        return 2.0 * t / self.scale - 1.0, (self.side / (2.0 * t)) * 2.0 / self.scale
+        # principal sqrt of side (k - k_cr): the sheet reached from the real samples' side
+        t = np.sqrt(complex(self.side * (k - self.centre)))
+        span = self.scale - self.t_lo
+        return 2.0 * (t - self.t_lo) / span - 1.0, (self.side / (2.0 * t)) * 2.0 / span
 
 
 class _Fit:
-    """Chebyshev coefficients of one group's (m, m) matrix on one window."""
+    """Chebyshev interpolant of one group's (m, m) matrix on a Taylor window."""
 
     def __init__(self, window, values):
         self.window = window
@@ -251,6 +278,65 @@ class _Fit:
         der = cheb.chebval(x, cheb.chebder(c)) * dxdk if degree > 0 else np.zeros_like(val)
         # chebval on an (n, m, m) array returns (m, m)
         return np.asarray(val, dtype=complex), np.asarray(der, dtype=complex)
+
+
+class _RationalFit:
+    """Least-squares rational fit N(x) / D(x) in the Puiseux variable (Chebyshev bases), with a
+    common denominator D of degree ``poles`` for every entry of the group's (m, m) matrix.
+
+    Linearised (Sanathanan-Koerner first step): D minimises sum_e ||(I - Pi_N) diag(y_e) V_D d||
+    over ||d|| = 1, Pi_N the projector on degree-``degree`` numerators; then each N_e is the least-
+    squares fit of D y_e.  A tiny penalty on D's non-constant coefficients makes D = 1 when the
+    data are polynomial (otherwise D would be arbitrary: a spurious pole-zero pair).
+    """
+
+    def __init__(self, window, values, poles):
+        self.window, self.poles = window, int(poles)
+        n = values.shape[0]
+        self.shape = values.shape[1:]
+        self.x = _nodes(n)
+        self.y = values.reshape(n, -1)
+        self.cache = {}
+
+    def every_other(self):
+        """The same fit type on every other sample (an independent-ish sample set)."""
+        out = _RationalFit.__new__(_RationalFit)
+        out.window, out.poles, out.shape = self.window, self.poles, self.shape
+        out.x, out.y, out.cache = self.x[1::2], self.y[1::2], {}
+        return out
+
+    def _coef(self, degree):
+        if degree not in self.cache:
+            x, y, m = self.x, self.y, self.poles
+            vn = cheb.chebvander(x, degree)
+            if m:
+                vd = cheb.chebvander(x, m)
+                q, _ = np.linalg.qr(vn)
+                blocks = []
+                for e in range(y.shape[1]):
+                    b = y[:, e:e + 1] * vd
+                    blocks.append(b - q @ (q.conj().T @ b))
+                pen = _POLE_PENALTY * np.linalg.norm(y) * np.eye(m + 1)[1:]
+                d = np.linalg.svd(np.vstack(blocks + [pen]))[2][-1].conj()
+                d = d / d[np.argmax(np.abs(d))]
+            else:
+                d = np.ones(1, complex)
+            den = cheb.chebval(x, d)
+            num = np.linalg.lstsq(vn, y * den[:, None], rcond=None)[0]
+            self.cache[degree] = (num, d)
+        return self.cache[degree]
+
+    def __call__(self, k, degree):
+        x, dxdk = self.window.x_of(k)
+        num, d = self._coef(degree)
+        nv = cheb.chebval(x, num)
+        nd = cheb.chebval(x, cheb.chebder(num)) if degree > 0 else np.zeros_like(nv)
+        dv = cheb.chebval(x, d)
+        dd = cheb.chebval(x, cheb.chebder(d)) if d.size > 1 else 0.0
+        val = nv / dv
+        der = (nd - val * dd) / dv * dxdk
+        return (np.asarray(val, dtype=complex).reshape(self.shape),
+                np.asarray(der, dtype=complex).reshape(self.shape))
 
 
 # --------------------------------------------------------------------------- reduction by period
@@ -323,7 +409,18 @@ def _branch_map(branch_points, period, n) -> dict:
         for g, ks in branch_points.items():
             out[int(g)] = list(np.atleast_1d(np.asarray(ks, dtype=float)))
     else:
-        for item in branch_points:
+        items = list(branch_points)
+        tuples = [it for it in items if np.ndim(it) != 0]
+        # resonance_crossings of a period-1 cascade give blade phases sigma (multiples of 360/N);
+        # a period-2 rotor's group is the pair phase beta = 2 sigma.  Recognised by a sigma off
+        # the beta grid (an odd multiple of 360/N); otherwise the phases are taken as group phases.
+        def off_grid(ph, step):
+            r = ph / step
+            return abs(r - round(r)) > 1e-6
+        blade = (period == 2 and n_groups > 1 and
+                 any(off_grid(float(it[1]), 360.0 / n_groups) for it in tuples) and
+                 not any(off_grid(float(it[1]), 360.0 / n) for it in tuples))
+        for item in items:
             if np.ndim(item) == 0:
                 for g in out:
                     out[g].append(float(item))
@@ -332,6 +429,8 @@ def _branch_map(branch_points, period, n) -> dict:
             if n_groups == 1:
                 out[0].append(k)
             else:
+                if blade:
+                    phase_deg = 2.0 * phase_deg
                 g = int(round(phase_deg / (360.0 / n_groups))) % n_groups
                 out[g].append(k)
     return {g: np.array(sorted(v)) for g, v in out.items()}
@@ -476,9 +575,11 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
     'taylor' or 'puiseux' (forced; 'puiseux' needs a branch point of the group).
     n_nodes: real samples per window (Chebyshev points); half_width: largest Taylor window
     half-width w (k units); puiseux_width: default one-sided Puiseux extent H (k units).
-    orders: truncation degrees reported (default the last 5 up to n_nodes - 1).
-    Newton to |dp| < tol; converged = Newton converged at the two highest orders and
-    |d(highest) - d(next)| <= converged_tol.
+    orders: truncation degrees reported (default the last 5 up to n_nodes - 1; Puiseux: numerator
+    degrees of the rational fit).
+    Newton to |dp| < tol; converged = Newton converged at the two highest orders and the estimate
+    (|d(highest) - d(next)|, for Puiseux the largest change also with one more pole and with every
+    other sample) <= converged_tol.
     """
     if not callable(aero) and aero_many is None:
         raise ValueError("aero must be a callable aero(k) -> (N, N) (or give aero_many)")
@@ -522,11 +623,14 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
             pk[(g, i)] = (p0[i], v0[:, i])
     fits = {}
 
-    def fit(window, g):
-        key = (window, g)
+    def fit(window, g, poles=_POLES):
+        key = (window, g, poles if window.kind == "puiseux" else None)
         if key not in fits:
-            vals = sampler(window.sample_k(n_nodes))[:, g]
-            fits[key] = _Fit(window, vals)
+            if window.kind == "taylor":
+                fits[key] = _Fit(window, sampler(window.sample_k(n_nodes))[:, g])
+            else:
+                vals = sampler(window.sample_k(_OVERSAMPLE * n_nodes))[:, g]
+                fits[key] = _RationalFit(window, vals, poles)
         return fits[key]
 
     def targets(pk, mids):
@@ -583,25 +687,41 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
         assign.update(plan(pk, moved))
 
     # ------------------------------------------------ continued roots per mode and order
+    def root(f, deg, p_start):
+        def fun(p):
+            kk = -1j * k_ref * p
+            val, der = f(kk, deg)
+            m = np.diag(inertia * (p * p + 2 * damp * freq * p + freq ** 2)) - c * val
+            dm = np.diag(inertia * (2 * p + 2 * damp * freq)) + 1j * c * k_ref * der
+            return m, dm
+        p, ok, mat = _newton(fun, p_start, tol, max_iter)
+        return (p if ok else complex(np.nan, np.nan)), ok, mat
+
     def solve(mid, window):
         g, _ = mid
         f = fit(window, g)
         p_start = pk[mid][0]
-        results = []
-        for deg in orders:
-            def fun(p, deg=deg):
-                kk = -1j * k_ref * p
-                val, der = f(kk, deg)
-                m = np.diag(inertia * (p * p + 2 * damp * freq * p + freq ** 2)) - c * val
-                dm = np.diag(inertia * (2 * p + 2 * damp * freq)) + 1j * c * k_ref * der
-                return m, dm
-            p, ok, mat = _newton(fun, p_start, tol, max_iter)
-            results.append((p if ok else complex(np.nan, np.nan), ok, mat))
+        results = [root(f, deg, p_start) for deg in orders]
         p_orders = np.array([r[0] for r in results])
         est = abs(p_orders[-1].real - p_orders[-2].real)
+        ok = results[-1][1] and results[-2][1]
+        if window.kind == "puiseux":
+            # the same samples with one more pole: the estimate covers the rational type too
+            q, ok_q, _ = root(fit(window, g, _POLES + 1), orders[-1], p_start)
+            est = max(est, abs(q.real - p_orders[-1].real))
+            ok = ok and ok_q
+            # and every other sample (a different sample set at lower degree)
+            half = fit(window, g).every_other()
+            q, ok_q, _ = root(half, min(orders[-1], half.x.size - _POLES - 3), p_start)
+            est = max(est, abs(q.real - p_orders[-1].real))
+            ok = ok and ok_q
         est = float(est) if np.isfinite(est) else np.inf
-        conv = bool(results[-1][1] and results[-2][1] and est <= converged_tol)
+        conv = bool(ok and est <= converged_tol)
         return p_orders, est, conv, results[-1][2]
+
+    def consistent(window, p):
+        """A Puiseux root lies on the side of k_cr whose sheet it was computed on."""
+        return window.kind != "puiseux" or window.side * (k_ref * p.imag - window.centre) >= 0
 
     modes = []
     for mid in sorted(pk, key=lambda m: (m[0], pk[m][0].imag)):
@@ -613,6 +733,12 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
                 alt_res = solve(mid, alt)
                 if alt_res[1] < est:
                     win, (p_orders, est, conv, mat) = alt, alt_res
+        if not consistent(win, p_orders[-1]):
+            # the root crossed k_cr: the sheet continued across the real axis on its own side
+            alt = _Window("puiseux", win.centre, win.scale, -win.side)
+            alt_res = solve(mid, alt)
+            if consistent(alt, alt_res[0][-1]) and np.isfinite(alt_res[1]):
+                win, (p_orders, est, conv, mat) = alt, alt_res
         p = p_orders[-1]
         if width == 1:
             vec = np.ones(1, complex)

@@ -166,6 +166,65 @@ def test_puiseux_near_branch_point():
     assert taylor.estimate > 1e-6 and abs(taylor.p - exact) > 1e2 * abs(m.p - exact)
 
 
+def pole_aero(a, b, r, gamma, k_cr):
+    """1-blade aero a + b w + r / (w + gamma), w = sqrt(k_cr - k) (principal: analytic for
+    Im k < 0, i.e. Re s > 0, the real samples its boundary values).  The pole w = -gamma sits
+    just off w = 0 on the other sheet (like the cascade's far-field tail, whose Li_1/2 diverges
+    at resonance): a polynomial in w converges slowly, a rational function in w is exact."""
+    return lambda k: np.array([[a + b * np.sqrt(complex(k_cr - k))
+                                + r / (np.sqrt(complex(k_cr - k)) + gamma)]])
+
+
+def test_puiseux_rational_fit_pole_near_branch_point(monkeypatch):
+    import detune_sim.continuation as cont
+    a, b, k_cr = 0.011 - 0.0154j, 0.05, 0.99      # decaying: d ~ -0.02
+    r, gamma = 2e-5 * (1 + 1j), 0.002 + 0.002j          # |r / gamma| ~ 1e-2: a sharp feature
+    aero = pole_aero(a, b, r, gamma, k_cr)
+    structure = RotorStructure([3.0], [1.0 / np.sqrt(3.0)], [1.0], [0.0])      # I = 1
+    exact_fun = lambda p: p * p + 1.0 - C * aero(-1j * p)[0, 0]
+    m = continued_roots(structure, aero, 1.0, branch_points=[k_cr]).modes[0]
+    exact = newton_exact(exact_fun, m.p_pk)
+    assert m.k.real < k_cr and m.k.imag > 1e-2          # decaying, continued across k < k_cr
+    assert m.method == "puiseux" and m.converged
+    err = abs(m.p.real - exact.real)
+    assert err < 1e-9 and abs(m.p - exact) < 1e-9
+    assert err <= max(m.estimate, 1e-12)                # the estimate bounds the actual error
+    # a polynomial in w (no poles: the former fit) on the same samples does not converge
+    monkeypatch.setattr(cont, "_POLES", 0)
+    poly = continued_roots(structure, aero, 1.0, branch_points=[k_cr]).modes[0]
+    assert not poly.converged and abs(poly.p - exact) > 1e3 * abs(m.p - exact)
+    assert poly.estimate >= 0.2 * abs(poly.p.real - exact.real)
+
+
+def test_puiseux_sheet_is_the_continuation_across_the_mode_side():
+    """Above a branch point the two sheets (crossing the real axis left or right of k_cr) give
+    different roots; the mode crossing at k0 < k_cr takes the left one (w = sqrt(k_cr - k)
+    principal), and its real part stays on that side."""
+    a, b, k_cr = 0.011 - 0.0154j, 0.05, 0.99      # decaying: d ~ -0.02
+    structure = RotorStructure([3.0], [1.0 / np.sqrt(3.0)], [1.0], [0.0])
+    aero = sqrt_aero(a, b, k_cr)
+    m = continued_roots(structure, aero, 1.0, branch_points=[k_cr]).modes[0]
+    left = newton_exact(lambda p: p * p + 1.0 - C * aero(-1j * p)[0, 0], m.p_pk)
+    right = newton_exact(lambda p: p * p + 1.0 - C * (a - b * np.sqrt(complex(k_cr + 1j * p))),
+                         m.p_pk)
+    assert abs(left - right) > 1e-3
+    assert_allclose(m.p, left, rtol=0, atol=1e-11)
+    assert m.k.real < k_cr and m.window[1] == k_cr
+
+
+def test_blade_phase_crossings_map_to_pair_phases():
+    """resonance_crossings of a period-1 cascade give blade phases sigma; a period-2 rotor's
+    pair phase is beta = 2 sigma (sigma = 90 -> beta = 180, not 120)."""
+    from detune_sim.continuation import _branch_map
+    blade = [(0.93, 90.0, "-"), (1.03, 60.0, "-"), (1.04, -30.0, "+"), (1.2, -120.0, "-")]
+    got = _branch_map(blade, 2, 12)
+    assert list(got[3]) == [0.93] and list(got[2]) == [1.03, 1.2] and list(got[5]) == [1.04]
+    assert sum(v.size for v in got.values()) == 4
+    pair = [(0.93, 180.0, "-"), (1.03, 120.0, "-"), (1.04, -60.0, "+")]   # already pair phases
+    got = _branch_map(pair, 2, 12)
+    assert list(got[3]) == [0.93] and list(got[2]) == [1.03] and list(got[5]) == [1.04]
+
+
 # --------------------------------------------------------------------------- cascade solver
 
 @lru_cache(maxsize=None)
@@ -185,7 +244,7 @@ def _cascade_aero(number):
     return structure, aero, resonance_crossings(cascade, 12, 0.5, 1.6)
 
 
-@pytest.mark.parametrize("number", [1, 3])
+@pytest.mark.parametrize("number", [1, 2, 3])
 def test_cascade_continuation_converged_and_small(number):
     structure, aero, crossings = _cascade_aero(number)
     res = continued_roots(structure, aero, 1.0, branch_points=crossings)
@@ -196,5 +255,10 @@ def test_cascade_continuation_converged_and_small(number):
     assert least.converged and least.estimate < 1e-6
     # flag and estimate agree; the converged ones agree across their two highest orders
     assert np.array_equal(res.converged, res.estimate <= 1e-6)
-    assert res.converged.sum() >= res.n_modes - 2
-    assert res.n_evaluations <= 120
+    assert res.all_converged
+    for m in res.modes:                 # Puiseux next to the group's own crossing
+        if m.method == "puiseux":
+            assert any(abs(m.branch_point - k) < 1e-12 and
+                       abs(((2 * ph if number == 2 else ph) - m.group_phase_deg + 180) % 360 - 180)
+                       < 1e-6 for k, ph, _ in crossings)
+    assert res.n_evaluations <= 180          # Puiseux windows: 2 n_nodes samples (rational fit)
