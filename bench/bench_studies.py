@@ -67,6 +67,8 @@ def one_dask(workers):
     t = time.perf_counter()
     runner = connect(None, workers=workers, progress=False, quiet=True)
     runner.client.wait_for_workers(workers, timeout=120)
+    runner.client.run(_warm)             # a running cluster has its modules imported already
+    _warm()
     start_s = time.perf_counter() - t
     with tempfile.TemporaryDirectory() as out, runner:
         t = time.perf_counter()
@@ -103,6 +105,11 @@ def one_overhead():
             store.write(0, b, block_frame(0.01, fake))
         write = (time.perf_counter() - t) / 50
     return {"per_task_s": per_task, "tasks": n, "parquet_block_write_s": write, "block": block}
+
+
+def _warm():
+    import scipy.stats  # noqa: F401  (the summary's)
+    import detune_sim.studies.mistuning  # noqa: F401
 
 
 def _noop(i):

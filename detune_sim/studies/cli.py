@@ -47,7 +47,8 @@ def _run_kw(args):
                 workers=None if args.workers is None else _number(args.workers, "--workers", int),
                 params=params_for(args.defaults),
                 disc=disc_for(_number(args.cells, "--cells", int), _number(args.periods, "--periods", int)),
-                plot=not args.no_plot, cache_dir=None if args.cache == "none" else args.cache)
+                plot=not args.no_plot, cache_dir=None if args.cache == "none" else args.cache,
+                progress=None if not args.json else False)     # Dask's bar on a terminal, not in JSON
 
 
 def _case(kw):

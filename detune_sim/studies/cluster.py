@@ -52,10 +52,13 @@ class Runner:
     def dashboard(self) -> str | None:
         if self.client is None:
             return None
+        import importlib.util
         try:
-            return self.client.dashboard_link
-        except Exception:            # no bokeh: the scheduler serves no dashboard
+            link = self.client.dashboard_link
+        except Exception:
             return None
+        # without bokeh the scheduler's http server runs but serves no dashboard pages
+        return link if importlib.util.find_spec("bokeh") else f"{link} (needs bokeh: pip install bokeh)"
 
     @property
     def n_workers(self) -> int:

@@ -143,7 +143,7 @@ def evaluate_geometry(table, structures) -> list:
 
 def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01", out=None,
               resume=False, scheduler=None, workers=None, params=CALIBRATED, disc=SWEEP_DISC,
-              plot=True, runner=None, on_point=None, cache_dir="default") -> MapResult:
+              plot=True, runner=None, on_point=None, cache_dir="default", progress=None) -> MapResult:
     """Stability map (module docstring); results under `out` (default logs/studies/map-case<N>)."""
     case = check_case(case)
     ks = k_values(k)
@@ -168,7 +168,7 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     open_study(out, config, resume, create=False)          # before any expensive work
     check_workers(workers)
     own = runner is None
-    runner = connect(scheduler, workers) if own else runner
+    runner = connect(scheduler, workers, progress) if own else runner
     try:
         out = open_study(out, config, resume)
     except BaseException:

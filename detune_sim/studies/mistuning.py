@@ -138,7 +138,7 @@ def _check_sigma(sigma) -> tuple:
 def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), samples=2000, seed=1,
                     out=None, resume=False, scheduler=None, workers=None, block=None,
                     params=CALIBRATED, disc=SWEEP_DISC, plot=True, runner=None, on_block=None,
-                    cache_dir="default") -> MistuningResult:
+                    cache_dir="default", progress=None) -> MistuningResult:
     """Monte-Carlo mistuning study of paper case `case` (module docstring); results under `out`
     (default logs/studies/mistuning-case<N>), persisted block by block; `resume` continues an
     interrupted study.  runner: an existing cluster.Runner (else ``connect(scheduler, workers)``).
@@ -158,7 +158,7 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
     open_study(out, config, resume, create=False)          # before any expensive work
     check_workers(workers)
     own = runner is None
-    runner = connect(scheduler, workers) if own else runner
+    runner = connect(scheduler, workers, progress) if own else runner
     try:
         out = open_study(out, config, resume)
     except BaseException:

@@ -173,7 +173,7 @@ def _check_spacing(spacing, case) -> tuple:
 def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, spacing=None,
                    k="0.9:1.3:0.01", seed=1, popsize=15, maxiter=60, robust_samples=100, out=None,
                    resume=False, scheduler=None, workers=None, params=CALIBRATED, disc=SWEEP_DISC,
-                   plot=True, runner=None, cache_dir="default") -> OptimiseResult:
+                   plot=True, runner=None, cache_dir="default", progress=None) -> OptimiseResult:
     """Detuning optimisation (module docstring); results under `out` (default
     logs/studies/optimise-case<N>-<pattern>).  The structure (mass ratio, r_alpha, g) and the
     geometry are the case's; its own frequency detuning is replaced by the pattern."""
@@ -203,7 +203,7 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
     if robust > 0:
         z = sample_frequencies(np.zeros(N_BLADES), 1.0, sample_seeds(seed, 0, range(robust_samples)))
     own = runner is None
-    runner = connect(scheduler, workers) if own else runner
+    runner = connect(scheduler, workers, progress) if own else runner
     try:
         out = open_study(out, config, resume)
     except BaseException:

@@ -99,10 +99,14 @@ def map_figure(result, path) -> Path:
                 ls="none")
         ax.set_xlabel(_label(nx))
         ax.set_ylabel(_label(ny))
-        ax.legend(fontsize=8, loc="upper right", framealpha=0.85)
     ax.set_title(f"Stability map of case {result.case} (k-method, least damping over the k range)",
                  fontsize=10)
-    fig.tight_layout()
+    if len(result.names) == 2:
+        handles, labels = ax.get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", fontsize=8, frameon=False)
+        fig.tight_layout(rect=(0, 0.05, 1, 1))
+    else:
+        fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=120)
     plt.close(fig)
