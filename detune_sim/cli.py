@@ -1,4 +1,17 @@
 """Command line: ``detune-sim <command>``.  Bad input exits with status 2 and a one-line message."""
+import signal as _signal
+import sys as _sys
+
+
+def _starting_interrupted(signum, frame):        # a signal while the imports below load
+    _sys.stderr.write("detune-sim: interrupted while starting (nothing done)\n")
+    raise SystemExit(128 + signum)
+
+
+for _sig in (_signal.SIGINT, _signal.SIGTERM):
+    if _signal.getsignal(_sig) in (_signal.SIG_DFL, _signal.default_int_handler):
+        _signal.signal(_sig, _starting_interrupted)
+
 import argparse
 import json
 import sys
@@ -495,7 +508,12 @@ def _run(args, guard):
     else:
         _print_run(args, out)
     if out["interrupted"]:
-        return 128 + (guard.signum or 2)
+        # everything is closed and flushed: skip the interpreter's slow teardown (worker and
+        # Rerun threads), so that the process ends well within a second of the signal
+        import os
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(128 + (guard.signum or 2))
     return EXIT_ANALYSIS if out["analysis_failed"] else 0
 
 
@@ -695,6 +713,10 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
     try:
+        if _signal.getsignal(_signal.SIGINT) is _starting_interrupted:
+            _signal.signal(_signal.SIGINT, _signal.default_int_handler)
+        if _signal.getsignal(_signal.SIGTERM) is _starting_interrupted:
+            _signal.signal(_signal.SIGTERM, _signal.SIG_DFL)
         return args.func(args)
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
         print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)

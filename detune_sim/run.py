@@ -379,8 +379,9 @@ def _worker_signals():
 
 
 def _kill_pool(pool):
+    processes = list((getattr(pool, "_processes", None) or {}).values())   # before shutdown
     pool.shutdown(wait=False, cancel_futures=True)
-    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+    for proc in processes:
         try:
             proc.terminate()
         except (OSError, AttributeError):
@@ -702,6 +703,7 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     check_space(paths["mcap"], estimate_size(n_total + 1, n_blades)["total"], max_size)
     if setup is None:
         try:
+            _warm_imports()
             setup = prepare(cfg, setup_progress)
         except KeyboardInterrupt:
             raise RunInterrupted("interrupted during the set-up (aerodynamic tables and fit; "
@@ -878,6 +880,18 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
                 parts.flush()
                 parts.meta["status"] = "failed"
                 parts._write_meta()
+
+
+def _warm_imports():
+    """Import (and let rerun load lazily what it needs) now, where a signal still interrupts at
+    once, not inside the deferred parts of the run."""
+    import rerun as rr
+
+    from .telemetry import mcap_writer, replay, rerun_log  # noqa: F401
+    rr.LineStrips2D([[[0.0, 0.0], [1.0, 1.0]]])
+    rr.Points2D([[0.0, 0.0]], labels=["x"])
+    rr.Scalars.columns(scalars=np.zeros(2))
+    rr.TextDocument("x", media_type="text/markdown")
 
 
 def _locus(setup):

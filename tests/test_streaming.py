@@ -1,0 +1,184 @@
+"""Streaming `detune-sim run` as users run it: a subprocess, real files read back by their own
+readers (mcap, Rerun's RrdReader, numpy), SIGINT / SIGTERM during the simulation and the set-up."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from mcap.reader import make_reader
+from rerun.chunk import RrdReader
+
+from detune_sim.run import load_parts
+
+ROOT = Path(__file__).resolve().parents[1]
+COARSE = ["--cells", "20", "--periods", "20"]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """A table cache of its own, filled once by a short run (the tables at 20 cells)."""
+    d = tmp_path_factory.mktemp("cache")
+    out = tmp_path_factory.mktemp("warm") / "warm"
+    for case in ("1", "5"):
+        p = _run(["--case", case, "--duration", "100", "--out", f"{out}{case}"], d)
+        assert p.returncode == 0, p.stderr
+    return d
+
+
+def _env(cache):
+    return dict(os.environ, DETUNE_SIM_CACHE=str(cache), PYTHONUNBUFFERED="1")
+
+
+def _run(argv, cache, **kw):
+    return subprocess.run([sys.executable, "-m", "detune_sim.cli", "run"] + COARSE + argv,
+                          capture_output=True, text=True, cwd=ROOT, env=_env(cache), **kw)
+
+
+def _start(argv, cache):
+    return subprocess.Popen([sys.executable, "-m", "detune_sim.cli", "run"] + COARSE + argv,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            env=_env(cache))
+
+
+def _mcap(path):
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        meta = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+        times = [m.log_time for _, c, m in reader.iter_messages(topics=["/blade_states"])]
+    return summary, meta, np.array(times)
+
+
+def _rrd_angle_times(path):
+    reader = RrdReader(path)
+    assert len(reader.recordings()) == 1
+    t = []
+    for chunk in reader.stream():
+        if chunk.entity_path == "/blades/angle/blade_00" and not chunk.is_static:
+            t.append(chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_numpy())
+    return np.sort(np.concatenate(t))
+
+
+def _check_files(prefix, interrupted):
+    """Every file read back by its own reader; spans agree with the metadata."""
+    parts = load_parts(f"{prefix}.parts")
+    meta = parts["meta"]
+    span = meta["span_tau"]
+    assert meta["interrupted"] is interrupted
+    assert parts["tau"][0] == 0.0 and parts["tau"][-1] == pytest.approx(span[1])
+    assert parts["angle"].shape == (parts["tau"].size, 12)
+    assert np.all(np.diff(parts["tau"]) > 0)
+    summary, md, t_ns = _mcap(f"{prefix}.mcap")
+    results = md["detune_sim.results"]
+    assert json.loads(results["interrupted"]) is interrupted
+    assert json.loads(results["span_tau"]) == pytest.approx(span)
+    assert t_ns.size == parts["tau"].size
+    assert t_ns[-1] == round(span[1] * 1e9)
+    assert summary.statistics.message_end_time >= t_ns[-1]
+    rrd_t = _rrd_angle_times(f"{prefix}.rrd")
+    assert rrd_t.size == parts["tau"].size and rrd_t[-1] == t_ns[-1]
+    return span, meta
+
+
+def test_complete_run_files_and_summary(cache, tmp_path):
+    prefix = tmp_path / "c1"
+    p = _run(["--case", "1", "--duration", "300", "--dt", "0.1", "--out", str(prefix), "--json"],
+             cache)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    assert out["interrupted"] is False and out["warnings"] == [] and out["span_tau"] == [0, 300]
+    assert {"modes", "fit", "verdict"} <= set(out)
+    for m in out["modes"]:
+        assert "damping_exact" in m and "damping_pk" in m and "damping_k_method" in m
+        assert abs(m["damping_identified"] - m["damping_eig"]) < max(0.02 * abs(m["damping_eig"]),
+                                                                    1e-4)
+    span, meta = _check_files(prefix, False)
+    assert meta["summary"]["verdict"] == out["verdict"]
+    # the track windows are in the log
+    summary, _, _ = _mcap(f"{prefix}.mcap")
+    counts = {c.topic: summary.statistics.channel_message_counts[c.id]
+              for c in summary.channels.values()}
+    assert counts["/modal_damping"] == 3
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_during_simulation_keeps_valid_files(cache, tmp_path, sig):
+    prefix = tmp_path / "long"
+    proc = _start(["--case", "1", "--duration", "1e6", "--out", str(prefix), "--json"], cache)
+    parts = Path(f"{prefix}.parts")
+    deadline = time.monotonic() + 120
+    while not list(parts.glob("part-*.npz")):          # streaming: a part is on disk
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 128 + sig, err
+    assert "Traceback" not in err
+    line = [x for x in err.splitlines() if "interrupted" in x and "files left" in x]
+    assert len(line) == 1 and all(f"{prefix}.{e}" in line[0] for e in ("parts", "mcap", "rrd"))
+    result = json.loads(out)
+    assert result["interrupted"] is True and result["signal"] == signal.Signals(sig).name
+    span, _ = _check_files(prefix, True)
+    assert 0 < span[1] < 1e6 and result["span_tau"] == pytest.approx(span)
+    # replay says so, and a new run names the partial files and offers --overwrite
+    rp = subprocess.run([sys.executable, "-m", "detune_sim.cli", "replay", f"{prefix}.mcap",
+                         "--summary-only"], capture_output=True, text=True, cwd=ROOT)
+    assert rp.returncode == 0 and "interrupted: simulated tau 0 to" in rp.stdout
+    before = Path(f"{prefix}.mcap").read_bytes()
+    again = _run(["--case", "1", "--duration", "100", "--out", str(prefix)], cache)
+    assert again.returncode == 2 and "partial: interrupted at tau" in again.stderr
+    assert "--overwrite" in again.stderr and len(again.stderr.strip().splitlines()) == 1
+    assert Path(f"{prefix}.mcap").read_bytes() == before
+
+
+def _children(pid):
+    try:
+        return Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:
+        return []
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_during_setup_stops_and_writes_nothing(tmp_path, sig):
+    """Nothing cached: the set-up computes the tables in worker processes (the default
+    discretisation); the signal goes while they run, before any output exists."""
+    empty = tmp_path / "cache"
+    prefix = tmp_path / "setup"
+    proc = subprocess.Popen([sys.executable, "-m", "detune_sim.cli", "run", "--case", "5",
+                             "--duration", "1000", "--out", str(prefix)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT, env=_env(empty))
+    deadline = time.monotonic() + 60
+    while not _children(proc.pid):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.01)
+    assert not list(tmp_path.glob("setup*"))          # still in the set-up
+    workers = _children(proc.pid)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 128 + sig, err
+    assert "Traceback" not in err and "set-up" in err and "nothing simulated" in err
+    assert len(err.strip().splitlines()) == 1
+    assert not list(tmp_path.glob("setup*"))
+    time.sleep(0.5)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists()
+                and "Z" not in Path(f"/proc/{w}/stat").read_text().split()[2]]
+
+
+def test_unstable_case_identifies_growing_and_decaying_modes(cache, tmp_path):
+    prefix = tmp_path / "c5"
+    p = _run(["--case", "5", "--duration", "4000", "--out", str(prefix), "--json"], cache)
+    assert p.returncode == 0, p.stderr
+    assert "RuntimeWarning" not in p.stderr and "Traceback" not in p.stderr
+    out = json.loads(p.stdout)
+    assert not out["verdict"]["stable"]
+    grow = [m for m in out["modes"] if m["damping_eig"] > 0]
+    assert grow and len(out["modes"]) == 12
+    for m in out["modes"]:
+        assert m["damping_identified"] == pytest.approx(m["damping_eig"], abs=2e-4), m
+    _check_files(prefix, False)
