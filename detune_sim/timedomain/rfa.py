@@ -32,7 +32,7 @@ BAND_LOW, BAND_HIGH = 0.82, 1.18   # band edges on the lowest / highest blade fr
 DK = 0.005                         # lattice of sample k
 NEEDLE = 0.015                     # half-width (in k) left out around a resonance crossing
 ORDERS = (6, 8, 10, 12, 14, 16, 18, 20, 24)   # poles per group, tried in turn
-TOL_TUNED, TOL_ALTERNATE = 1e-3, 3e-3         # held-out error goals, of max |G|
+TOL_TUNED, TOL_ALTERNATE = 1e-3, 1e-3         # held-out error goals, of max |G|
 
 
 @dataclass(frozen=True)
@@ -140,7 +140,8 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
 
     crossings: (k, beta_deg) where a group phase sits on an acoustic resonance
     (aero.tables.group_crossings).
-    tol: held-out error goal (default TOL_TUNED for P = 1, TOL_ALTERNATE for P = 2).
+    tol: held-out error goal (default TOL_TUNED for P = 1, TOL_ALTERNATE for P = 2; 3e-3 for
+    P = 2 left the least-stable mode of case 5 1e-4 from the exact root on coarse tables).
     """
     k = np.asarray(k, dtype=float)
     a = np.asarray(a, dtype=complex)
