@@ -376,6 +376,18 @@ def _worker_signals():
     handle; SIGTERM ends them quietly."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
+@contextmanager
+def _signals_blocked():
+    """Hold SIGINT / SIGTERM while worker processes are started (they inherit the mask, so a
+    signal cannot hit them, or the fork, half-way); delivered when the block ends."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _kill_pool(pool):
@@ -383,7 +395,7 @@ def _kill_pool(pool):
     pool.shutdown(wait=False, cancel_futures=True)
     for proc in processes:
         try:
-            proc.terminate()
+            proc.kill()                 # SIGKILL: whatever the worker's signal state
         except (OSError, AttributeError):
             pass
 
@@ -407,11 +419,13 @@ def prefetch_tables(aero, ks, workers=WORKERS, progress=None):
                 if progress:
                     progress(i + 1, len(todo))
             return len(todo)
-        pool = ProcessPoolExecutor(workers, mp_context=get_context("fork"),
-                                   initializer=_worker_signals)
+        pool = None
         try:
-            futures = {pool.submit(_rotor_matrices, aero.cascade, aero.n_blades, aero.disc,
-                                   [x0], k): k for k in todo}
+            with _signals_blocked():
+                pool = ProcessPoolExecutor(workers, mp_context=get_context("fork"),
+                                           initializer=_worker_signals)
+                futures = {pool.submit(_rotor_matrices, aero.cascade, aero.n_blades,
+                                       aero.disc, [x0], k): k for k in todo}
             pending = set(futures)
             while pending:
                 done, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
@@ -420,7 +434,8 @@ def prefetch_tables(aero, ks, workers=WORKERS, progress=None):
                 if progress and done:
                     progress(len(todo) - len(pending), len(todo))
         except BaseException:
-            _kill_pool(pool)
+            if pool is not None:
+                _kill_pool(pool)
             raise
         pool.shutdown(wait=True)
         return len(todo)
@@ -603,9 +618,10 @@ class OnlineIdentification:
         self.hist = np.zeros((0, n_blades))
         self.id_samples = id_samples
         self.id_parts, self.id_count, self.id_future = [], 0, None
-        self.pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"),
-                                        initializer=_worker_signals)
-        self.pool.submit(_warm)              # the worker imports while the simulation runs
+        with _signals_blocked():
+            self.pool = ProcessPoolExecutor(1, mp_context=get_context("spawn"),
+                                            initializer=_worker_signals)
+            self.pool.submit(_warm)          # the worker imports while the simulation runs
         self.inflight = []                   # (time_s, future)
         self.windows = self.skipped = 0
         self.failures = {}                   # reason -> count
@@ -703,8 +719,8 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     check_space(paths["mcap"], estimate_size(n_total + 1, n_blades)["total"], max_size)
     if setup is None:
         try:
+            setup = prepare(cfg, setup_progress)     # forks table workers: before any threads
             _warm_imports()
-            setup = prepare(cfg, setup_progress)
         except KeyboardInterrupt:
             raise RunInterrupted("interrupted during the set-up (aerodynamic tables and fit; "
                                  "the table samples computed so far are cached): nothing "
