@@ -146,7 +146,12 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--one", help=argparse.SUPPRESS)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--summarise", action="store_true", help="recompute the summary of " + str(RESULT))
     args = ap.parse_args()
+    if args.summarise:
+        old = json.loads(RESULT.read_text())
+        write(old["machine"], old["setup"]["repeats"], old["runs"])
+        return
     if args.one:
         fn = {"serial": one_serial, "dask1": lambda: one_dask(1), "dask2": lambda: one_dask(2),
               "overhead": one_overhead, "map": one_map}[args.one]
@@ -164,6 +169,11 @@ def main():
         for kind in ("serial", "dask1", "dask2", "map", "overhead"):
             runs[kind].append(_fresh(kind))
             print(kind, runs[kind][-1], flush=True)
+    write({"cpus": os.cpu_count(), "loadavg_start": load0, "loadavg_end": os.getloadavg()},
+          args.repeats, runs)
+
+
+def write(machine, repeats, runs):
     med = lambda kind, key: statistics.median(r[key] for r in runs[kind])
     n = runs["serial"][0]["samples"]
     rate = {k: statistics.median(r["samples"] / r["wall_s"] for r in runs[k])
@@ -185,11 +195,16 @@ def main():
         "cluster_start_s": med("dask1", "cluster_start_s"),
         "map_cpu_s_per_point": map_point_cpu,
         "k_points": runs["serial"][0]["k_points"],
+        # ratios of the runs made one after the other (same load), median over the repeats
+        "paired_dask1_over_serial": statistics.median(
+            s["wall_s"] / d["wall_s"] for s, d in zip(runs["serial"], runs["dask1"])),
+        "paired_scaling_efficiency_2_workers": statistics.median(
+            d1["wall_s"] / (2 * d2["wall_s"]) for d1, d2 in zip(runs["dask1"], runs["dask2"])),
     }
     summary["estimate_100_nodes"] = estimate(summary)
-    out = {"machine": {"cpus": os.cpu_count(), "loadavg_start": load0, "loadavg_end": os.getloadavg()},
+    out = {"machine": machine,
            "setup": {"case": CASE, "k": K, "sigma": SIGMA, "samples_per_sigma": SAMPLES,
-                     "map_vary": MAP_VARY, "repeats": args.repeats,
+                     "map_vary": MAP_VARY, "repeats": repeats,
                      "command": ".venv/bin/python bench/bench_studies.py"},
            "summary": summary, "runs": runs}
     RESULT.parent.mkdir(exist_ok=True)

@@ -226,7 +226,8 @@ def summarise(frame, sigmas) -> list:
             hi = int(binom.ppf(0.975, n, q / 100)) + 1
             ci = (float(d[lo - 1]) if lo >= 1 else -np.inf, float(d[hi - 1]) if hi <= n else np.inf)
             qs.append(Quantile(q, float(np.percentile(d, q)), ci))
-        out.append(SigmaSummary(s, n, p, (float(max(0.0, centre - half)), float(min(1.0, centre + half))),
+        wilson = (float(min(p, max(0.0, centre - half))), float(max(p, min(1.0, centre + half))))
+        out.append(SigmaSummary(s, n, p, wilson,
                                 float(d.mean()), float(d.std(ddof=1) / np.sqrt(n)) if n > 1 else np.nan,
                                 tuple(qs)))
     return out

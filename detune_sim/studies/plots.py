@@ -27,7 +27,8 @@ def mistuning_figure(result, path) -> Path:
     med = np.concatenate([[result.case_damping], q[50.0][:, 0]])
     ax.fill_between(xs, band_lo, band_hi, color="tab:blue", alpha=0.25, label="5-95 % of samples")
     ax.plot(xs, med, "o-", color="tab:blue", label="median")
-    ax.errorbar(s, q[50.0][:, 0], yerr=[q[50.0][:, 0] - q[50.0][:, 1], q[50.0][:, 2] - q[50.0][:, 0]],
+    pos = lambda v: np.maximum(0.0, np.nan_to_num(v, posinf=0.0, neginf=0.0))
+    ax.errorbar(s, q[50.0][:, 0], yerr=[pos(q[50.0][:, 0] - q[50.0][:, 1]), pos(q[50.0][:, 2] - q[50.0][:, 0])],
                 fmt="none", ecolor="tab:blue", capsize=3)
     what = "= tuned rotor" if result.case == 1 else "(its own detuning, no random part)"
     ax.axhline(result.case_damping, color="tab:green", ls="--",
@@ -45,7 +46,7 @@ def mistuning_figure(result, path) -> Path:
     ax.grid(alpha=0.3)
     lo = np.array([x.p_flutter_ci[0] for x in result.summary])
     hi = np.array([x.p_flutter_ci[1] for x in result.summary])
-    axp.errorbar(s, pf, yerr=[pf - lo, hi - pf], fmt="s-", color="tab:purple", capsize=3)
+    axp.errorbar(s, pf, yerr=[pos(pf - lo), pos(hi - pf)], fmt="s-", color="tab:purple", capsize=3)
     axp.set_ylim(-0.05, 1.05)
     axp.set_ylabel("P(flutter)\n(95 % CI)")
     axp.set_xlabel("frequency mistuning std sigma (fraction of the reference frequency)")
