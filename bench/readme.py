@@ -1,8 +1,10 @@
-"""Render the README's generated tables from the JSON files of bench/results/.
+"""Render the generated tables of README.md and docs/*.md from the JSON files of bench/results/.
 
-A table lives between ``<!-- BEGIN name -->`` and ``<!-- END name -->`` in README.md; each name
+A table lives between ``<!-- BEGIN name -->`` and ``<!-- END name -->``; each name
 has a renderer below reading one results file (written by the verification run or `make bench`).
-A missing results file leaves its table as it is.
+A missing results file leaves its table as it is.  The paper comparison is rendered from
+logs/reproduce.json (written by `make run`), copied to bench/results/reproduce.json so that the
+rendered numbers stay traceable in the repository.
 
     .venv/bin/python -m bench.readme            # rewrite README.md in place
     .venv/bin/python -m bench.readme --check    # exit 1 if README.md is not up to date
@@ -20,6 +22,26 @@ RESULTS = Path(__file__).parent / "results"
 def _load(name):
     path = RESULTS / name
     return json.loads(path.read_text()) if path.exists() else None
+
+
+def paper_comparison():
+    logs = ROOT / "logs" / "reproduce.json"
+    if logs.exists():
+        RESULTS.mkdir(exist_ok=True)
+        (RESULTS / "reproduce.json").write_text(logs.read_text())
+    data = _load("reproduce.json")
+    if data is None:
+        return None
+    out = []
+    for run in data["runs"]:
+        out += [f"**{run['parameters']['label']}**", "",
+                "| the paper says | paper | model | verdict |", "|---|---|---|---|"]
+        for r in run["comparison"]:
+            out.append(f"| {r['claim']} | {r['paper']} | {r['model']} | {r['verdict']} |")
+        out.append("")
+    out.append("Generated from `logs/reproduce.json` (`make run`, i.e. `detune-sim reproduce "
+               "--sensitivity`).")
+    return "\n".join(out)
 
 
 def timedomain_verification():
@@ -115,7 +137,8 @@ def telemetry_speed():
     return "\n".join(rows)
 
 
-RENDERERS = {"timedomain-verification": timedomain_verification,
+RENDERERS = {"paper-comparison": paper_comparison,
+             "timedomain-verification": timedomain_verification,
              "timedomain-speed": timedomain_speed,
              "aero-speed": aero_speed,
              "telemetry-speed": telemetry_speed}
@@ -135,13 +158,17 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true")
     args = ap.parse_args(argv)
-    path = ROOT / "README.md"
-    old = path.read_text()
-    new = render(old)
+    stale = []
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        old = path.read_text()
+        new = render(old)
+        if new != old:
+            stale.append(path.name)
+            if not args.check:
+                path.write_text(new)
     if args.check:
-        sys.exit(0 if new == old else 1)
-    path.write_text(new)
-    print(f"README.md: {'updated' if new != old else 'up to date'}")
+        sys.exit(1 if stale else 0)
+    print(f"updated: {', '.join(stale) or 'nothing (up to date)'}")
 
 
 if __name__ == "__main__":
