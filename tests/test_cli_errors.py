@@ -1,0 +1,107 @@
+"""Catalog of bad inputs to every command's outputs: exit 2, one line naming the option, no
+traceback, checked before any work, no existing file changed.  Plus --help / --version of every
+console script."""
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from detune_sim import __version__
+from detune_sim.telemetry.mcap_writer import TelemetryWriter
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def place(tmp_path_factory):
+    d = tmp_path_factory.mktemp("place")
+    (d / "a_file").write_text("not a folder")
+    with TelemetryWriter(d / "log.mcap", 2, moment_unit="C_M") as w:
+        w.write_states(np.arange(3) * 0.1, np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 2)))
+    (d / "log.replay.rrd").write_bytes(b"keep me")
+    (d / "old.mcap").write_bytes(b"old run")
+    return d
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _snapshot(d):
+    return {p: p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+CASES = [
+    (["run", "--out", "{d}/a_file/x"], "--out"),
+    (["run", "--out", "/proc/detune/x"], "--out"),
+    (["run", "--out", "{d}/old"], "--out"),                    # old.mcap exists
+    (["run", "--max-size", "1K"], "--max-size"),
+    (["run", "--max-size", "lots"], "--max-size"),
+    (["run", "--duration", "1e13", "--dt", "0.05"], "--duration"),   # not enough disk
+    (["run", "--cells", "2"], "--cells"),
+    (["reproduce", "--out", "{d}/a_file"], "--out"),
+    (["reproduce", "--out", "/proc/detune"], "--out"),
+    (["calibrate", "--out", "{d}/a_file/sub"], "--out"),
+    (["replay", "{d}/log.mcap", "--rrd", "/proc/detune/x.rrd"], "--rrd"),
+    (["replay", "{d}/log.mcap", "--rrd", "{d}/a_file/x.rrd"], "--rrd"),
+    (["replay", "{d}/log.mcap"], "--rrd"),                      # log.replay.rrd exists
+    (["replay", "{d}/log.mcap", "--connect", "foo:bar"], "--connect"),
+    (["replay", "{d}/log.mcap", "--connect", "http://127.0.0.1:9876/proxy"], "--connect"),
+    (["replay", "{d}/log.mcap", "--connect", "rerun+http://127.0.0.1:{port}/proxy"], "--connect"),
+    (["replay", "{d}/missing.mcap"], "missing.mcap"),
+]
+
+
+@pytest.mark.parametrize("argv,option", CASES, ids=[" ".join(c[0]) for c in CASES])
+def test_bad_output_location(place, argv, option, tmp_path):
+    argv = [a.format(d=place, port=_free_port()) for a in argv]
+    if argv[0] == "run" and "--out" not in argv:
+        argv += ["--out", str(tmp_path / "r")]
+    before = _snapshot(place)
+    p = subprocess.run([sys.executable, "-m", "detune_sim.cli"] + argv, capture_output=True,
+                       text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and option in lines[0] and "Traceback" not in p.stderr, p.stderr
+    assert _snapshot(place) == before
+    assert not list(tmp_path.iterdir())
+
+
+def test_existing_outputs_offer_overwrite_or_prefix(place):
+    p = subprocess.run([sys.executable, "-m", "detune_sim.cli", "run", "--out",
+                        str(place / "old")], capture_output=True, text=True, cwd=ROOT)
+    assert "old.mcap" in p.stderr and "--overwrite" in p.stderr and "prefix" in p.stderr
+
+
+COMMANDS = ["aero", "reproduce", "cache", "calibrate", "run", "replay", "logs"]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_every_option_has_help_and_default(command):
+    from detune_sim.cli import build_parser
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command").choices[command]
+    for action in sub._actions:
+        if action.dest == "help":
+            continue
+        assert action.help, f"{command} {action.option_strings or action.dest}: no help"
+    text = sub.format_help()
+    assert "default:" in text
+
+
+@pytest.mark.parametrize("script", ["detune-sim", "detune-rotor-node", "detune-monitor-node"])
+def test_console_scripts_help_and_version(script):
+    exe = Path(sys.executable).parent / script
+    v = subprocess.run([str(exe), "--version"], capture_output=True, text=True, timeout=60)
+    assert v.returncode == 0 and __version__ in v.stdout
+    h = subprocess.run([str(exe), "--help"], capture_output=True, text=True, timeout=60)
+    assert h.returncode == 0 and "usage" in h.stdout.lower()
+    if script != "detune-sim":
+        assert "--ros-args -p" in h.stdout
+        names = ["case", "real_time_factor"] if "rotor" in script else ["window_s", "method"]
+        assert all(n in h.stdout for n in names)
