@@ -69,6 +69,7 @@ def one_dask(workers):
     runner.client.wait_for_workers(workers, timeout=120)
     runner.client.run(_warm)             # a running cluster has its modules imported already
     _warm()
+    import pandas, pyarrow.parquet  # noqa: F401,E401  (the client's Parquet writes: ~0.7 s once)
     start_s = time.perf_counter() - t
     with tempfile.TemporaryDirectory() as out, runner:
         t = time.perf_counter()
