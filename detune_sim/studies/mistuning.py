@@ -28,8 +28,8 @@ from .tables import Tables
 
 SIGMA_MAX = 0.3
 PERCENTILES = (5.0, 50.0, 95.0)
-SAMPLE_COST_S = 7.5e-5       # measured seconds per sample and k point (stacked 12 x 12 eig)
-TARGET_TASK_S = 0.3
+SAMPLE_COST_S = 7.5e-5       # seconds per sample and k point (stacked 12 x 12 eig; measured 5e-5 in bench)
+TARGET_TASK_S = 0.3          # -> ~0.2 s tasks (bench: 87 samples at 46 k); 2-5 ms per-task overhead
 
 
 @dataclass(frozen=True)
