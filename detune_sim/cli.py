@@ -349,7 +349,7 @@ def cmd_calibrate(args):
 
 
 def _run_parser(sub):
-    from .run import EXCITATIONS
+    from .timedomain.excitation import EXCITATIONS
     p = sub.add_parser("run", help="time-domain simulation of a paper case, with telemetry",
                        description="Simulate in blocks and write each block as it is produced: "
                        "PREFIX.parts/ (numpy .npz parts and meta.json; detune_sim.run."
@@ -667,23 +667,41 @@ def build_parser():
     _run_parser(sub)
     _replay_parser(sub)
     _logs_parser(sub)
-    _study_parser(sub)
+    _delegated_placeholders(sub)
     return parser
 
 
-def _study_parser(sub):
-    """`detune-sim study ...` (detune_sim/studies/cli.py; needs the [studies] extra)."""
+# subcommands whose modules are heavy or optional: parsed by their own parser (built only when
+# the subcommand is used), listed in the main help by a light placeholder
+DELEGATED = {
+    "study": ("detune_sim.studies.cli", "studies",
+              "distributed studies on Dask: mistuning, stability maps, detuning optimisation"),
+    "ros": ("ros_node.inspect", "ros", "inspect live ROS 2 topics: list, echo TOPIC"),
+}
+
+
+def _delegated_placeholders(sub):
+    for name, (_, _, text) in DELEGATED.items():
+        sub.add_parser(name, help=text, add_help=False)
+
+
+def _delegated_parser(name):
+    """The top-level parser with only subcommand `name`, from its own module's add_parser."""
+    import importlib
+
+    module, extra, text = DELEGATED[name]
+    parser = _Parser(prog="detune-sim", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     try:
-        from .studies.cli import add_parser
-    except ImportError as e:                      # the studies extra is not installed
-        p = sub.add_parser("study", help="distributed studies on Dask (needs the [studies] extra)")
-        message = f"{e}; install the [studies] extra"
+        importlib.import_module(module).add_parser(sub)
+    except ImportError as e:
+        message = f"{e}; install the [{extra}] extra"
 
         def missing(args):
             raise ValueError(message)
+        p = sub.add_parser(name, help=text)
         p.set_defaults(func=missing)
-        return
-    add_parser(sub)
+    return parser
 
 
 def _join_negative_values(argv):
@@ -710,8 +728,9 @@ def _one_line_warning(message, category, filename, lineno, line=None):
 def main(argv=None):
     import warnings
     warnings.formatwarning = _one_line_warning       # one clean line on stderr, no source
-    parser = build_parser()
-    args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = _delegated_parser(argv[0]) if argv and argv[0] in DELEGATED else build_parser()
+    args = parser.parse_args(_join_negative_values(argv))
     try:
         if _signal.getsignal(_signal.SIGINT) is _starting_interrupted:
             _signal.signal(_signal.SIGINT, _signal.default_int_handler)

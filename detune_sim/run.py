@@ -33,10 +33,10 @@ from .aero.resonance import resonance_crossings
 from .aero.tables import SWEEP_DISC, RotorAero
 from .stability import k_method, p_k_method, root_locus, tabulated_aero
 from .timedomain import MAX_OMEGA_DT, EngineOrderForcing, Kick, Scales, pluck, random_state, simulate, travelling_wave
+from .timedomain.excitation import EXCITATIONS
 
 WORKERS = 2               # processes for missing table samples
 
-EXCITATIONS = ("pluck", "wave", "random", "kick", "noise", "eo")
 
 
 @dataclass(frozen=True)

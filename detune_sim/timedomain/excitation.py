@@ -11,6 +11,8 @@ import numpy as np
 
 from ..checks import blade_index, finite, non_negative, positive
 
+EXCITATIONS = ("pluck", "wave", "random", "kick", "noise", "eo")   # what `detune-sim run` offers
+
 
 @dataclass(frozen=True)
 class BladeState:
