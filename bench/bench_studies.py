@@ -215,39 +215,48 @@ def write(machine, repeats, runs):
 
 
 def estimate(s, nodes=100, cores=32):
-    """1e6 samples / 1e4 map points on `nodes` x `cores` workers from the measured costs."""
+    """1e6 samples / 1e4 map points on `nodes` x `cores` workers from the measured costs: the wall
+    time is bounded below by the compute rounds, the scheduler's serial per-task cost and the one
+    client's serial Parquet writes (one per block)."""
     workers = nodes * cores
-    cpu = 1e6 * s["per_sample_s"]
-    big_block = 2000                     # ~7 s tasks: ~500 tasks, Parquet writes cheap
-    tasks = 1e6 / big_block
-    sched = tasks * s["scheduler_overhead_per_task_s"]
-    writes = tasks * s["client_parquet_write_per_block_s"]
-    rounds = -(-tasks // workers)
-    wall = rounds * big_block * s["per_sample_s"] + sched + writes
-    map_cpu = 1e4 * s["map_cpu_s_per_point"]
-    map_wall = map_cpu / workers + 1e4 * s["scheduler_overhead_per_task_s"] * 5
-    return {
-        "workers": workers,
-        "mistuning_1e6": {"cpu_s": cpu, "tasks": tasks, "block": big_block, "scheduler_s": sched,
-                          "client_writes_s": writes, "wall_s_lower_bound": wall},
-        "map_1e4_uniform_geometries": {"cpu_s": map_cpu, "wall_s": map_wall},
-        "text": (f"A 1e6-sample mistuning study costs {cpu:.0f} core-seconds ({s['per_sample_s'] * 1e3:.2f} ms "
-                 f"per sample at {s['k_points']} k points). On {nodes} nodes x {cores} cores "
-                 f"({workers} workers) it is too little work to keep them busy with the default "
-                 f"~0.3 s blocks ({1e6 / s['block_samples']:.0f} tasks, {1e6 / s['block_samples'] * s['scheduler_overhead_per_task_s']:.0f} s of "
-                 f"scheduler time at the measured {s['scheduler_overhead_per_task_s'] * 1e3:.2f} ms/task and "
-                 f"{1e6 / s['block_samples'] * s['client_parquet_write_per_block_s']:.0f} s of client-side Parquet "
-                 f"writes at {s['client_parquet_write_per_block_s'] * 1e3:.1f} ms/block, both serial): use "
-                 f"--block {big_block} ({tasks:.0f} tasks of ~{big_block * s['per_sample_s']:.1f} s): about "
-                 f"{wall:.0f} s wall after the cluster is up, bounded by one round of tasks plus the "
-                 f"scheduler's {sched:.1f} s and the client's {writes:.1f} s of writes. "
-                 f"A 1e4-point map of uniform-spacing geometries at the default discretisation costs "
-                 f"{s['map_cpu_s_per_point']:.1f} core-s per point (its aerodynamics, {s['k_points']}+ k solves), "
-                 f"{map_cpu:.0f} core-s in all: ~{map_wall:.0f} s on {workers} workers "
-                 f"(~5 tasks per point); alternate-spacing geometries cost ~50x more per k solve "
-                 f"(measured 1.2 s vs 0.022 s at 50 cells), ~{50 * map_cpu / workers:.0f} s. "
-                 f"Both scale with the workers until the scheduler (~{1 / s['scheduler_overhead_per_task_s']:.0f} tasks/s here) "
-                 f"or the single client's persistence becomes the limit.")}
+    sched, write, ps = s["scheduler_overhead_per_task_s"], s["client_parquet_write_per_block_s"], s["per_sample_s"]
+    mis = {}
+    for block in (s["block_samples"], 2000):
+        tasks = 1e6 / block
+        rounds = -(-tasks // workers)
+        mis[block] = {"tasks": tasks, "compute_s": rounds * block * ps, "scheduler_s": tasks * sched,
+                      "client_writes_s": tasks * write}
+        mis[block]["wall_s"] = max(
+            mis[block]["compute_s"], mis[block]["scheduler_s"], mis[block]["client_writes_s"])
+    per_k = s["map_cpu_s_per_point"] / s["k_points"]              # uniform geometry, 50 cells
+    maps = {}
+    for kind, cost_k, tasks_per_point in (("uniform", per_k, 5), ("alternate spacing", per_k * 1.2 / 0.022,
+                                                                   s["k_points"] + 2)):
+        tasks = 1e4 * tasks_per_point
+        cpu = 1e4 * cost_k * s["k_points"]
+        maps[kind] = {"cpu_s": cpu, "tasks": tasks, "compute_s": cpu / workers, "scheduler_s": tasks * sched}
+        maps[kind]["wall_s"] = max(maps[kind]["compute_s"], maps[kind]["scheduler_s"])
+    a, b = mis[s["block_samples"]], mis[2000]
+    u, v = maps["uniform"], maps["alternate spacing"]
+    text = (
+        f"Measured on this 2-core machine: {ps * 1e3:.2f} ms per sample at {s['k_points']} k points "
+        f"(blocks of {s['block_samples']} samples, {s['task_s']:.2f} s per task), {sched * 1e3:.1f} ms of "
+        f"scheduler + client cost per task, {write * 1e3:.1f} ms per Parquet block written by the client, "
+        f"{s['map_cpu_s_per_point']:.2f} core-s per map point of a uniform geometry (its table, "
+        f"{s['k_points']} k solves at 50 cells). On {nodes} nodes x {cores} cores = {workers} workers: "
+        f"a 1e6-sample mistuning study is {1e6 * ps:.0f} core-s; with the default blocks it is "
+        f"{a['tasks']:.0f} tasks and bound by the single client's writes (~{a['client_writes_s']:.0f} s) and "
+        f"the scheduler (~{a['scheduler_s']:.0f} s), not by the {a['compute_s']:.1f} s of compute; with "
+        f"--block 2000 ({b['tasks']:.0f} tasks of {2000 * ps:.1f} s) it takes ~{b['wall_s']:.0f} s after the "
+        f"cluster is up (one round of tasks; scheduler {b['scheduler_s']:.1f} s, writes "
+        f"{b['client_writes_s']:.1f} s). A 1e4-point map of uniform geometries is {u['cpu_s']:.0f} core-s, "
+        f"{u['compute_s']:.1f} s of compute on {workers} workers but ~{u['tasks']:.0f} tasks, so "
+        f"~{u['wall_s']:.0f} s bound by the scheduler at the per-task cost measured here (a dedicated "
+        f"scheduler node is faster); with alternate spacing (1.2 s instead of 0.022 s per k solve, one "
+        f"task per k) it is {v['cpu_s']:.0f} core-s, ~{v['compute_s']:.0f} s of compute against "
+        f"~{v['scheduler_s']:.0f} s of scheduling for {v['tasks']:.0f} tasks: ~{v['wall_s']:.0f} s.")
+    return {"workers": workers, "mistuning_1e6": {str(k): v for k, v in mis.items()}, "map_1e4": maps,
+            "text": text}
 
 
 if __name__ == "__main__":
