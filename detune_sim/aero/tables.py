@@ -108,6 +108,12 @@ class RotorAero:
         self.prefetch(ks, workers)
         return np.array([self(k) for k in ks])
 
+    def store(self, ks, matrices) -> None:
+        """Add matrices computed elsewhere (e.g. on a Dask worker) for ks, and save them."""
+        for k, a in zip(ks, matrices):
+            self.cache[round(float(k), 12)] = np.asarray(a, dtype=complex)
+        self._save_all()
+
     def _missing(self, key):
         return [x0 for x0, s in self.siblings.items() if key not in s.cache]
 

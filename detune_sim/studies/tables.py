@@ -98,7 +98,5 @@ class Tables:
         """Put computed chunks in the geometry's on-disk cache."""
         p = self._pending[cascade]
         for ks, mats in zip(p.chunks, results):
-            for x, a in zip(ks, mats):
-                p.aero.cache[float(x)] = np.asarray(a)
-        p.aero._save_all()       # aero/tables.py has no public 'store': see the studies report
+            p.aero.store(ks, mats)
         p.futures, p.chunks = [], []
