@@ -1,15 +1,20 @@
-"""Run every benchmark in one process: .venv/bin/python -m bench"""
-import runpy
-import sys
-from pathlib import Path
+"""Run every benchmark, each in a fresh process, then render the README's tables:
+.venv/bin/python -m bench [--ros] [--verify]
 
-import detune_sim  # noqa: F401  (one BLAS thread)
+--ros adds the ROS 2 benchmark; --verify adds the time-domain verification run."""
+from pathlib import Path
+import subprocess
+import sys
 
 here = Path(__file__).parent
+root = here.parent
 for script in sorted(here.glob("bench_*.py")):
     if script.stem == "bench_ros" and "--ros" not in sys.argv:
         print(f"== {script.name}: skipped (pass --ros)")
         continue
-    print(f"== {script.name}")
-    sys.argv = [str(script)]
-    runpy.run_path(str(script), run_name="__main__")
+    print(f"== {script.name}", flush=True)
+    subprocess.run([sys.executable, "-m", f"bench.{script.stem}"], cwd=root, check=True)
+if "--verify" in sys.argv:
+    print("== verify_timedomain.py", flush=True)
+    subprocess.run([sys.executable, "-m", "bench.verify_timedomain"], cwd=root, check=True)
+subprocess.run([sys.executable, "-m", "bench.readme"], cwd=root, check=True)
