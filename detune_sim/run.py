@@ -316,8 +316,13 @@ def verdict_line(out) -> str:
 BLOCK_STEPS = 10_000        # steps per simulated block: ~0.1-0.2 s, the interrupt latency
 PART_SAMPLES = 50_000       # samples per .npz part of PREFIX.parts (12 blades: 15 MB)
 ID_SPAN_TAU = 500.0         # the summary's identification: the first ID_SPAN_TAU of the run
-MAX_IN_FLIGHT = 8           # track windows queued for the identification worker (bounded)
+MAX_IN_FLIGHT = 4           # track windows queued for the identification worker (bounded)
+TRACK_DUTY = 0.75           # the track may keep the identification worker busy 3/4 of the time
 PARTS_META = "meta.json"
+MCAP_ZSTD_LEVEL = 1         # zstd level 1: the ratio of level 3 (1.93) at ~1/5 of its time
+MCAP_CHUNK = 4 << 20        # 4 MB chunks: ~4x fewer chunk indexes kept for the summary
+RERUN_SAMPLES_PER_PERIOD = 24   # the dashboard's blade series: >= 24 samples per shortest period
+RERUN_BATCH = 10_000        # decimated samples per Rerun send (per entity): fewer, larger sends
 EXIT_ANALYSIS = 3           # files complete, an analysis step failed (warnings[])
 
 
@@ -506,6 +511,49 @@ def estimate_size(n_samples: int, n_blades: int) -> dict:
     return {"parts": parts, "mcap": mcap, "rrd": rrd, "total": parts + mcap + rrd}
 
 
+def rerun_decimation(dt: float, k_ref: float, frequencies=()) -> int:
+    """Every how many samples the blade series go to the Rerun dashboard: the largest factor
+    that keeps RERUN_SAMPLES_PER_PERIOD samples per period of the highest mode (the model's
+    eigenfrequencies omega/omega_0, at least 1.1), so a drawn peak is within 1 - cos(pi / 24)
+    = 0.9 % of the sampled one.  The MCAP and the parts keep every sample."""
+    f = [x for x in frequencies if np.isfinite(x)]
+    omega = k_ref * max([1.1] + [abs(x) for x in f])          # rad per tau
+    return max(1, int(2 * np.pi / omega / (RERUN_SAMPLES_PER_PERIOD * dt)))
+
+
+class _RerunFeed:
+    """The dashboard's blade series: every `step`-th sample of the run (by its index) and
+    the last one, sent to the logger in batches of about RERUN_BATCH samples."""
+
+    def __init__(self, logger, step: int):
+        self.logger, self.step = logger, step
+        self.count = 0                  # samples seen
+        self.buf, self.n_buf = [], 0
+        self.last = None                # the latest sample (t, angle, moment) not yet sent
+        self.sent_last = -1             # index of the latest sample sent
+
+    def add(self, t, angle, moment):
+        first = (-self.count) % self.step
+        if first < t.size:
+            sel = slice(first, None, self.step)
+            self.buf.append((t[sel], angle[sel], moment[sel]))
+            self.n_buf += self.buf[-1][0].size
+            self.sent_last = self.count + first + ((t.size - 1 - first) // self.step) * self.step
+        self.count += t.size
+        self.last = (t[-1:].copy(), angle[-1:].copy(), moment[-1:].copy())
+        if self.n_buf >= RERUN_BATCH:
+            self.flush()
+
+    def flush(self, final=False):
+        if final and self.last is not None and self.sent_last != self.count - 1:
+            self.buf.append(self.last)
+            self.sent_last = self.count - 1
+        if self.buf:
+            t, angle, moment = (np.concatenate(c) for c in zip(*self.buf))
+            self.buf, self.n_buf = [], 0
+            self.logger.log_states(t, angle, moment)
+
+
 # ------------------------------------------------------------ PREFIX.parts
 
 class PartsWriter:
@@ -597,12 +645,24 @@ def _identify_job(angle, dt, k_ref, period, method, expected):
     return [(m.label, m.damping, m.frequency, m.damping_std, m.frequency_std) for m in modes]
 
 
+def _track_job(angle, dt, k_ref, period, method, expected):
+    """_identify_job and the worker's seconds for it (the cost that sets the track's stride)."""
+    t0 = time.perf_counter()
+    rows = _identify_job(angle, dt, k_ref, period, method, expected)
+    return time.perf_counter() - t0, rows
+
+
 class OnlineIdentification:
     """Sliding-window identification fed block by block: windows of n_win samples ending every
-    n_step samples (as damping_track), and the summary's identification on the first id_span
-    samples, computed in one worker process.  At most MAX_IN_FLIGHT windows wait for it; a
-    window due while it is busy is skipped (counted): the simulation never waits for the
-    analysis.  Memory: the last n_win samples and the summary record."""
+    stride * n_step samples (stride 1: as damping_track), and the summary's identification on
+    the first id_span samples, computed in one worker process.
+
+    The stride is set from what a window costs: after each identified window it becomes the
+    smallest power of two for which the worker is busy at most TRACK_DUTY of the time at the
+    simulation's rate (measured), so the windows stay on the regular grid of n_step, evenly
+    spaced, and the worker does not fall behind; a window due while MAX_IN_FLIGHT still wait
+    is skipped (counted).  The simulation never waits for the analysis, and at the end at most
+    the queued windows remain.  Memory: the last n_win samples and the summary record."""
 
     def __init__(self, n_blades, dt, k_ref, period, method, window_tau, step_tau, id_samples,
                  expected, seconds_per_tau, track=True):
@@ -623,12 +683,38 @@ class OnlineIdentification:
                                             initializer=_worker_signals)
             self.pool.submit(_warm)          # the worker imports while the simulation runs
         self.inflight = []                   # (time_s, future)
-        self.windows = self.skipped = 0
+        self.windows = self.skipped = self.identified = 0
         self.failures = {}                   # reason -> count
+        self.stride = self.max_stride = 1
+        self.cost = None                     # worker seconds per window (running mean)
+        self._clock = None                   # (wall time, samples) at the first feed
 
     def _submit(self, angle):
-        return self.pool.submit(_identify_job, np.ascontiguousarray(angle), self.dt, self.k_ref,
+        return self.pool.submit(_track_job, np.ascontiguousarray(angle), self.dt, self.k_ref,
                                 self.period, self.method, self.expected)
+
+    def _note_cost(self, seconds):
+        """A window took `seconds` in the worker: the stride that keeps it under TRACK_DUTY."""
+        self.cost = seconds if self.cost is None else 0.7 * self.cost + 0.3 * seconds
+        if self._clock is None:
+            return
+        wall = time.perf_counter() - self._clock[0]
+        fed = self.total - self._clock[1]
+        if wall <= 0 or fed <= 0:
+            return
+        per_window = self.n_step * wall / fed            # wall seconds between windows, stride 1
+        need = self.cost / (TRACK_DUTY * per_window)
+        stride = 1 << max(0, int(np.ceil(np.log2(max(need, 1.0)))))
+        if stride != self.stride:
+            self.stride = stride
+            self.max_stride = max(self.max_stride, stride)
+            grid = self.stride * self.n_step                 # next due end on the new grid
+            k = max(0, -(-(max(self.next_end, self.total + 1) - self.n_win) // grid))
+            self.next_end = self.n_win + k * grid
+
+    @property
+    def stride_tau(self) -> float:
+        return self.max_stride * self.n_step * self.dt
 
     def feed(self, angle):
         if self.id_count < self.id_samples:
@@ -638,6 +724,8 @@ class OnlineIdentification:
             if self.id_count >= self.id_samples:
                 self._submit_summary()
         before = self.total
+        if self._clock is None:
+            self._clock = (time.perf_counter(), before)
         self.total += angle.shape[0]
         if not self.track:
             return
@@ -651,7 +739,7 @@ class OnlineIdentification:
                 self.inflight.append((t, self._submit(full[start:start + self.n_win])))
             else:
                 self.skipped += 1
-            self.next_end += self.n_step
+            self.next_end += self.stride * self.n_step
         self.hist = full[-self.n_win:].copy()
 
     def _submit_summary(self):
@@ -669,21 +757,32 @@ class OnlineIdentification:
                 keep.append((t, f))
                 continue
             try:
-                rows = f.result()
+                seconds, rows = f.result()
             except Exception as exc:   # noqa: BLE001 - one window's failure is reported
                 reason = " ".join(str(exc).split())[:120] or type(exc).__name__
                 self.failures[reason] = self.failures.get(reason, 0) + 1
                 continue
+            self.identified += 1
+            self._note_cost(seconds)
             labels, d, fr = zip(*[(r[0], r[1], r[2]) for r in rows])
             out.append((t, list(labels), np.array(d), np.array(fr)))
         self.inflight = keep
         return sorted(out, key=lambda r: r[0])
 
     def finish(self):
-        """Wait (interruptibly) for the queued windows and the summary identification; the
+        """Wait (interruptibly) for the queued windows (those not started are dropped, and
+        counted as skipped, if the stride had to grow) and the summary identification; the
         summary's [(label, d, f, d_std, f_std)] (raises its failure)."""
         from concurrent.futures import wait
         self._submit_summary()
+        if self.max_stride > 1:     # the worker is behind: the windows not started are dropped
+            keep = []
+            for t, f in self.inflight:
+                if f.cancel():
+                    self.skipped += 1
+                else:
+                    keep.append((t, f))
+            self.inflight = keep
         futures = [f for _, f in self.inflight] + ([self.id_future] if self.id_future else [])
         pending = set(futures)
         while pending:
@@ -736,11 +835,17 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     params = run_params(cfg, setup, n_steps)
     eig = sim.eigen_modes()
     eig_args = ([m.label for m in eig], [m.damping for m in eig], [m.frequency for m in eig])
+    rr_step = rerun_decimation(dt, setup.k_ref, eig_args[2])
+    params["records"] = {
+        "mcap": "every sample (the record)", "parts": "every sample (the record)",
+        "rrd": f"dashboard: blade angle and moment every {rr_step} sample(s) (>= "
+               f"{RERUN_SAMPLES_PER_PERIOD} per period of the highest mode) and the last one"}
+    params["rrd_decimation"] = rr_step
     eig_status = assess_damping("eigen", *eig_args)
     method = "noise" if cfg.excitation in ("noise", "eo") else "decay"
     window = cfg.window or min(cfg.duration / 2, 40 * 2 * np.pi / setup.k_ref)
     warnings, failed = [], False
-    parts = writer = rec = logger = ident = None
+    parts = writer = rec = logger = ident = feed = None
     written = []
     state = {"steps": 0}
     t_start = time.perf_counter()
@@ -758,8 +863,9 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
         time_s = tau * to_s
         velocity, moment = velocity / to_s, moment * factor
         writer.write_states(time_s, angle, velocity, moment)
-        logger.log_states(time_s, angle, moment)
+        feed.add(time_s, angle, moment)
         if parts.append(tau, time_s, angle, velocity, moment):
+            feed.flush()
             rec.flush(timeout_sec=10.0)
         if ident is not None:
             ident.feed(angle)
@@ -777,13 +883,16 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
             parts = PartsWriter(paths["parts"], params, overwrite, part_samples)
             written.append(paths["parts"])
             writer = TelemetryWriter(paths["mcap"], n, moment_unit=scales.moment_unit,
-                                     params=params, overwrite=overwrite, handle_signals=False)
+                                     params=params, overwrite=overwrite, handle_signals=False,
+                                     compression="zstd", compression_level=MCAP_ZSTD_LEVEL,
+                                     chunk_size=MCAP_CHUNK)
             written.append(paths["mcap"])
             from .telemetry.rerun_log import RerunLogger, open_recording
             rec = open_recording(paths["rrd"], overwrite=overwrite, name=paths["rrd"].stem)
             written.append(paths["rrd"])
             logger = RerunLogger(rec, n, moment_unit=scales.moment_unit,
                                  span_s=n_steps * dt * to_s)
+            feed = _RerunFeed(logger, rr_step)
             logger.log_params(params)
             logger.log_eig(*eig_args)
             writer.write_damping(0.0, *eig_args, eig=True)
@@ -851,9 +960,13 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
                         failed = True
                         warnings.append(f"{name} failed: {' '.join(str(exc).split())}")
         if ident is not None:
-            if ident.skipped:
-                warnings.append(f"damping track: {ident.skipped} of {ident.windows} windows "
-                                "skipped (the identification is slower than the simulation)")
+            if ident.skipped or ident.max_stride > 1:
+                cost = "" if ident.cost is None else f", {ident.cost:.2g} s per window"
+                warnings.append(
+                    f"damping track: {ident.identified} windows of {window:.4g} tau identified, "
+                    f"every {ident.stride_tau:.4g} tau at the sparsest (instead of "
+                    f"{ident.n_step * dt:.4g}: the identification is slower than the "
+                    f"simulation{cost}); {ident.skipped} skipped")
             for reason, count in ident.failures.items():
                 warnings.append(f"damping track: {count} window(s) not identified ({reason})")
         rec_like = _summary_record(params, eig, sim, identified, refs, locus)
@@ -884,6 +997,11 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
                 ident.close(kill=True)
             if writer is not None:
                 writer.close()
+            if feed is not None:
+                try:
+                    feed.flush(final=True)      # the last sample is always on the dashboard
+                except Exception:   # noqa: BLE001 - the record (MCAP, parts) is complete
+                    pass
             if logger is not None:
                 try:
                     logger.finish()

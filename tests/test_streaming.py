@@ -81,8 +81,13 @@ def _check_files(prefix, interrupted):
     assert t_ns.size == parts["tau"].size
     assert t_ns[-1] == round(span[1] * 1e9)
     assert summary.statistics.message_end_time >= t_ns[-1]
+    # the dashboard: every rrd_decimation-th sample and the last, at the MCAP's stamps
+    step = meta["rrd_decimation"]
+    assert step >= 1 and json.loads(md["detune_sim"]["rrd_decimation"]) == step
+    assert "every sample" in meta["records"]["mcap"] and f"every {step} " in meta["records"]["rrd"]
     rrd_t = _rrd_angle_times(f"{prefix}.rrd")
-    assert rrd_t.size == parts["tau"].size and rrd_t[-1] == t_ns[-1]
+    keep = np.union1d(np.arange(0, t_ns.size, step), [t_ns.size - 1])
+    np.testing.assert_array_equal(rrd_t, t_ns[keep])
     return span, meta
 
 

@@ -452,8 +452,8 @@ def _check_rrd(path, record):
     np.testing.assert_allclose(design, np.column_stack([record.root_locus["damping"],
                                                         record.root_locus["frequency"]]),
                                rtol=1e-6)
-    assert static["/root_locus/plane"]["Transform3D:scale"].flatten().to_pylist() == \
-        [[1.0, -1.0, 1.0]]
+    scale = static["/root_locus/plane"]["Transform3D:scale"].flatten().to_pylist()[0]
+    assert scale[0] > 0 and scale[1:] == [-1.0, 1.0]      # d stretched, y flipped
     identified = temporal["/root_locus/plane/identified"]
     assert sum(len(p[0]) for p in identified) == len(record.track.time_s)
     frames = temporal["/rotor/blades"]
@@ -488,8 +488,9 @@ class _McapReferenceWriter:
     """mcap's own Writer behind the interface of mcap_writer._ChunkedWriter: a block of
     records goes in message by message through Writer.add_message."""
 
-    def __init__(self, stream, chunk_size, compression):
+    def __init__(self, stream, chunk_size, compression, level=3):
         from mcap.writer import Writer
+        assert level == self.level, "the reference writer compresses at zstandard's level"
         self._w = Writer(stream, chunk_size=chunk_size, compression=compression)
 
     def __getattr__(self, name):
@@ -501,20 +502,33 @@ class _McapReferenceWriter:
                                 int(r["publish_time"]), int(r["sequence"]))
 
 
-@pytest.mark.parametrize("compression,chunk_size,block", [
-    ("zstd", 1 << 20, 10_000), ("lz4", 64 * 1024, 7), ("none", 5000, 333), ("zstd", 100, 50),
-    ("none", 1 << 20, 1000)])
+@pytest.mark.parametrize("compression,chunk_size,block,level", [
+    ("zstd", 1 << 20, 10_000, 3), ("lz4", 64 * 1024, 7, 3), ("none", 5000, 333, 3),
+    ("zstd", 100, 50, 3), ("none", 1 << 20, 1000, 3),
+    ("zstd", 4 << 20, 10_000, 1), ("zstd", 64 * 1024, 333, 1)])    # the streaming run's level
 def test_numpy_chunks_are_mcaps_bytes(tmp_path, record, monkeypatch, compression, chunk_size,
-                                      block):
+                                      block, level):
     """The numpy-built chunks (message records, indexes, chunk boundaries, summary) are byte for
     byte what mcap's Writer writes for the same messages, at any chunk size, mixed topics
-    included, and with chunks that span blocks (the record buffer is reused per block)."""
+    included, and with chunks that span blocks (the record buffer is reused per block).  At
+    a zstd level other than mcap's (3), mcap's Writer runs with zstandard.compress at that
+    level: the same compression settings on both sides."""
+    import zstandard
+
     from detune_sim.telemetry import mcap_writer
     ours = write_mcap(record, tmp_path / "ours.mcap", compression=compression,
-                      chunk_size=chunk_size, block=block)
+                      compression_level=level, chunk_size=chunk_size, block=block)
+    if level != 3:     # the level is really in effect: level 3 gives other bytes
+        default = write_mcap(record, tmp_path / "level3.mcap", compression=compression,
+                             chunk_size=chunk_size, block=block)
+        assert default.read_bytes() != ours.read_bytes()
     monkeypatch.setattr(mcap_writer, "_ChunkedWriter", _McapReferenceWriter)
+    monkeypatch.setattr(_McapReferenceWriter, "level", level, raising=False)
+    if level != 3:
+        compress = zstandard.compress
+        monkeypatch.setattr(zstandard, "compress", lambda data, level=level: compress(data, level))
     theirs = write_mcap(record, tmp_path / "mcap.mcap", compression=compression,
-                        chunk_size=chunk_size, block=block)
+                        compression_level=level, chunk_size=chunk_size, block=block)
     assert ours.read_bytes() == theirs.read_bytes()
 
 
