@@ -439,4 +439,5 @@ class _Converter:
         for labels, rows in self.tracks.items():
             t, d, f = zip(*rows)
             self.logger.log_identified(np.array(t), list(labels), np.array(d), np.array(f))
+        self.logger.log_summary(_json(self.summary.results, "summary"))
         self.logger.finish()
