@@ -8,7 +8,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 
 from detune_sim.telemetry.mcap_writer import LATCHED_QOS, STREAM_QOS
 
-SENSOR_QOS = qos_profile_sensor_data          # /blade_states live: best effort, keep last 5
+SENSOR_QOS = qos_profile_sensor_data          # /blade_states with qos:=sensor_data
 SENSOR_QUEUE = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)  # subscribers
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
@@ -23,6 +23,22 @@ def to_rclpy_qos(profile) -> QoSProfile:
 
 STREAM = to_rclpy_qos(STREAM_QOS)             # reliable, volatile, keep last 10
 LATCHED = to_rclpy_qos(LATCHED_QOS)           # reliable, transient local, keep last 1
+BLADE_QOS = {"reliable": STREAM,              # default: as in the MCAP log; serves reliable
+             "sensor_data": SENSOR_QOS}       # and best-effort subscribers alike
+BLADE_QOS_HELP = ("QoS of /blade_states: reliable (default; keep last 10, as recorded in the "
+                  "MCAP logs; reliable and best-effort subscribers both receive it) | "
+                  "sensor_data (best effort, keep last 5: only best-effort subscribers, "
+                  "e.g. ros2 topic echo --qos-profile sensor_data)")
+
+
+def domain_id(node) -> int:
+    """The ROS domain the node is on (ROS_DOMAIN_ID, 0 if unset)."""
+    return node.context.get_domain_id()
+
+
+def startup_line(node, topics, rate: str) -> None:
+    """The one start-up line every node logs: domain, topics, rate."""
+    node.get_logger().info(f"domain {domain_id(node)}: {', '.join(topics)}; {rate}")
 
 
 def node_cli(prog: str, summary: str, params: dict, argv=None) -> int | None:

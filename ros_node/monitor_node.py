@@ -31,7 +31,7 @@ from detune_sim.telemetry.mcap_writer import (FRAME_ID, TOPIC_BLADES, TOPIC_DIAG
 from detune_sim.telemetry.ros2_schemas import (STALE, DiagnosticStatus, encode_diagnostic_array,
                                                encode_float64_multiarray, modal_layout)
 
-from .common import SENSOR_QUEUE, STREAM, run
+from .common import SENSOR_QUEUE, STREAM, run, startup_line
 
 NODE_NAME = "detune_monitor"
 HARDWARE_ID = "detune_sim/monitor"
@@ -86,10 +86,11 @@ class MonitorNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, STREAM)
         self.timer = self.create_timer(self.params.update_period_s, self._update)
         p = self.params
-        self.get_logger().info(
-            f"monitoring {TOPIC_BLADES}: {p.method} identification on {p.window_s:g} s windows "
-            f"every {p.update_period_s:g} s (k = {p.k:g}, period {p.period}); publishing "
-            f"{self.get_fully_qualified_name()}/modal_damping and {TOPIC_DIAGNOSTICS}")
+        startup_line(self, [f"{TOPIC_BLADES} (in, best effort: any publisher)",
+                            f"{self.get_fully_qualified_name()}/modal_damping",
+                            TOPIC_DIAGNOSTICS],
+                     f"{p.method} identification on {p.window_s:g} s windows every "
+                     f"{p.update_period_s:g} s (k = {p.k:g}, period {p.period})")
 
     def _validate(self, parameters) -> SetParametersResult:
         known = {f.name for f in fields(MonitorParams)}

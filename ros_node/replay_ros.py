@@ -78,6 +78,11 @@ def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscrib
             if topic in TOPICS:
                 qos = to_rclpy_qos(info.qos[0] if info.qos else TOPICS[topic].qos)
                 pubs[topic] = node.create_publisher(MESSAGE_TYPES[info.schema_name], topic, qos)
+        from .common import startup_line
+        startup_line(node, [f"{t} ({_qos_name(info.qos[0] if info.qos else TOPICS[t].qos)})"
+                            for t, info in summary.topics.items() if t in pubs]
+                     + (["/clock"] if clock else []),
+                     f"replaying {path} at {rate:g}x its recorded speed")
         _wait_for(node, pubs[TOPIC_BLADES], wait_for_subscribers, wait_timeout_s)
         pub_clock = node.create_publisher(Clock, "/clock", CLOCK_QOS) if clock else None
         with warnings.catch_warnings(record=True) as caught:
@@ -96,6 +101,11 @@ def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscrib
     if stats.problem:
         logger.warn(stats.problem)
     return stats
+
+
+def _qos_name(profile) -> str:
+    return (f"{profile.reliability}, {profile.durability}, {profile.history} "
+            f"{profile.depth}").replace("_", " ")
 
 
 def _wait_for(node, pub, count, timeout_s):

@@ -6,7 +6,9 @@ catches up, so the rate holds on average); stamps are the simulated time (s sinc
 the MCAP log), which /clock carries when publish_clock is true.
 
 Topics (layouts as in the MCAP log, detune_sim.telemetry):
-  /blade_states       sensor_msgs/msg/JointState, sensor-data QoS (best effort, keep last 5):
+  /blade_states       sensor_msgs/msg/JointState, reliable, keep last 10 (the QoS recorded in
+                      the MCAP logs; a reliable publisher serves reliable and best-effort
+                      subscribers), or best effort keep last 5 with ``qos:=sensor_data``:
                       blade_00.., position rad, velocity rad/s, effort = aerodynamic moment C_M
   /modal_damping_eig  std_msgs/msg/Float64MultiArray, reliable, transient local, depth 1: the
                       model's eigenvalues, data = [d per mode..., omega/omega_0 per mode...],
@@ -25,7 +27,9 @@ Services:
   ~/kick   std_srvs/srv/Trigger  moment impulse model.KICK_IMPULSE (int C_M dtau) on blade 0
   ~/pause  std_srvs/srv/SetBool  data=true pauses (nothing is published), false resumes
 
-Parameters: params.DESCRIPTIONS.  A bad value is rejected with its reason and the node runs on.
+Parameters: params.DESCRIPTIONS, and ``qos`` (read only, set at start-up: reliable |
+sensor_data, common.BLADE_QOS_HELP).  A bad value is rejected with its reason and the node runs
+on; a bad start-up value stops it with exit status 2.
 Changing ``case`` also sets the detunings to that case's values unless they are set with it.
 A model change is planned in worker processes while the node keeps publishing the old model; the
 blade angles and rates carry over to the new one.
@@ -54,7 +58,7 @@ from detune_sim.telemetry.ros2_schemas import (ERROR, OK, WARN, DiagnosticStatus
                                                JointStateEncoder, encode_diagnostic_array,
                                                encode_float64_multiarray, modal_layout)
 
-from .common import CLOCK_QOS, LATCHED, SENSOR_QOS, STREAM, run
+from .common import BLADE_QOS, BLADE_QOS_HELP, CLOCK_QOS, LATCHED, STREAM, run, startup_line
 from .model import LiveRotor, Planner, case_defaults, case_spec
 from .params import DESCRIPTIONS, RotorParams
 
@@ -71,6 +75,10 @@ class RotorNode(Node):
         super().__init__(NODE_NAME)
         self.planner = planner
         params = self._declare_parameters()
+        self.qos = self.declare_parameter("qos", "reliable", ParameterDescriptor(
+            description=BLADE_QOS_HELP, read_only=True)).value
+        if self.qos not in BLADE_QOS:
+            raise ValueError(f"qos must be one of {' | '.join(BLADE_QOS)}, got {self.qos!r}")
         spec = case_spec(params)
         self.get_logger().info(f"planning case {params.case} ({params.aero_model} aerodynamics)")
         while (fit := planner.fit(spec, timeout=0.5)) is None:
@@ -82,7 +90,7 @@ class RotorNode(Node):
         self.paused = False
         self.sim_time_s = 0.0           # monotone across resets and re-plans
         self.encoder = JointStateEncoder(blade_names(self.live.n_blades), FRAME_ID)
-        self.pub_states = self.create_publisher(JointState, TOPIC_BLADES, SENSOR_QOS)
+        self.pub_states = self.create_publisher(JointState, TOPIC_BLADES, BLADE_QOS[self.qos])
         self.pub_eig = self.create_publisher(Float64MultiArray, TOPIC_DAMPING_EIG, LATCHED)
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, STREAM)
         self.pub_config = self.create_publisher(String, TOPIC_CONFIG, LATCHED)
@@ -96,9 +104,11 @@ class RotorNode(Node):
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnose)
         self._restart_schedule()
         self._publish_model()
-        self.get_logger().info(
-            f"publishing {params.publish_rate_hz:g} Hz at real-time factor "
-            f"{params.real_time_factor:g}; fit error {fit.max_error:.2g} ({self.live.sim.model.n_states} states)")
+        startup_line(self, [f"{TOPIC_BLADES} ({self.qos})", TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS,
+                            TOPIC_CONFIG] + (["/clock"] if params.publish_clock else []),
+                     f"publishing {params.publish_rate_hz:g} Hz at real-time factor "
+                     f"{params.real_time_factor:g} (case {params.case}, fit error "
+                     f"{fit.max_error:.2g}, {self.live.sim.model.n_states} states)")
 
     # ------------------------------------------------------------------ parameters
 
@@ -273,8 +283,9 @@ def main(args=None) -> int:
     defaults = RotorParams()
     code = node_cli("detune-rotor-node", "The paper's rotor simulated live on ROS 2 (topics "
                     "/blade_states, /modal_damping_eig, /diagnostics, /rotor_config, /clock).",
-                    {f.name: (getattr(defaults, f.name), DESCRIPTIONS[f.name])
-                     for f in fields(RotorParams)}, args)
+                    {**{f.name: (getattr(defaults, f.name), DESCRIPTIONS[f.name])
+                        for f in fields(RotorParams)},
+                     "qos": ("reliable", BLADE_QOS_HELP + "; start-up only")}, args)
     if code is not None:
         return code
     planner = Planner()

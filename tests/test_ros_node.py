@@ -208,6 +208,50 @@ def test_monitor_damping_matches_eigenvalues(nodes):
     assert verdicts()[-1].level == b"\x02" and "UNSTABLE" in verdicts()[-1].message
 
 
+def test_default_qos_subscriber_receives_blade_states(nodes):
+    """A subscriber with the default QoS (reliable, keep last 10) gets the live blade states."""
+    probe = nodes["probe"]
+    got = []
+    sub = probe.node.create_subscription(JointState, "/blade_states", got.append, 10)
+    try:
+        assert probe.spin_until(lambda: len(got) > 10, 10), "default-QoS subscriber got nothing"
+        assert list(got[-1].name) == blade_names(12)
+    finally:
+        probe.node.destroy_subscription(sub)
+
+
+def inspector(*args, env=ENV, timeout=90):
+    """`python -m ros_node.inspect ARGS` (as `detune-sim ros ARGS`): (exit code, stdout,
+    stderr); subprocess.run kills it (by its pid) past the timeout."""
+    done = subprocess.run([sys.executable, "-m", "ros_node.inspect", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+    return done.returncode, done.stdout, done.stderr
+
+
+def test_startup_line_and_inspector(nodes):
+    line = [x for x in output(nodes["rotor"]).splitlines() if "publishing" in x]
+    assert line and f"domain {DOMAIN}: /blade_states (reliable)" in line[0], line
+    assert "/diagnostics" in line[0] and "100 Hz" in line[0]
+    assert f"domain {DOMAIN}: " in output(nodes["monitor"])
+    code, out, err = inspector("echo", "/blade_states", "--count", "2", "--timeout", "20")
+    assert code == 0, err
+    assert f"domain {DOMAIN}: /blade_states (sensor_msgs/msg/JointState, reliable" in out
+    assert out.count("--- /blade_states #") == 2
+    header = [x for x in out.splitlines() if x.startswith("joint")]
+    assert header and "position [rad]" in header[0] and "effort" in header[0]
+    rows = [x.split() for x in out.splitlines() if x.startswith("blade_")]
+    assert len(rows) == 24 and all(len(r) == 4 for r in rows)
+    assert all(np.isfinite(float(v)) for r in rows for v in r[1:])
+    code, out, err = inspector("echo", "/modal_damping_eig", "--count", "1")
+    assert code == 0 and "least stable first" in out and "UNSTABLE" in out, out + err
+    code, out, err = inspector("list", "--timeout", "6")
+    assert code == 0, err
+    blades = [x for x in out.splitlines() if x.startswith("/blade_states")]
+    assert blades and "sensor_msgs/msg/JointState" in blades[0] and "reliable" in blades[0]
+    code, out, err = inspector("echo", "/no_such_topic", "--timeout", "1")
+    assert code == 2 and "no topic /no_such_topic" in err and "Traceback" not in err
+
+
 def test_bad_parameters_rejected_node_keeps_running(nodes):
     probe = nodes["probe"]
     for name, value, word in (("mach", 0.9, "mach"), ("mach", 2.5, "axial Mach"),
@@ -349,6 +393,10 @@ def test_cascade_model_and_bad_start_parameters(ros):
     bad.wait(timeout=60)
     err = output(bad)
     assert bad.returncode == 2 and "mach must be > 1" in err and "Traceback" not in err, err
+    bad = launch("ros_node", "qos:=fast", env=env)
+    bad.wait(timeout=60)
+    err = output(bad)
+    assert bad.returncode == 2 and "qos must be one of" in err and "Traceback" not in err, err
     rotor = launch("ros_node", "case:=1", f"real_time_factor:={RTF}", env=env)
     deadline = time.monotonic() + 90        # generous: CI machines are shared
     while time.monotonic() < deadline and "publishing" not in output(rotor):
@@ -357,3 +405,17 @@ def test_cascade_model_and_bad_start_parameters(ros):
     code, err = stop(rotor, signal.SIGINT, timeout=30.0)
     assert "publishing" in err and code == 0 and "Traceback" not in err, err
     assert "beyond" not in err, err
+
+
+def test_sensor_data_qos_parameter(ros):
+    """qos:=sensor_data: published best effort; the inspector adopts it (own domain)."""
+    env = dict(ENV, ROS_DOMAIN_ID=str(DOMAIN + 2))
+    rotor = launch("ros_node", "aero_model:=synthetic", "qos:=sensor_data", env=env)
+    try:
+        code, out, err = inspector("echo", "/blade_states", "--count", "1", "--timeout", "30",
+                                   env=env)
+        assert code == 0 and "best_effort" in out and "blade_11" in out, out + err
+        assert "/blade_states (sensor_data)" in output(rotor)
+    finally:
+        code, err = stop(rotor, signal.SIGINT, timeout=30.0)
+    assert code == 0 and "Traceback" not in err, err
