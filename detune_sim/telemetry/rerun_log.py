@@ -159,14 +159,16 @@ def verdict_markdown(summary: dict, params: dict | None = None, n_rows: int = 3)
     if not verdict:
         return f"## {title}: no modes logged"
     least = next((m for m in modes if m["label"] == verdict["least_stable"]), {})
+    source = summary.get("identified_source")
+    ident = f"identified{f' ({source})' if source else ''}"
     state = "STABLE" if verdict["stable"] else "UNSTABLE"
     line = (f"## {'✅' if verdict['stable'] else '⚠️'} {state} — {title}\n\n"
             f"least-stable mode **{verdict['least_stable']}**: d = "
             f"**{_fmt(verdict['damping_eig'])}** (time-domain model), exact "
             f"{_fmt(verdict.get('damping_exact'))}, p-k {_fmt(verdict.get('damping_pk'))}, "
-            f"identified {_fmt(least.get('damping_identified'))} (d > 0: unstable)\n\n")
+            f"{ident} {_fmt(least.get('damping_identified'))} (d > 0: unstable)\n\n")
     rows = sorted(modes, key=lambda m: -m["damping_eig"])[:n_rows]
-    table = ["| mode | d model | d exact | d p-k | d identified | omega/omega_0 |",
+    table = [f"| mode | d model | d exact | d p-k | d {ident} | omega/omega_0 |",
              "|---|---|---|---|---|---|"]
     table += [f"| {m['label']} | {_fmt(m['damping_eig'])} | {_fmt(m.get('damping_exact'))} | "
               f"{_fmt(m.get('damping_pk'))} | {_fmt(m.get('damping_identified'))} | "
@@ -371,6 +373,7 @@ class RerunLogger:
         summary = self.summary
         if summary is None and self._eig is not None:
             summary = summary_modes(*self._eig, identified=self._identified)
+            summary["identified_source"] = "latest window"
         return verdict_markdown(summary or {}, self.params)
 
     @property
