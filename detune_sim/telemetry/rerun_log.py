@@ -6,21 +6,24 @@ unit, so 400 tau reads 400k; Rerun's timelines are integers or dates/durations) 
 dimensional scales (chord 1 m and speed 1 m/s: its "seconds" are just tau) and ``sim_time`` when
 the chord and speed are given.  Entities:
 
-* ``/verdict``: markdown at the top: case, STABLE / UNSTABLE, the least-stable mode and its d
-  (model, exact, p-k, identified), and the table of the least-stable modes.
-
+* ``/verdict``: markdown shown on top: case, STABLE / UNSTABLE, the least-stable mode and its d
+  (model, exact, p-k, identified) and a table of the least-stable modes; from the run's summary
+  (``log_summary``), else from the model's eigenvalues and the latest identified window.
 * ``/blades/angle/blade_NN``, ``/blades/moment/blade_NN``: Scalars, bulk-sent with send_columns.
 * ``/damping/identified/<mode>`` (sliding windows), ``/damping/eig/<mode>`` (model, constant),
   ``/damping/limits/{unstable,warn}``: Scalars of the paper's d (> 0 unstable).
 * ``/root_locus/plane/{design,eig,identified,limits}``: d (x) vs omega/omega_0 (y); ``plane``
-  carries a y-flip transform because Rerun's 2-D views point y down.  ``identified`` changes
-  with the time cursor (the latest window).
+  carries a transform that flips y (Rerun's 2-D views point y down) and stretches the d axis
+  (2-D views keep x and y to one scale; d spans ~1e-2, omega ~1e-1).  Only the least-stable
+  model mode is labelled (the verdict table lists the others); ``identified`` changes with the
+  time cursor (the latest window).
 * ``/rotor/{disk,labels,blades,wave}``: the rotor drawn around a disk, each blade a bold chord
-  at its stagger turned by its angle times an amplification factor (red: angle > 0, blue: < 0,
-  brighter when larger), ``wave`` the blade angles as a polar curve around the disk (the
-  travelling wave), one frame per 1/frames_per_period of the
-  dominant period, played back at ``fps``; beyond max_frames the frames go stroboscopic (whole
-  periods plus one step), so long runs still show the travelling wave.
+  at its stagger turned by its angle, amplified so that the largest |angle| of each frame is
+  drawn as max_display_deg (or by a fixed factor): red angle > 0, blue < 0, grey to saturated
+  with |angle|; ``wave`` (orange) the blade angles as a closed polar curve inside the disk, the
+  travelling wave.  One frame per 1/frames_per_period of the dominant period, played back at
+  ``fps``; beyond max_frames the frames go stroboscopic (whole periods plus one step), so long
+  runs still show the travelling wave.
 * ``/run/params``: the run parameters as a markdown table.
 """
 import json
@@ -92,12 +95,6 @@ def _estimate_period(t, x):
     if crossings.size < 3:
         return None
     return 2.0 * (t[crossings[-1]] - t[crossings[0]]) / (crossings.size - 1)
-
-
-def _amplification(angle, options: RerunOptions) -> float:
-    """Factor that draws the largest |angle| as options.max_display_deg."""
-    peak = float(np.max(np.abs(angle))) if np.size(angle) else 0.0
-    return math.radians(options.max_display_deg) / peak if peak > 0 else 1.0
 
 
 def _markdown(params: dict) -> str:
