@@ -42,7 +42,9 @@ def one(duration, workdir, env, case=1):
     bench = json.loads(next(l for l in p.stderr.splitlines() if l.startswith("BENCH "))[6:])
     out = json.loads(p.stdout)
     size = sum(f.stat().st_size for f in Path(workdir).rglob(f"d{duration:g}*") if f.is_file())
+    meta = json.loads((Path(workdir) / f"d{duration:g}.parts" / "meta.json").read_text())
     return {"duration_tau": duration, "exit": p.returncode, "samples": out["samples"],
+            "rrd_decimation": meta.get("rrd_decimation"),
             "peak_rss_mb": bench["rss_kb"] / 1024,
             "workers_peak_rss_mb": bench["children_max_rss_kb"] / 1024,
             "wall_s": bench["wall_s"], "stream_s": out["elapsed_s"],
@@ -66,8 +68,13 @@ def main():
             for f in Path(work).glob(f"d{d:g}*"):
                 subprocess.run(["rm", "-rf", str(f)])
     rss = [r["peak_rss_mb"] for r in rows]
+    from detune_sim import run as R
+    settings = {k: getattr(R, k) for k in ("BLOCK_STEPS", "PART_SAMPLES", "MCAP_ZSTD_LEVEL",
+                                           "MCAP_CHUNK", "RERUN_SAMPLES_PER_PERIOD",
+                                           "RERUN_BATCH", "MAX_IN_FLIGHT", "TRACK_DUTY")}
     result = {"what": "detune-sim run --case 1 (12 blades, dt 0.05, pluck, tables at 20 cells), "
                       "fresh process per duration, warm table cache",
+              "settings": settings,
               "rows": rows, "peak_rss_spread": max(rss) / min(rss) - 1.0,
               "throughput_target_blade_steps_per_s": 1e6,
               "largest_run_blade_steps_per_s": rows[-1]["blade_steps_per_s"],

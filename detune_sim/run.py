@@ -313,16 +313,16 @@ def verdict_line(out) -> str:
 
 # ---------------------------------------------------------------- streaming run
 
-BLOCK_STEPS = 10_000        # steps per simulated block: ~0.1-0.2 s, the interrupt latency
-PART_SAMPLES = 50_000       # samples per .npz part of PREFIX.parts (12 blades: 15 MB)
+BLOCK_STEPS = 5_000         # steps per simulated block: ~0.05-0.1 s, the interrupt latency
+PART_SAMPLES = 25_000       # samples per .npz part of PREFIX.parts (12 blades: 7.6 MB)
 ID_SPAN_TAU = 500.0         # the summary's identification: the first ID_SPAN_TAU of the run
 MAX_IN_FLIGHT = 4           # track windows queued for the identification worker (bounded)
 TRACK_DUTY = 0.75           # the track may keep the identification worker busy 3/4 of the time
 PARTS_META = "meta.json"
 MCAP_ZSTD_LEVEL = 1         # zstd level 1: the ratio of level 3 (1.93) at ~1/5 of its time
-MCAP_CHUNK = 4 << 20        # 4 MB chunks: ~4x fewer chunk indexes kept for the summary
-RERUN_SAMPLES_PER_PERIOD = 24   # the dashboard's blade series: >= 24 samples per shortest period
-RERUN_BATCH = 10_000        # decimated samples per Rerun send (per entity): fewer, larger sends
+MCAP_CHUNK = 1 << 20        # 1 MB chunks (mcap's default): the open chunk is part of the peak memory
+RERUN_SAMPLES_PER_PERIOD = 16   # the dashboard's blade series: >= 16 samples per shortest period
+RERUN_BATCH = 5_000         # decimated samples per Rerun send (per entity): fewer, larger sends
 EXIT_ANALYSIS = 3           # files complete, an analysis step failed (warnings[])
 
 
@@ -514,8 +514,11 @@ def estimate_size(n_samples: int, n_blades: int) -> dict:
 def rerun_decimation(dt: float, k_ref: float, frequencies=()) -> int:
     """Every how many samples the blade series go to the Rerun dashboard: the largest factor
     that keeps RERUN_SAMPLES_PER_PERIOD samples per period of the highest mode (the model's
-    eigenfrequencies omega/omega_0, at least 1.1), so a drawn peak is within 1 - cos(pi / 24)
-    = 0.9 % of the sampled one.  The MCAP and the parts keep every sample."""
+    eigenfrequencies omega/omega_0, at least 1.1), so a drawn peak is within 1 - cos(pi / 16)
+    = 2 % of the sampled one and the growth or decay envelope is drawn from exact samples.
+    The MCAP and the parts keep every sample (the record).  Rerun's SDK holds memory in
+    proportion to what it was sent (measured: +20 MB per 2e6 rows of the 24 series, flat
+    without them), so this also bounds the run's memory creep."""
     f = [x for x in frequencies if np.isfinite(x)]
     omega = k_ref * max([1.1] + [abs(x) for x in f])          # rad per tau
     return max(1, int(2 * np.pi / omega / (RERUN_SAMPLES_PER_PERIOD * dt)))
@@ -575,7 +578,7 @@ class PartsWriter:
         self.path.mkdir(parents=True)
         self.part_samples = part_samples
         self.meta = dict(meta, status="running")
-        self._buffer, self._count, self.parts, self.bytes, self.samples = [], 0, 0, 0, 0
+        self._cols, self._count, self.parts, self.bytes, self.samples = None, 0, 0, 0, 0
         self._write_meta()
 
     def _write_meta(self):
@@ -584,19 +587,29 @@ class PartsWriter:
         os.replace(tmp, self.path / PARTS_META)
 
     def append(self, tau, time_s, angle, velocity, moment) -> bool:
-        """Buffer one block; True when a part was written."""
-        self._buffer.append((tau, time_s, angle, velocity, moment))
-        self._count += tau.size
-        if self._count >= self.part_samples:
-            self.flush()
-            return True
-        return False
+        """Copy one block into the part being filled (one preallocated buffer of part_samples
+        rows per column, no list of blocks and no concatenation); True when a part was
+        written.  Parts hold exactly part_samples samples (the last one fewer)."""
+        block = (tau, time_s, angle, velocity, moment)
+        if self._cols is None:
+            self._cols = [np.empty((self.part_samples,) + np.shape(c)[1:]) for c in block]
+        written, i, n = False, 0, np.shape(tau)[0]
+        while i < n:
+            take = min(n - i, self.part_samples - self._count)
+            for buf, col in zip(self._cols, block):
+                buf[self._count:self._count + take] = col[i:i + take]
+            self._count += take
+            i += take
+            if self._count == self.part_samples:
+                self.flush()
+                written = True
+        return written
 
     def flush(self):
-        if not self._buffer:
+        if not self._count:
             return
-        cols = [np.concatenate(c) for c in zip(*self._buffer)]
-        self._buffer, self._count = [], 0
+        cols = [c[:self._count] for c in self._cols]
+        self._count = 0
         name = self.path / f"part-{self.parts:06d}.npz"
         tmp = self.path / f".part-{self.parts:06d}.tmp"
         with open(tmp, "wb") as f:

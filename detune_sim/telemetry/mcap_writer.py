@@ -28,6 +28,7 @@ import signal
 import struct
 import threading
 import zlib
+from array import array
 from contextlib import contextmanager, nullcontext
 from dataclasses import asdict, dataclass
 from functools import partial
@@ -257,7 +258,10 @@ class _ChunkedWriter:
         else:
             self._compress, self._compression_name = None, ""
         self._schemas, self._channels = {}, {}
-        self._chunk_indexes, self._metadata_indexes = [], []
+        # the chunk indexes of the summary, compact: 8 integers per chunk and (chunk, channel,
+        # offset) per message index (a ChunkIndex object is ~1.3 kB: 9 MB at 7000 chunks)
+        self._chunk_fields, self._index_offsets = array("Q"), array("Q")
+        self._metadata_indexes = []
         self._counts = {}                    # channel -> messages (order of first message)
         self._message_count = self._chunk_count = 0
         self._start_time = self._end_time = 0
@@ -334,13 +338,25 @@ class _ChunkedWriter:
             position += len(record)
             parts.append(record)
         self._stream.write(b"".join(parts))
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
-            chunk_start_offset=chunk_offset, chunk_length=len(head) + stored,
-            message_index_offsets=offsets, message_index_length=position - index_start,
-            compression=self._compression_name, compressed_size=stored,
-            uncompressed_size=self._size))
+        self._chunk_fields.extend((self._chunk_start, self._chunk_end, chunk_offset,
+                                   len(head) + stored, position - index_start, stored,
+                                   self._size, len(offsets)))
+        for channel, offset in offsets.items():
+            self._index_offsets.extend((channel, offset))
         self._reset_chunk()
+
+    def _chunk_indexes(self):
+        """The ChunkIndex records, one at a time, from the compact fields."""
+        fields, offsets, k = self._chunk_fields, self._index_offsets, 0
+        for i in range(0, len(fields), 8):
+            start, end, offset, length, index_length, stored, size, n_index = fields[i:i + 8]
+            index = {int(offsets[k + 2 * j]): int(offsets[k + 2 * j + 1]) for j in range(n_index)}
+            k += 2 * n_index
+            yield ChunkIndex(
+                message_start_time=start, message_end_time=end, chunk_start_offset=offset,
+                chunk_length=length, message_index_offsets=index,
+                message_index_length=index_length, compression=self._compression_name,
+                compressed_size=stored, uncompressed_size=size)
 
     # ------------------------------------------------------------ Writer's interface
     def start(self, profile: str = "", library: str = LIBRARY_IDENTIFIER):
@@ -428,7 +444,7 @@ class _ChunkedWriter:
             message_count=self._message_count, metadata_count=len(self._metadata_indexes),
             message_start_time=self._start_time, message_end_time=self._end_time,
             schema_count=len(self._schemas))])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes())
         group(Opcode.ATTACHMENT_INDEX, [])
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
         offset_start = summary_start + builder.count
