@@ -110,6 +110,14 @@ def test_complete_run_files_and_summary(cache, tmp_path):
     counts = {c.topic: summary.statistics.channel_message_counts[c.id]
               for c in summary.channels.values()}
     assert counts["/modal_damping"] == 3
+    # the streamed chunks (zstd level 1) decode in rosbags as in mcap's reader: every sample
+    rosbags = pytest.importorskip("rosbags.highlevel")
+    parts = load_parts(f"{prefix}.parts")
+    with rosbags.AnyReader([Path(f"{prefix}.mcap")]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/blade_states"]
+        angle = np.array([reader.deserialize(raw, c.msgtype).position
+                          for c, _, raw in reader.messages(connections=conns)])
+    np.testing.assert_array_equal(angle, parts["angle"])
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -187,3 +195,47 @@ def test_unstable_case_identifies_growing_and_decaying_modes(cache, tmp_path):
     for m in out["modes"]:
         assert m["damping_identified"] == pytest.approx(m["damping_eig"], abs=2e-4), m
     _check_files(prefix, False)
+
+
+def test_parts_are_filled_in_place_and_read_back(tmp_path):
+    """Blocks of any size go into parts of exactly part_samples samples (the last fewer)."""
+    from detune_sim.run import PartsWriter
+    rng = np.random.default_rng(0)
+    parts = PartsWriter(tmp_path / "x.parts", {"k": 1}, part_samples=7)
+    blocks, start = [], 0
+    for n in (3, 5, 11, 1, 7, 2):
+        tau = np.arange(start, start + n) * 0.5
+        block = (tau, 2 * tau, *(rng.standard_normal((n, 4)) for _ in range(3)))
+        written = parts.append(*block)
+        assert written == ((start + n) // 7 > start // 7)
+        blocks.append(block)
+        start += n
+    parts.close(span_tau=[0.0, (start - 1) * 0.5])
+    sizes = [np.load(f)["tau"].size for f in sorted((tmp_path / "x.parts").glob("part-*.npz"))]
+    assert sizes == [7, 7, 7, 7, 1]
+    back = load_parts(tmp_path / "x.parts")
+    for k, col in zip(("tau", "time_s", "angle", "velocity", "moment"), zip(*blocks)):
+        np.testing.assert_array_equal(back[k], np.concatenate(col))
+    assert back["meta"]["samples"] == start and back["meta"]["parts"] == 5
+
+
+@pytest.mark.parametrize("step", [1, 3, 7])
+def test_rerun_feed_sends_every_step_th_sample_and_the_last(step):
+    from detune_sim.run import _RerunFeed
+
+    class Logger:
+        t = []
+
+        def log_states(self, t, angle, moment):
+            assert angle.shape == moment.shape == (t.size, 2)
+            np.testing.assert_array_equal(angle[:, 0], t)
+            self.t.append(t)
+
+    feed, start = _RerunFeed(Logger(), step), 0
+    for n in (1, 4, 9, 2, 13, 5):
+        t = np.arange(start, start + n, dtype=float)
+        feed.add(t, np.column_stack([t, t]), np.column_stack([t, -t]))
+        start += n
+    feed.flush(final=True)
+    sent = np.concatenate(Logger.t)
+    np.testing.assert_array_equal(sent, np.union1d(np.arange(0, start, step), [start - 1]))
