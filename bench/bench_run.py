@@ -49,7 +49,7 @@ def one(duration, workdir, env, case=1):
             "workers_peak_rss_mb": bench["children_max_rss_kb"] / 1024,
             "wall_s": bench["wall_s"], "stream_s": out["elapsed_s"],
             "blade_steps_per_s": out["blade_steps_per_s"], "output_mb": size / 1e6,
-            "warnings": out["warnings"]}
+            "damping_track": out.get("damping_track"), "warnings": out["warnings"]}
 
 
 def main():

@@ -990,7 +990,14 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
                    signal=None if guard.signum is None else signal.Signals(guard.signum).name,
                    warnings=warnings, analysis_failed=failed,
                    elapsed_s=time.perf_counter() - t_start,
-                   blade_steps_per_s=sim.steps * n / max(time.perf_counter() - t_start, 1e-9))
+                   blade_steps_per_s=sim.steps * n / max(time.perf_counter() - t_start, 1e-9),
+                   rrd_decimation=rr_step)
+        if ident is not None and ident.track:
+            out["damping_track"] = {
+                "window_tau": ident.n_win * dt, "step_tau": ident.n_step * dt,
+                "sparsest_step_tau": ident.stride_tau, "due": ident.windows,
+                "identified": ident.identified, "skipped": ident.skipped,
+                "seconds_per_window": ident.cost}
         final = {"span_tau": span, "duration_tau": span[1],
                  "duration_tau_requested": n_steps * dt, "interrupted": bool(interrupted),
                  "warnings": warnings}
