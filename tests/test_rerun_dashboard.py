@@ -9,8 +9,8 @@ from rerun.chunk import RrdReader
 
 from detune_sim.record import ModeEstimate, SimulationRecord
 from detune_sim.telemetry import write_rrd
-from detune_sim.telemetry.rerun_log import (TAU, TAU_TICKS, RerunLogger, open_recording,
-                                            summary_modes, verdict_markdown)
+from detune_sim.telemetry.rerun_log import (_WAVE_POINTS, TAU, TAU_TICKS, RerunLogger,
+                                            open_recording, summary_modes, verdict_markdown)
 
 N = 8
 LABELS = ["beta=+0/1", "beta=+45/1", "beta=-45/1"]
@@ -132,9 +132,14 @@ def test_rotor_geometry(dashboard):
     # deflection amplified: the largest turn of a frame is drawn as max_display_deg (30)
     stagger = [math.atan2(-c[1], c[0]) for c in chord]
     assert np.ptp(np.unwrap(np.array(stagger) - 2 * np.pi * np.arange(N) / N)) > math.radians(20)
-    wave = [b for b, s in chunks["/rotor/wave"] if not s][0].column("LineStrips2D:strips")
-    curve = wave[0].as_py()[0]
-    assert len(curve) == N + 1 and curve[0] == curve[-1]                  # closed polar curve
+    last = [b for b, s in chunks["/rotor/wave"] if not s][-1]
+    curve = np.array(last.column("LineStrips2D:strips")[-1].as_py()[-1])
+    tau_wave = last.column(TAU).cast(pa.int64()).to_numpy()[-1] / TAU_TICKS
+    angle = record.angle[np.argmin(np.abs(record.tau - tau_wave))]
+    assert len(curve) == _WAVE_POINTS + 1 and np.all(curve[0] == curve[-1])   # closed
+    at_blades = np.hypot(*curve[:-1:_WAVE_POINTS // N].T)    # the curve through the blades:
+    big = np.abs(angle) > 0.3 * np.abs(angle).max()          # outside the mean radius where
+    assert np.all((at_blades[big] > 0.78) == (angle[big] > 0))   # the angle is > 0
 
 
 def test_logger_public_methods_and_summary(tmp_path):

@@ -173,6 +173,21 @@ def verdict_markdown(summary: dict, params: dict | None = None, n_rows: int = 3)
     return line + "\n".join(table) + f"\n\n({len(rows)} least-stable of {len(modes)} modes)"
 
 
+_WAVE_POINTS = 120
+
+
+def _periodic_interp(x, m: int):
+    """Trigonometric interpolation of (frames, n) samples around the rotor to m points (the
+    curve passes through the blades' values)."""
+    n = x.shape[-1]
+    if m <= n:
+        return x
+    spec = np.fft.rfft(x, axis=-1)
+    if n % 2 == 0:
+        spec[..., -1] *= 0.5          # split the Nyquist term so the curve stays real
+    return np.fft.irfft(spec, m, axis=-1) * (m / n)
+
+
 def _blade_colors(share):
     """share in [-1, 1] -> red (> 0) / blue (< 0), from a grey at 0 to saturated at |1|."""
     rgb = np.where(share[..., None] > 0, (215, 25, 28), (30, 90, 215))
@@ -223,7 +238,7 @@ class RerunLogger:
             [ring * _DISK_RADIUS, ring * 0.6 * _DISK_RADIUS], colors=[(110, 110, 110)],
             radii=rr.components.Radius.ui_points(1.5)), static=True)
         rec.log(f"{ROTOR}/labels", rr.Points2D(
-            self._centres * [1.3, -1.3], radii=rr.components.Radius.ui_points(0.5),
+            self._centres * [1.42, -1.42], radii=rr.components.Radius.ui_points(0.5),
             labels=[n.removeprefix("blade_") for n in self.names], colors=[_GREY]), static=True)
         rec.log(PLANE, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
         for name, color in (("unstable", _UNSTABLE), ("warn", (230, 160, 30))):
@@ -342,8 +357,10 @@ class RerunLogger:
         self.rec.send_columns(f"{ROTOR}/blades", indexes=index,
                               columns=columns.partition([n] * idx.size))
         # the travelling wave: blade angles as a closed polar curve inside the disk
-        r = 0.78 * _DISK_RADIUS * (1.0 + 0.22 * share)                # (frames, blades)
-        wave = np.stack([r * np.cos(self._theta), -r * np.sin(self._theta)], axis=-1)
+        smooth = _periodic_interp(share, _WAVE_POINTS)                   # (frames, points)
+        r = 0.78 * _DISK_RADIUS * (1.0 + 0.3 * np.clip(smooth, -1.2, 1.2))
+        phi = self._theta[0] + 2.0 * math.pi * np.arange(_WAVE_POINTS) / _WAVE_POINTS
+        wave = np.stack([r * np.cos(phi), -r * np.sin(phi)], axis=-1)
         wave = np.concatenate([wave, wave[:, :1]], axis=1)               # closed
         self.rec.send_columns(f"{ROTOR}/wave", indexes=index,
                               columns=rr.LineStrips2D.columns(
