@@ -71,7 +71,8 @@ def main():
     from detune_sim import run as R
     settings = {k: getattr(R, k) for k in ("BLOCK_STEPS", "PART_SAMPLES", "MCAP_ZSTD_LEVEL",
                                            "MCAP_CHUNK", "RERUN_SAMPLES_PER_PERIOD",
-                                           "RERUN_BATCH", "MAX_IN_FLIGHT", "TRACK_DUTY")}
+                                           "RERUN_BATCH", "MAX_IN_FLIGHT", "TRACK_DUTY",
+                                           "FINISH_WAIT_S")}
     result = {"what": "detune-sim run --case 1 (12 blades, dt 0.05, pluck, tables at 20 cells), "
                       "fresh process per duration, warm table cache",
               "settings": settings,

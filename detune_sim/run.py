@@ -317,6 +317,7 @@ BLOCK_STEPS = 5_000         # steps per simulated block: ~0.05-0.1 s, the interr
 PART_SAMPLES = 25_000       # samples per .npz part of PREFIX.parts (12 blades: 7.6 MB)
 ID_SPAN_TAU = 500.0         # the summary's identification: the first ID_SPAN_TAU of the run
 MAX_IN_FLIGHT = 4           # track windows queued for the identification worker (bounded)
+FINISH_WAIT_S = 2.0         # at the end, queued track windows are waited for up to about this
 TRACK_DUTY = 0.75           # the track may keep the identification worker busy 3/4 of the time
 PARTS_META = "meta.json"
 MCAP_ZSTD_LEVEL = 1         # zstd level 1: the ratio of level 3 (1.93) at ~1/5 of its time
@@ -673,8 +674,8 @@ class OnlineIdentification:
     The stride is set from what a window costs: after each identified window it becomes the
     smallest power of two for which the worker is busy at most TRACK_DUTY of the time at the
     simulation's rate (measured), so the windows stay on the regular grid of n_step, evenly
-    spaced, and the worker does not fall behind; a window due while MAX_IN_FLIGHT still wait
-    is skipped (counted).  The simulation never waits for the analysis, and at the end at most
+    spaced, and the worker does not fall behind; a window due while MAX_IN_FLIGHT (once the
+    cost is known: 2) are not finished is skipped (counted).  The simulation never waits for the analysis, and at the end at most
     the queued windows remain.  Memory: the last n_win samples and the summary record."""
 
     def __init__(self, n_blades, dt, k_ref, period, method, window_tau, step_tau, id_samples,
@@ -717,13 +718,15 @@ class OnlineIdentification:
             return
         per_window = self.n_step * wall / fed            # wall seconds between windows, stride 1
         need = self.cost / (TRACK_DUTY * per_window)
-        stride = 1 << max(0, int(np.ceil(np.log2(max(need, 1.0)))))
+        self._set_stride(1 << max(0, int(np.ceil(np.log2(max(need, 1.0))))))
+
+    def _set_stride(self, stride):
+        """Windows every stride * n_step samples (on the grid n_win + k stride n_step)."""
         if stride != self.stride:
             self.stride = stride
             self.max_stride = max(self.max_stride, stride)
-            grid = self.stride * self.n_step                 # next due end on the new grid
-            k = max(0, -(-(max(self.next_end, self.total + 1) - self.n_win) // grid))
-            self.next_end = self.n_win + k * grid
+            grid = self.stride * self.n_step           # the next due end: on the new grid
+            self.next_end = self.n_win + -(-(self.next_end - self.n_win) // grid) * grid
 
     @property
     def stride_tau(self) -> float:
@@ -747,12 +750,18 @@ class OnlineIdentification:
         while self.next_end <= self.total:
             start = self.next_end - self.n_win - origin
             self.windows += 1
-            if sum(not f.done() for _, f in self.inflight) < MAX_IN_FLIGHT:
+            # until a window's cost is known MAX_IN_FLIGHT may wait (a short run's windows all
+            # come in one block); then one running and one waiting: the stride does the rest
+            limit = MAX_IN_FLIGHT if self.cost is None else 2
+            if sum(not f.done() for _, f in self.inflight) < limit:
                 t = (self.next_end - 1) * self.dt * self.to_s
                 self.inflight.append((t, self._submit(full[start:start + self.n_win])))
             else:
                 self.skipped += 1
-            self.next_end += self.stride * self.n_step
+                if self.cost is None:     # the worker is still starting: sparser meanwhile
+                    self._set_stride(2 * self.stride)
+            grid = self.stride * self.n_step           # the next end on the grid after this one
+            self.next_end = self.n_win + ((self.next_end - self.n_win) // grid + 1) * grid
         self.hist = full[-self.n_win:].copy()
 
     def _submit_summary(self):
@@ -784,11 +793,14 @@ class OnlineIdentification:
 
     def finish(self):
         """Wait (interruptibly) for the queued windows (those not started are dropped, and
-        counted as skipped, if the stride had to grow) and the summary identification; the
+        counted as skipped, if they would take more than FINISH_WAIT_S at the measured cost)
+        and the summary identification; the
         summary's [(label, d, f, d_std, f_std)] (raises its failure)."""
         from concurrent.futures import wait
         self._submit_summary()
-        if self.max_stride > 1:     # the worker is behind: the windows not started are dropped
+        waiting = sum(not f.done() for _, f in self.inflight)
+        if self.cost is not None and self.cost * waiting > FINISH_WAIT_S:
+            # the worker is behind: the windows not started are dropped
             keep = []
             for t, f in self.inflight:
                 if f.cancel():
