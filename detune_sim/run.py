@@ -1017,6 +1017,7 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
             writer.write_damping(span[1] * to_s, *eig_args, eig=True)
             if locus is not None:
                 logger.log_root_locus(locus)
+            logger.log_summary(out)                 # the dashboard's verdict: every damping
             writer.set_results(root_locus=locus, modes_eig=[asdict(m) for m in eig],
                                modes_identified=[asdict(m) for m in identified],
                                summary={"modes": out["modes"], "verdict": out["verdict"]},
