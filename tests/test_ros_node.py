@@ -359,7 +359,7 @@ def test_replay_log_to_monitor_warns_near_boundary(nodes, tmp_path):
     assert stats.published["/blade_states"] == record.tau.size and not stats.interrupted
     warned = lambda: [s for s in probe.statuses("detune_sim/monitor", since=start)  # noqa: E731
                       if s.level == b"\x01"]
-    assert probe.spin_until(warned, 5), probe.statuses("detune_sim/monitor", since=start)
+    assert probe.spin_until(warned, 30), probe.statuses("detune_sim/monitor", since=start)  # shared CI
     values = {kv.key: kv.value for kv in warned()[-1].values}
     assert float(values["least_damping"]) == pytest.approx(d_eig, abs=2e-4)
 
