@@ -50,8 +50,13 @@ def _aero_parser(sub):
                         "at d = 0 by the two-blade formulation); default 0:300:60 with "
                         "--spacing-detuning")
     p.add_argument("--isolated", action="store_true", help="single flat plate, analytic")
-    p.add_argument("--cells", type=int, default=100, help="cells on the chord (accuracy: README)")
-    p.add_argument("--periods", type=int, default=80, help="periods summed before the far-field tail")
+    p.add_argument("--accuracy", choices=("fast", "default", "fine"), default="default",
+                   help="discretisation preset (max |C_M| error at k = 1: fast <= 4e-3, default "
+                        "<= 3e-4, fine <= 6e-5; docs/verification.md)")
+    p.add_argument("--cells", type=int, default=None,
+                   help="cells on the chord (overrides the preset; default preset: 100)")
+    p.add_argument("--periods", type=int, default=None,
+                   help="periods summed before the far-field tail (overrides the preset; 80)")
     p.add_argument("--influence", type=int, metavar="N",
                    help="also give the influence coefficients of an N-blade rotor (eq. 4)")
     p.add_argument("--pressure", action="store_true",
@@ -90,7 +95,7 @@ def cmd_aero(args):
     pair = cascade.period == 2 or args.pair_phase is not None
     if not pair:
         ibpa = parse_values(args.ibpa, "--ibpa")
-        solver = CascadeSolver(cascade, k, Discretisation(cells=args.cells, periods=args.periods))
+        solver = CascadeSolver(cascade, k, _aero_disc(args))
         r = solver.tuned(np.radians(ibpa))
         results = [dict(base, ibpa_deg=float(a), cm=_pair(m), cl=_pair(l),
                         wave=conventions.wave_direction(np.radians(a)))
@@ -99,7 +104,7 @@ def cmd_aero(args):
         res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
     else:
         beta = parse_values(args.pair_phase or "0:300:60", "--pair-phase")
-        solver = CascadeSolver(cascade, k, Discretisation(cells=args.cells, periods=args.periods),
+        solver = CascadeSolver(cascade, k, _aero_disc(args),
                                period=2)
         r = solver.pair(np.radians(beta))
         base["spacing_detuning"] = cascade.spacing_detuning
@@ -346,6 +351,16 @@ def cmd_calibrate(args):
         print(f"score {r.score:6.3f}  {r.params}  unstable {r.unstable}")
     print(f"written: {path}")
     return 0
+
+
+def _aero_disc(args):
+    """The --accuracy preset with --cells / --periods overrides."""
+    from dataclasses import replace
+
+    from .aero.cascade import Discretisation
+    disc = Discretisation.preset(args.accuracy)
+    over = {f: getattr(args, f) for f in ("cells", "periods") if getattr(args, f) is not None}
+    return replace(disc, **over)
 
 
 def _run_parser(sub):

@@ -76,3 +76,21 @@ def test_bad_input_exit_2_one_line(argv, word):
 def test_negative_range_after_a_flag(capsys):
     out = _json(["--k", "0.8", "--ibpa", "-90:90:90"], capsys)
     assert [r["ibpa_deg"] for r in out["results"]] == [-90, 0, 90]
+
+
+def test_accuracy_presets(capsys):
+    """--accuracy default is the CLI default; fast is within its stated bound (4e-3 of max |C_M|,
+    aero.cascade.PRESET_ERROR) of fine."""
+    import json as _json
+
+    from detune_sim.aero.cascade import PRESET_ERROR
+
+    def cm(*extra):
+        assert cli.main(["aero", "--k", "1.0", "--ibpa", "-180:180:30", "--json", *extra]) == 0
+        rows = _json.loads(capsys.readouterr().out)["results"]
+        return np.array([complex(r["cm"][0], r["cm"][1]) for r in rows])
+
+    default, fast, fine = cm(), cm("--accuracy", "fast"), cm("--accuracy", "fine")
+    np.testing.assert_array_equal(cm("--accuracy", "default"), default)
+    assert np.abs(fast - fine).max() <= PRESET_ERROR["fast"] * np.abs(fine).max()
+    assert np.abs(default - fine).max() <= PRESET_ERROR["default"] * np.abs(fine).max()
