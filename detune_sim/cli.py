@@ -644,7 +644,10 @@ OPENERS = {".mcap": "foxglove-studio / lichtblick: open the file; ros2 bag play 
                     "detune-sim replay {p}",
            ".rrd": "rerun {p}", ".png": "any image viewer: {p}", ".md": "any Markdown viewer: {p}",
            ".json": "python -m json.tool {p}", ".npz": "python -c \"import numpy; "
-                    "print(dict(numpy.load('{p}')))\""}
+                    "print(dict(numpy.load('{p}')))\"",
+           ".parts": "python -c \"from detune_sim.run import load_parts; "
+                     "d = load_parts('{p}'); print(d['meta']['status'] if 'status' in d['meta'] "
+                     "else d['meta'], {{k: v.shape for k, v in d.items() if k != 'meta'}})\""}
 
 
 def cmd_logs(args):

@@ -623,6 +623,7 @@ class PartsWriter:
     def close(self, **meta):
         self.flush()
         self.meta.update(meta, parts=self.parts, samples=self.samples)
+        self.meta["status"] = "interrupted" if self.meta.get("interrupted") else "complete"
         self._write_meta()
 
 

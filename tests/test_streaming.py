@@ -71,6 +71,7 @@ def _check_files(prefix, interrupted):
     meta = parts["meta"]
     span = meta["span_tau"]
     assert meta["interrupted"] is interrupted
+    assert meta["status"] == ("interrupted" if interrupted else "complete")
     assert parts["tau"][0] == 0.0 and parts["tau"][-1] == pytest.approx(span[1])
     assert parts["angle"].shape == (parts["tau"].size, 12)
     assert np.all(np.diff(parts["tau"]) > 0)
