@@ -176,3 +176,20 @@ def connect(scheduler=None, workers=None, progress=None, quiet=False) -> Runner:
         print(f"# {runner.description}; dashboard: {dash or 'not served (install bokeh)'}",
               file=sys.stderr)
     return runner
+
+
+def start_study(out, config, resume, scheduler, workers, progress, runner=None):
+    """Check the study folder and the worker count before any expensive work, connect (unless a
+    runner is given) and open the folder.  Returns (runner, own: whether to close it, out)."""
+    from .store import open_study
+
+    open_study(out, config, resume, create=False)
+    check_workers(workers)
+    own = runner is None
+    runner = connect(scheduler, workers, progress) if own else runner
+    try:
+        return runner, own, open_study(out, config, resume)
+    except BaseException:
+        if own:
+            runner.close()
+        raise

@@ -22,10 +22,10 @@ from ..aero.tables import SWEEP_DISC
 from ..cases import CALIBRATED, CASES, FREQ_DETUNING, N_BLADES, SPACING_DETUNING, build
 from ..ranges import parse_values
 from ..rotor import RotorStructure
-from .cluster import check_workers, connect, task_id
+from .cluster import start_study, task_id
 from .common import DEFAULT_OUT, check_case, k_grid, k_values
 from .kernel import boundaries, least_damping
-from .store import GridStore, open_study
+from .store import GridStore
 from .tables import Tables
 
 N_BOUNDARIES = 4
@@ -165,16 +165,7 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     out = Path(out) if out is not None else DEFAULT_OUT / f"map-case{case}"
     config = {"study": "map", "case": case, "vary": {n: axes[n] for n in names}, "k": ks,
               "params": params.as_dict(), "disc": disc.__dict__}
-    open_study(out, config, resume, create=False)          # before any expensive work
-    check_workers(workers)
-    own = runner is None
-    runner = connect(scheduler, workers, progress) if own else runner
-    try:
-        out = open_study(out, config, resume)
-    except BaseException:
-        if own:
-            runner.close()
-        raise
+    runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
     store = GridStore(out / "points.zarr", shape,
                       {"least_damping": ((), "f8"), "least_k": ((), "f8"),
                        "critical_ibpa": ((), "f8"), "boundary_k": ((N_BOUNDARIES,), "f8")}, resume)

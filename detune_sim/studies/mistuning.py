@@ -20,10 +20,10 @@ import numpy as np
 
 from ..aero.tables import SWEEP_DISC
 from ..cases import CALIBRATED, N_BLADES, build
-from .cluster import check_workers, connect, task_id
+from .cluster import start_study, task_id
 from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values
 from .kernel import least_damping
-from .store import BlockStore, open_study
+from .store import BlockStore
 from .tables import Tables
 
 SIGMA_MAX = 0.3
@@ -155,16 +155,7 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
     out = Path(out) if out is not None else DEFAULT_OUT / f"mistuning-case{case}"
     config = {"study": "mistuning", "case": case, "k": ks, "sigma": sigmas, "samples": samples,
               "seed": seed, "block": block, "params": params.as_dict(), "disc": disc.__dict__}
-    open_study(out, config, resume, create=False)          # before any expensive work
-    check_workers(workers)
-    own = runner is None
-    runner = connect(scheduler, workers, progress) if own else runner
-    try:
-        out = open_study(out, config, resume)
-    except BaseException:
-        if own:
-            runner.close()
-        raise
+    runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
     store = BlockStore(out / "samples")
     todo = [(i, b) for i in range(len(sigmas)) for b in range(-(-samples // block))]
     done = store.done()

@@ -27,7 +27,7 @@ from scipy.optimize import differential_evolution
 from ..aero.tables import SWEEP_DISC
 from ..cases import CALIBRATED, CASES, N_BLADES, SPACING_DETUNING, build
 from ..ranges import parse_values
-from .cluster import check_workers, connect
+from .cluster import check_workers, start_study
 from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values
 from .kernel import least_damping
 from .mistuning import SAMPLE_COST_S, TARGET_TASK_S, sample_frequencies, sample_seeds
@@ -202,14 +202,7 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
     z = None
     if robust > 0:
         z = sample_frequencies(np.zeros(N_BLADES), 1.0, sample_seeds(seed, 0, range(robust_samples)))
-    own = runner is None
-    runner = connect(scheduler, workers, progress) if own else runner
-    try:
-        out = open_study(out, config, resume)
-    except BaseException:
-        if own:
-            runner.close()
-        raise
+    runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
     runs_path = out / "runs"
     runs_path.mkdir(exist_ok=True)
     try:
