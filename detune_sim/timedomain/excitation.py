@@ -5,6 +5,8 @@ moments as C_M on 1/2 rho U^2 c^2 (the aerodynamic normalisation), kicks as mome
 int C_M dtau.  Blade n of a travelling wave sigma moves as cos(omega t + n sigma) (sigma > 0
 forward, see conventions).
 """
+from __future__ import annotations   # numpy.random only when a generator is used
+
 from dataclasses import dataclass
 
 import numpy as np
