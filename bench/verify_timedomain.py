@@ -17,28 +17,18 @@ import time
 
 import detune_sim  # noqa: F401
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from detune_sim.aero.resonance import resonance_crossings
 from detune_sim.aero.tables import RotorAero
 from detune_sim.cases import CALIBRATED, build
 from detune_sim.continuation import continued_roots
-from detune_sim.identify import ModalBasis, identify_decay
+from detune_sim.identify import ModalBasis, identify_decay, match_modes
 from detune_sim.stability import k_method
 from detune_sim.timedomain import Simulator, pluck
 from detune_sim.timedomain.rfa import fit_aero
 
 RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
 COMMAND = ".venv/bin/python -m bench.verify_timedomain"
-
-
-def _match(p_model, p_ref, shapes_model, shapes_ref):
-    mac = np.abs(shapes_model.conj().T @ shapes_ref) ** 2 / (
-        np.linalg.norm(shapes_model, axis=0)[:, None] ** 2
-        * np.linalg.norm(shapes_ref, axis=0)[None] ** 2)
-    cost = (1.0 - mac) + np.abs(p_model[:, None] - p_ref[None, :]) / 1e-2
-    rows, cols = linear_sum_assignment(cost)
-    return cols[np.argsort(rows)]
 
 
 def verify(case, k_ref, tables):
@@ -51,8 +41,8 @@ def verify(case, k_ref, tables):
                             branch_points=resonance_crossings(cascade, 12, 0.5 * k_ref,
                                                               1.6 * k_ref))
     km = k_method(structure, aero, k_ref)
-    j = _match(modes.p, exact.p, modes.shapes, exact.shapes)
-    jk = _match(modes.p, km.p, modes.shapes, km.shapes)
+    j = match_modes(modes.p, modes.shapes, exact.p, exact.shapes)
+    jk = match_modes(modes.p, modes.shapes, km.p, km.shapes)
     sim.reset(pluck(12, 0, 0.01))
     angle = np.concatenate([[sim.output()[:12]], sim.step(8000).angle])
     ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref,

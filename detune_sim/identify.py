@@ -121,6 +121,16 @@ def label_modes(shapes: np.ndarray, frequency: np.ndarray, period: int = 1):
     return labels, np.argsort([rank[lab] for lab in labels])
 
 
+def match_modes(p, shapes, p_ref, shapes_ref, dp_scale: float = 1e-2) -> np.ndarray:
+    """For each mode (eigenvalue p, angle shape column) the index of the reference mode it is,
+    by one assignment minimising (1 - MAC) + |p - p_ref| / dp_scale."""
+    mac = np.abs(shapes.conj().T @ shapes_ref) ** 2 / (
+        np.linalg.norm(shapes, axis=0)[:, None] ** 2 * np.linalg.norm(shapes_ref, axis=0)[None] ** 2)
+    cost = (1.0 - mac) + np.abs(np.asarray(p)[:, None] - np.asarray(p_ref)[None, :]) / dp_scale
+    rows, cols = linear_sum_assignment(cost)
+    return cols[np.argsort(rows)]
+
+
 @dataclass(frozen=True)
 class _Poles:
     """Selected modal poles of one group: s (1/tau) and the variance of Re s (= of Im s)."""

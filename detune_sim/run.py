@@ -27,11 +27,11 @@ import numpy as np
 
 from . import __version__
 from .cases import CALIBRATED, ModelParameters, build, get_case
-from .identify import ModalBasis, damping_track, identify_decay, identify_noise
+from .identify import ModalBasis, damping_track, identify_decay, identify_noise, match_modes
 from .aero.cascade import Discretisation
 from .aero.resonance import resonance_crossings
 from .aero.tables import SWEEP_DISC, RotorAero
-from .stability import k_method, p_k_method, root_locus, tabulated_aero
+from .stability import k_method, root_locus
 from .timedomain import MAX_OMEGA_DT, EngineOrderForcing, Kick, Scales, pluck, random_state, simulate, travelling_wave
 from .timedomain.excitation import EXCITATIONS
 
@@ -135,38 +135,27 @@ def run(cfg: RunConfig, tables=None):
 
 
 def references(structure, aero, k_ref, rec) -> dict:
-    """{label: {damping_pk, frequency_pk, damping_k_method, frequency_k_method, damping_exact,
-    frequency_exact, exact_converged}} of the frequency-domain references, matched to the model's
-    modes by shape and frequency.  p-k and the continuation use the table samples of the fit band
-    (cubic spline between them for p-k)."""
-    from scipy.optimize import linear_sum_assignment
-
+    """{label: {damping_exact, frequency_exact, exact_converged, exact_estimate, damping_pk,
+    frequency_pk, damping_k_method, frequency_k_method}} of the frequency-domain references,
+    matched to the model's modes by shape and frequency (identify.match_modes).  The p-k root is
+    the one the continuation starts from (continuation.py, on the same table samples)."""
     from .continuation import continued_roots
 
-    ks = np.array(sorted(k for k in aero.cache if rec.params["fit"]["band"][0] <= k
-                         <= rec.params["fit"]["band"][1]))
-    table = tabulated_aero(ks, [aero(k) for k in ks])
-    pk = p_k_method(structure, table, k_ref)
     km = k_method(structure, aero, k_ref)
     exact = continued_roots(structure, aero, k_ref, branch_points=resonance_crossings(
         aero.cascade, structure.n_blades, 0.5 * k_ref, 1.6 * k_ref), aero_many=aero.many)
-    labels = [m.label for m in rec.modes_eig]
     p_model = np.array([complex(m.damping, m.frequency) for m in rec.modes_eig])
-    shapes = rec.mode_shapes
-    out = {lab: {} for lab in labels}
-    for name, shapes_r, p_r in (("pk", pk.shapes, pk.p), ("k_method", km.shapes, km.p),
-                                ("exact", exact.shapes, exact.p)):
-        mac = np.abs(shapes.conj().T @ shapes_r) ** 2 / (
-            np.linalg.norm(shapes, axis=0)[:, None] ** 2 * np.linalg.norm(shapes_r, axis=0)[None] ** 2)
-        cost = (1.0 - mac) + np.abs(p_model[:, None] - p_r[None, :]) / 1e-2
-        rows, cols = linear_sum_assignment(cost)
-        for i, j in zip(rows, cols):
-            out[labels[i]][f"damping_{name}"] = float(p_r[j].real)
-            out[labels[i]][f"frequency_{name}"] = float(p_r[j].imag)
-            if name == "exact":
-                out[labels[i]]["exact_converged"] = bool(exact.converged[j])
-                out[labels[i]]["exact_estimate"] = float(exact.estimate[j])
-    return out
+    je = match_modes(p_model, rec.mode_shapes, exact.p, exact.shapes)
+    jk = match_modes(p_model, rec.mode_shapes, km.p, km.shapes)
+    return {m.label: {"damping_exact": float(exact.p[e].real),
+                      "frequency_exact": float(exact.p[e].imag),
+                      "exact_converged": bool(exact.converged[e]),
+                      "exact_estimate": float(exact.estimate[e]),
+                      "damping_pk": float(exact.p_pk[e].real),
+                      "frequency_pk": float(exact.p_pk[e].imag),
+                      "damping_k_method": float(km.p[k].real),
+                      "frequency_k_method": float(km.p[k].imag)}
+            for m, e, k in zip(rec.modes_eig, je, jk)}
 
 
 def output_paths(prefix) -> dict:

@@ -91,8 +91,17 @@ class StateSpaceModel:
     def n_states(self) -> int:
         return self.a.shape[0]
 
+    def _once(self, name, build):
+        """build() the first time, the same object after (the model is immutable)."""
+        if name not in self.__dict__:
+            self.__dict__[name] = build()
+        return self.__dict__[name]
+
     def blocks(self) -> list:
-        """The model as independent Blocks (requires basis)."""
+        """The model as independent Blocks (requires basis); computed once."""
+        return self._once("_blocks", self._blocks)
+
+    def _blocks(self) -> list:
         if self.basis is None:
             raise ValueError("the structure does not repeat with the aerodynamics: no block form")
         n = self.n_blades
@@ -124,7 +133,10 @@ class StateSpaceModel:
         """The N structural modes (Im s >= 0): per block (or for the whole model) the
         eigenvalues with the largest residue from moment input to blade angle, as many as the
         block has angle coordinates; labelled as identify.ModalBasis.travelling_waves(N, period)
-        labels them."""
+        labels them.  Computed once."""
+        return self._once("_modes", self._modes)
+
+    def _modes(self) -> "Modes":
         n = self.n_blades
         if self.basis is not None:
             blocks = self.blocks()
