@@ -5,7 +5,7 @@ tables: the per-group fit and its state space; every structural eigenvalue again
 the continued aerodynamics (continuation.py, independent of the fit), the least-stable mode,
 the stability verdict against p-k, the largest real part of the non-structural eigenvalues, and
 a 400-tau pluck identified from the blade angles alone (identify_decay) against the model's
-eigenvalues and the exact root.  Writes bench/results/timedomain_verification.json, from which
+eigenvalues and the exact root, also at other identification orders (IDENT_ORDERS).  Writes bench/results/timedomain_verification.json, from which
 `python -m bench.readme` renders the README table.
 
     .venv/bin/python -m bench.verify_timedomain [--cases 1,2,3,4,5] [--k 0.9,1.0,1.1,1.2]
@@ -22,12 +22,13 @@ from detune_sim.aero.resonance import resonance_crossings
 from detune_sim.aero.tables import RotorAero
 from detune_sim.cases import CALIBRATED, build
 from detune_sim.continuation import continued_roots
-from detune_sim.identify import ModalBasis, identify_decay, match_modes
+from detune_sim.identify import DECAY_EXTRA_ORDER, ModalBasis, identify_decay, match_modes
 from detune_sim.stability import k_method
 from detune_sim.timedomain import Simulator, pluck
 from detune_sim.timedomain.rfa import fit_aero
 
 RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
+IDENT_ORDERS = (24, 28, 40, 48)     # identification orders compared with the default
 COMMAND = ".venv/bin/python -m bench.verify_timedomain"
 
 
@@ -45,8 +46,14 @@ def verify(case, k_ref, tables):
     jk = match_modes(modes.p, modes.shapes, km.p, km.shapes)
     sim.reset(pluck(12, 0, 0.01))
     angle = np.concatenate([[sim.output()[:12]], sim.step(8000).angle])
-    ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref,
-                                                ModalBasis.travelling_waves(12, model.period))}
+    basis = ModalBasis.travelling_waves(12, model.period)
+    ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref, basis)}
+    # convergence of the identification in its model order (extra poles beyond the structural)
+    by_order = {}
+    for order in IDENT_ORDERS:
+        found = identify_decay(angle, 0.05, k_ref, basis, extra_order=order)
+        model_d = dict(zip(modes.labels, modes.p.real))
+        by_order[str(order)] = max(abs(m.damping - model_d[m.label]) for m in found)
     structural = set(np.round(modes.s, 9))
     others = [s for s in model.eigenvalues() if s.imag >= 0 and np.round(s, 9) not in structural]
     rows = []
@@ -74,6 +81,7 @@ def verify(case, k_ref, tables):
         "least_d_k_method": max(r["d_k_method"] for r in rows),
         "least_d_identified": max(r["d_identified"] for r in rows),
         "max_dd_identified_vs_model": max(abs(r["d_identified"] - r["d_model"]) for r in rows),
+        "identified_by_extra_order": by_order,
         "max_dd_pk_vs_exact": max(abs(r["d_pk"] - r["d_exact"]) for r in rows),
         "max_re_nonstructural": max(s.real for s in others) / k_ref,
         "seconds": time.perf_counter() - t0, "modes": rows}
@@ -103,6 +111,7 @@ def main(argv=None):
                   f"max Re aero {r['max_re_nonstructural']:+.1e}, {r['seconds']:.0f} s", flush=True)
     RESULTS.parent.mkdir(exist_ok=True)
     RESULTS.write_text(json.dumps({"command": f"{COMMAND} --cases {args.cases} --k {args.k}",
+                                   "identify_extra_order": DECAY_EXTRA_ORDER,
                                    "results": results}, indent=1, default=float))
     ok = all(r["least_ok"] and r["verdict_ok"] and r["all_modes_ok"] and r["ident_ok"]
              and r["max_re_nonstructural"] < 0 for r in results)

@@ -37,8 +37,9 @@ from .record import DampingTrack, ModeEstimate
 
 SAMPLES_PER_PERIOD = 10     # after decimation, per reference period 2 pi / k_ref (tau)
 HANKEL_COLUMNS = 60         # target width (block rows x channels) of the pencil's Hankel matrix
+DECAY_HANKEL_COLUMNS = 120  # the same for free decays (poles of a branch cut beside a mode)
 EXTRA_ORDER = 4             # poles beyond 2 per mode (white-noise method): aerodynamic states, noise
-DECAY_EXTRA_ORDER = 24      # free decays: the oscillatory aerodynamic poles of the per-group fits
+DECAY_EXTRA_ORDER = 32      # free decays: the oscillatory aerodynamic poles of the per-group fits
                             # (6-24 per group) must not be taken for, or corrupt, the structural ones
 LAG_PERIODS = 24            # default correlation lags, reference periods (white-noise method)
 REFINE_STEPS = 100          # Levenberg-Marquardt trials on the pencil's poles (free-decay method)
@@ -151,7 +152,7 @@ def identify_decay(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None 
     out = []
     for g, group in enumerate(basis.groups):
         poles = _fit_group(q[:, group], dt, len(group), extra_order, basis.labels[g], True,
-                           allow_fewer=expected is not None)
+                           allow_fewer=expected is not None, columns=DECAY_HANKEL_COLUMNS)
         out += _estimates(poles, g, basis, k_ref, expected)
     return _in_basis_order(out, basis)
 
@@ -258,17 +259,19 @@ def _correlations(y, n_lag):
     return (r / (n - np.arange(1, n_lag + 1))[:, None, None]).reshape(n_lag, g * g)
 
 
-def _fit_group(y, dt, n_modes, extra_order, labels, refine=False, allow_fewer=False) -> _Poles:
+def _fit_group(y, dt, n_modes, extra_order, labels, refine=False, allow_fewer=False,
+               columns=HANKEL_COLUMNS) -> _Poles:
     """_fit_exponentials for the coordinates of one group; a failure of the linear algebra
     (which only a record that is no sum of exponentials should cause) as a ValueError."""
     try:
-        return _fit_exponentials(y, dt, n_modes, extra_order, refine, allow_fewer)
+        return _fit_exponentials(y, dt, n_modes, extra_order, refine, allow_fewer, columns)
     except np.linalg.LinAlgError as e:
         raise ValueError(f"identification of {', '.join(labels)} failed ({e}): the record is "
                          f"not a sum of {2 * n_modes + extra_order} exponentials") from e
 
 
-def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=False) -> _Poles:
+def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=False,
+                      columns=HANKEL_COLUMNS) -> _Poles:
     """Matrix pencil on y (n, ch) ~ sum_i R_i exp(s_i dt t); keep the n_modes poles of largest
     energy among the oscillating ones of positive frequency (|Re s| < Im s).
 
@@ -284,7 +287,7 @@ def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=Fal
     peak = np.abs(y).max()
     if peak > 0:
         y = y / peak                             # the poles do not depend on the scale
-    rows = min(n // 2, max(-(-order // ch) + 2, -(-HANKEL_COLUMNS // ch)))
+    rows = min(n // 2, max(-(-order // ch) + 2, -(-columns // ch)))
     # block-Hankel rows [y_t, ..., y_{t+rows-1}] every `stride` samples: overlapping rows still
     # use every sample while the QR (then an SVD of its small R) stays cheap and accurate
     stride = max(1, min(rows // 4, (n - rows + 1) // (rows * ch)))

@@ -69,12 +69,7 @@ class _nothing:
         return False
 
 
-@pytest.mark.parametrize("case", [1, 3, 5])
-def test_time_domain_eigenvalues_vs_exact_continued_roots(case):
-    """The model's eigenvalues converge to the roots of the continued cascade aerodynamics
-    (continuation.py, an independent use of the same tables): acceptance of the time-domain
-    issue, on coarse aerodynamics: every mode within 1e-4 in d and nu, the least stable within
-    max(5 % |d|, 2e-5), the verdict of p-k, no unstable aerodynamic (non-structural) eigenvalue."""
+def _model_and_exact(case, k_ref):
     from detune_sim.aero.resonance import resonance_crossings
     from detune_sim.aero.tables import RotorAero
     from detune_sim.cases import CALIBRATED, build
@@ -84,12 +79,25 @@ def test_time_domain_eigenvalues_vs_exact_continued_roots(case):
 
     cascade, structure = build(case, CALIBRATED)
     aero = RotorAero(cascade, 12, COARSE)
-    model = build_state_space(structure, fit_aero(aero, structure, 1.0), 1.0)
+    fit = fit_aero(aero, structure, k_ref)
+    model = build_state_space(structure, fit, k_ref)
+    exact = continued_roots(structure, aero, k_ref, aero_many=aero.many,
+                            branch_points=resonance_crossings(cascade, 12, 0.5 * k_ref,
+                                                              1.6 * k_ref))
+    gaps = np.array([np.min(np.abs(model.modes().p - p)) for p in exact.p[exact.converged]])
+    return fit, model, exact, gaps
+
+
+@pytest.mark.parametrize("case, k_ref", [(1, 1.0), (3, 1.0), (5, 1.0), (3, 0.9)])
+def test_time_domain_eigenvalues_vs_exact_continued_roots(case, k_ref):
+    """The model's eigenvalues converge to the roots of the continued cascade aerodynamics
+    (continuation.py, an independent use of the same tables): acceptance of the time-domain
+    issue, on coarse aerodynamics: every mode within 1e-4 in d and nu, the least stable within
+    max(5 % |d|, 2e-5), the verdict of p-k, no unstable aerodynamic (non-structural) eigenvalue.
+    Case 3 at k_ref = 0.9 has a mode 0.005 below its group's resonance crossing."""
+    _, model, exact, gaps = _model_and_exact(case, k_ref)
     modes = model.modes()
-    exact = continued_roots(structure, aero, 1.0, aero_many=aero.many,
-                            branch_points=resonance_crossings(cascade, 12, 0.5, 1.6))
-    gaps = np.array([np.min(np.abs(modes.p - p)) for p in exact.p[exact.converged]])
-    assert gaps.max() < 1e-4
+    assert exact.converged.sum() >= 11 and gaps.max() < 1e-4
     least = exact.least_stable()
     d_model = modes.p.real.max()
     assert abs(d_model - least.p.real) <= max(0.05 * abs(least.p.real), 2e-5)
@@ -98,3 +106,21 @@ def test_time_domain_eigenvalues_vs_exact_continued_roots(case):
     others = [s for s in model.eigenvalues() if s.imag >= 0
               and complex(round(s.real, 9), round(s.imag, 9)) not in structural]
     assert max(s.real for s in others) < 0
+
+
+def test_mode_beside_a_crossing_needs_the_resolved_cut(monkeypatch):
+    """Case 3, k_ref = 0.9 (coarse): with the crossing resolved by a cut leaning away from the
+    mode the model is within 1e-4 of every exact root (measured 7.8e-6); leaving the needle
+    out instead, as for a crossing far from every mode, leaves that mode 1.1e-3 off."""
+    from detune_sim.timedomain import rfa
+
+    fit, _, _, gaps = _model_and_exact(3, 0.9)
+    assert [g.n_branch for g in fit.groups] == [0, 0, 0, 2 * rfa.BRANCH_POLES]
+    (k_cr,) = [k for k in fit.groups[3].needles if k > 0]
+    cut = fit.groups[3].fit.poles[-2 * rfa.BRANCH_POLES:]
+    upper = cut[cut.imag > 0]                  # the mode lies below k_cr: the cut leans up
+    assert upper.size == rfa.BRANCH_POLES and np.all(upper.imag > k_cr) and np.all(cut.real < 0)
+    assert gaps.max() < 1e-4
+    monkeypatch.setattr(rfa, "cut_leans", lambda *args: [0] * len(args[-1]))
+    fit, _, _, gaps = _model_and_exact(3, 0.9)
+    assert all(g.n_branch == 0 for g in fit.groups) and gaps.max() > 5e-4

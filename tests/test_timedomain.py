@@ -87,6 +87,56 @@ def test_vector_fit_flips_unstable_poles():
     assert np.all(f.poles.real < 0)
 
 
+def test_vector_fit_keeps_fixed_poles_and_recovers_the_free_ones():
+    """Five poles, two of them given as fixed: the three free ones are relocated onto the true
+    poles and every residue is recovered."""
+    rng = np.random.default_rng(4)
+    poles = np.array([-0.05 + 0.9j, -0.2 - 1.3j, -0.4 + 0.1j, -0.01 + 1.2j, -0.3 + 1.25j])
+    res = rng.standard_normal((5, 2, 2)) + 1j * rng.standard_normal((5, 2, 2))
+    k = np.concatenate([np.linspace(-1.6, -0.6, 50), np.linspace(0.6, 1.6, 50)])
+    h = 0.5 + np.einsum("kj,jab->kab", 1 / (1j * k[:, None] - poles), res)
+    f = vector_fit(1j * k, h, 3, fixed=poles[3:])
+    assert f.n_poles == 5
+    assert_allclose(f.poles[3:], poles[3:], rtol=0, atol=0)          # kept as given
+    free = f.poles[:3][np.argsort(f.poles[:3].imag)]
+    assert_allclose(free, poles[:3][np.argsort(poles[:3].imag)], rtol=1e-9)
+    assert_allclose(f.residues[3:], res[3:], rtol=1e-8)
+    with pytest.raises(ValueError, match="Re p < 0"):
+        vector_fit(1j * k, h, 3, fixed=[0.01 + 1j])
+
+
+def test_branch_cut_leaning_away_continues_the_square_root():
+    """G(s) = sqrt(s - i k_cr) + a pole: the continuation from the axis below k_cr into
+    Re s < 0 is the principal branch there.  Fitted on the axis (samples as fit_aero takes them),
+    with the fixed poles of a cut leaning away from the evaluation points (+1), the model's
+    value at mode-like points (damping 0.005-0.02, 0.005-0.02 below k_cr) converges to it with
+    the free poles (measured 1.6e-4, 4.8e-5, 5.9e-6 relative at 6, 10, 14); a cut leaning
+    towards them leaves them on the other sheet (errors 0.06-0.12 at every order)."""
+    from detune_sim.timedomain.rfa import CLUSTER, DK, NEEDLE_RESOLVED, branch_poles
+    kc = 0.93
+
+    def g(s):
+        return np.sqrt(s - 1j * kc) + 0.3 / (s - (-0.05 + 0.8j))
+
+    k = np.unique(np.round(np.concatenate([np.arange(0.74, 1.12, DK), kc - CLUSTER,
+                                           kc + CLUSTER]), 12))
+    k = k[np.abs(k - kc) >= NEEDLE_RESOLVED * (1 - 1e-9)]
+    h = g(1j * k)[:, None, None]
+    points = np.array([-0.0084 + 1j * (kc - 0.005), -0.02 + 1j * (kc - 0.01),
+                       -0.005 + 1j * (kc - 0.02)])
+    cut = branch_poles(kc, +1)
+    assert np.all(cut.real < 0) and np.all(cut.imag > kc)            # leaning up and left
+    assert_allclose(branch_poles(-kc, -1), np.conj(cut))               # the mirror side
+    errors = []
+    for n in (6, 10, 14):
+        f = vector_fit(1j * k, h, n, linear=True, fixed=cut)
+        errors.append(np.max(np.abs(f(points)[:, 0, 0] - g(points)) / np.abs(g(points))))
+    assert errors[0] > errors[1] > errors[2] and errors[2] < 3e-5
+    f = vector_fit(1j * k, h, 14, linear=True, fixed=branch_poles(kc, -1))
+    assert np.abs(f(1j * k)[:, 0, 0] - h[:, 0, 0]).max() < 1e-8        # as good on the axis
+    assert np.min(np.abs(f(points[:2])[:, 0, 0] - g(points[:2])) / np.abs(g(points[:2]))) > 1e-2
+
+
 @pytest.mark.parametrize("period", [1, 2])
 def test_rotor_fit_reproduces_exactly_rational_matrix(period):
     aero = demo_aero(N, period)

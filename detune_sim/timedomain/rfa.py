@@ -15,12 +15,26 @@ with conj G_(M-q)(i|k|), and the group M - q is its mirror (never fitted separat
 representatives are q = 0 .. M // 2; q = 0 and, for even M, q = M/2 are their own mirrors.
 
 The band follows the blade frequencies: [BAND_LOW min f, BAND_HIGH max f] k_ref, sampled on a
-fixed lattice of k (multiples of DK) so runs at neighbouring k_ref share cached samples.  Where
-an allowed phase of the group sits on an acoustic resonance (aero.resonance) G_q has a
-square-root cusp no rational function follows; samples within NEEDLE of it are left out of the
-fit and of the error.  The number of poles is raised (ORDERS) until the error on held-out samples
-(every other sample, the fit using the rest) is at most `tol` of max |G| over the rotor; the
-chosen order is then refitted on every sample.
+fixed lattice of k (multiples of DK) so runs at neighbouring k_ref share cached samples.
+
+Branch points.  Where an allowed phase of group q sits on an acoustic resonance (aero.resonance)
+at k_cr, G_q has a square-root branch point at s = i k_cr, and its continuation into Re s < 0
+(where the damped eigenvalues lie) needs a cut.  If the group's nearest mode is NEEDLE or more
+from k_cr, the samples within NEEDLE are simply left out.  Nearer, the crossing is resolved: the
+fit gets BRANCH_POLES fixed poles on a straight cut from i k_cr into Re s < 0 (distances
+geometric from BRANCH_NEAR to BRANCH_FAR: the clustering of Trefethen's "lightning"
+approximations), extra samples CLUSTER on both sides of k_cr, and leaves out only those within
+NEEDLE_RESOLVED.  A rational model follows the continued function only away from its cut, and
+the eigenvalue a mode must have is the root continued from its own side of k_cr
+(continuation.py): so the cut leaves the axis at BRANCH_ANGLE, leaning away from the group's
+nearest mode (cut_leans).  tests/test_timedomain.py checks this on sqrt(s - i k_cr) itself,
+tests/test_run.py on case 3 at k_ref = 0.9 (a mode 0.005 below k_cr with |Re s| = 0.008: 1.1e-3
+from the exact root with the needle left out, 8e-6 with the cut; a horizontal cut, measured
+once, only reached 2e-4 even with 30 poles).
+
+The number of free poles is raised (ORDERS) until the error on held-out samples (every other
+sample, the fit using the rest) is at most `tol` of max |G| over the rotor; the chosen order is
+then refitted on every sample.
 """
 from dataclasses import dataclass
 
@@ -30,7 +44,12 @@ from .vectfit import PoleResidueFit, vector_fit
 
 BAND_LOW, BAND_HIGH = 0.82, 1.18   # band edges on the lowest / highest blade frequency f k_ref
 DK = 0.005                         # lattice of sample k
-NEEDLE = 0.015                     # half-width (in k) left out around a resonance crossing
+NEEDLE = 0.015                     # half-width (in k) left out around a crossing with no mode
+NEEDLE_RESOLVED = 1e-3             # the same around a crossing resolved by a cut
+CLUSTER = np.geomspace(NEEDLE_RESOLVED, DK, 8)   # extra samples at k_cr -/+ CLUSTER there
+BRANCH_POLES = 8                   # fixed poles along each cut
+BRANCH_NEAR, BRANCH_FAR = 2e-3, 0.1     # their distances from the branch point (1/tau)
+BRANCH_ANGLE = 45.0                # the cut's angle from the -Re s direction (degrees)
 ORDERS = (6, 8, 10, 12, 14, 16, 18, 20, 24)   # poles per group, tried in turn
 TOL_TUNED, TOL_ALTERNATE = 1e-3, 1e-3         # held-out error goals, of max |G|
 
@@ -46,6 +65,7 @@ class GroupFit:
     max_error: float          # over every sample of the band but the needles
     held_out_error: float     # of the same order fitted on half the samples
     needles: tuple            # resonance crossings k (positive side) and -k (mirror side)
+    n_branch: int = 0         # of the poles, fixed along the cuts at the needles
 
     @property
     def n_poles(self) -> int:
@@ -94,6 +114,7 @@ class RotorFit:
                 "n_samples": self.n_samples, "max_error": self.max_error,
                 "held_out_error": self.held_out_error,
                 "groups": [{"beta_deg": g.beta_deg, "poles": g.n_poles,
+                            "branch_poles": g.n_branch,
                             "self_conjugate": g.self_conjugate, "max_error": g.max_error,
                             "needles": list(g.needles)} for g in self.groups]}
 
@@ -138,8 +159,10 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
               orders=ORDERS) -> RotorFit:
     """Fit samples a[i] = A(k[i]) (n_k, N, N), k > 0 increasing, repeating every `period` blades.
 
-    crossings: (k, beta_deg) where a group phase sits on an acoustic resonance
-    (aero.tables.group_crossings).
+    crossings: (k, beta_deg) or (k, beta_deg, lean) where a group phase sits on an acoustic
+    resonance (aero.tables.group_crossings).  lean 0 (default): the samples within NEEDLE are
+    left out; +1 / -1: the crossing is resolved by fixed poles on a cut leaning towards higher /
+    lower frequency and only NEEDLE_RESOLVED is left out (cut_leans).
     tol: held-out error goal (default TOL_TUNED for P = 1, TOL_ALTERNATE for P = 2; 3e-3 for
     P = 2 left the least-stable mode of case 5 1e-4 from the exact root on coarse tables).
     """
@@ -152,6 +175,7 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
     if period not in (1, 2):
         raise ValueError(f"period must be 1 or 2, got {period}")
     tol = (TOL_TUNED if period == 1 else TOL_ALTERNATE) if tol is None else float(tol)
+    crossings = [(float(c[0]), float(c[1]), int(c[2]) if len(c) > 2 else 0) for c in crossings]
     g = group_matrices(a, period)                            # (n_k, M, P, P)
     m = g.shape[1]
     scale = np.abs(g).max()
@@ -162,35 +186,49 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
         mirror = (m - q) % m
         h = np.concatenate([g[:, q], np.conj(g[::-1, mirror])])
         beta = 360.0 * q / m
-        needles = (tuple(kc for kc, ph in crossings if _same_phase(ph, beta))
-                   + tuple(-kc for kc, ph in crossings if _same_phase(ph, -beta)))
+        # the mirror side holds conj G_(M-q): its cut is the mirror image of that group's
+        cuts = ([(kc, lean) for kc, ph, lean in crossings if _same_phase(ph, beta)]
+                + [(-kc, -lean) for kc, ph, lean in crossings if _same_phase(ph, -beta)])
         keep = np.ones(kk.size, bool)
-        for kc in needles:
-            keep &= np.abs(kk - kc) > NEEDLE
-        groups.append(_fit_group(q, beta, mirror == q, s, h, keep, scale, tol, orders, needles))
+        for kc, lean in cuts:
+            keep &= np.abs(kk - kc) >= (NEEDLE_RESOLVED if lean else NEEDLE) * (1 - 1e-9)
+        fixed = np.concatenate([branch_poles(kc, lean) for kc, lean in cuts if lean]
+                               or [np.zeros(0)])
+        groups.append(_fit_group(q, beta, mirror == q, s, h, keep, scale, tol, orders,
+                                 tuple(kc for kc, _ in cuts), fixed))
     return RotorFit(a.shape[1], period, (float(k[0]), float(k[-1])), tuple(groups), tol, k.size)
+
+
+def branch_poles(k_cr: float, lean: int = 1) -> np.ndarray:
+    """BRANCH_POLES fixed poles on the cut from s = i k_cr into Re s < 0, at BRANCH_ANGLE from
+    the -Re s direction, towards +Im s for lean = +1 (-Im s for -1); k_cr < 0 on a mirror side."""
+    d = np.geomspace(BRANCH_NEAR, BRANCH_FAR, BRANCH_POLES)
+    return 1j * k_cr - d * np.exp(-1j * np.sign(lean) * np.deg2rad(BRANCH_ANGLE))
 
 
 def _same_phase(phase_deg, beta_deg):
     return abs((phase_deg - beta_deg + 180.0) % 360.0 - 180.0) < 1e-6
 
 
-def _fit_group(q, beta, self_conj, s, h, keep, scale, tol, orders, needles) -> GroupFit:
-    train = keep & (np.arange(s.size) % 2 == 0)
+def _fit_group(q, beta, self_conj, s, h, keep, scale, tol, orders, needles, fixed) -> GroupFit:
+    idx = np.flatnonzero(keep)
+    train = np.zeros(s.size, bool)
+    train[idx[::2]] = True
     check = keep & ~train
     best = None
     for n in orders:
-        if 2 * n + 2 > train.sum():
+        if 2 * (n + fixed.size) + 2 > train.sum():
             break
-        f = vector_fit(s[train], h[train], n, linear=True)
+        f = vector_fit(s[train], h[train], n, linear=True, fixed=fixed)
         err = _error(f, s[check], h[check], scale)
         if best is None or err < best[1]:
             best = (n, err)
         if err <= tol:
             break
     n, held = best
-    f = vector_fit(s[keep], h[keep], n, linear=True)
-    return GroupFit(q, beta, self_conj, f, _error(f, s[keep], h[keep], scale), held, needles)
+    f = vector_fit(s[keep], h[keep], n, linear=True, fixed=fixed)
+    return GroupFit(q, beta, self_conj, f, _error(f, s[keep], h[keep], scale), held, needles,
+                    fixed.size)
 
 
 def _error(f, s, h, scale) -> float:
@@ -207,26 +245,72 @@ def aero_period(a, rtol: float = 1e-9) -> int:
 def fit_aero(aero, structure, k_ref: float, band=None, tol: float | None = None,
              workers: int = 1) -> RotorFit:
     """Sample ``aero`` (callable k -> (N, N), or aero.tables.RotorAero, whose many() computes in
-    `workers` processes and whose cascade gives the resonance needles) on the lattice covering
-    `band` (default band_for the structure at k_ref) and fit it.  The group period is 2 if the
-    aerodynamics or the structure alternate, else 1."""
+    `workers` processes and whose cascade gives the resonance crossings) on the lattice covering
+    `band` (default band_for the structure at k_ref), and CLUSTER about each crossing, and fit
+    it.  The group period is 2 if the aerodynamics or the structure alternate, else 1."""
     from ..aero.tables import group_crossings     # aerodynamics: one floor below
 
     band = band_for(structure.freq_ratio, k_ref) if band is None else band
     k = sample_points(band)
-    if hasattr(aero, "many"):
-        a = aero.many(k, workers)
-    else:
-        a = np.array([np.asarray(aero(x), dtype=complex) for x in k])
-    if a.ndim != 3 or a.shape[1:] != (structure.n_blades,) * 2:
-        raise ValueError(f"aero(k) must return ({structure.n_blades}, {structure.n_blades}) "
-                         f"matrices, got {a.shape[1:]}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("aero(k) returned non-finite values on the band")
+    a = _sample(aero, k, workers, structure.n_blades)
     period = aero_period(a)
     if period == 1 and not structure.repeats(1) and structure.n_blades % 2 == 0 \
             and structure.repeats(2):
         period = 2
     crossings = (group_crossings(aero.cascade, structure.n_blades, period, k[0], k[-1])
                  if hasattr(aero, "cascade") else ())
+    if crossings:
+        leans = cut_leans(structure, k, a, k_ref, period, crossings)
+        crossings = [(kc, ph, lean) for (kc, ph), lean in zip(crossings, leans)]
+        near = [kc + sign * CLUSTER for kc, _, lean in crossings if lean for sign in (-1, 1)]
+        if near:
+            near = np.concatenate(near)
+            k = np.unique(np.round(np.concatenate([k, near[(near > k[0]) & (near < k[-1])]]), 12))
+            a = _sample(aero, k, workers, structure.n_blades)
     return fit_rotor(k, a, period, crossings, tol)
+
+
+def _sample(aero, k, workers, n_blades):
+    if hasattr(aero, "many"):
+        a = aero.many(k, workers)
+    else:
+        a = np.array([np.asarray(aero(x), dtype=complex) for x in k])
+    if a.ndim != 3 or a.shape[1:] != (n_blades,) * 2:
+        raise ValueError(f"aero(k) must return ({n_blades}, {n_blades}) matrices, got {a.shape[1:]}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("aero(k) returned non-finite values on the band")
+    return a
+
+
+def cut_leans(structure, k, a, k_ref: float, period: int, crossings) -> list:
+    """For each crossing (k_cr, beta_deg): 0 if the group's nearest mode is NEEDLE or more from
+    k_cr (the needle is left out), else the lean of a cut away from it: +1 (towards higher
+    frequency) if it lies below k_cr, -1 above.  The modes are p-k roots at k_ref with A
+    interpolated linearly between the samples (k, a); a mode belongs to the cell phase that
+    carries most of its shape (with non-repeating structure: the nearest mode of any phase)."""
+    from ..stability import k_method, p_k_method     # analyses at real k: one floor below
+
+    def interpolated(x):                                     # linear in k, clamped
+        i = int(np.clip(np.searchsorted(k, x) - 1, 0, k.size - 2))
+        w = float(np.clip((x - k[i]) / (k[i + 1] - k[i]), 0.0, 1.0))
+        return (1.0 - w) * a[i] + w * a[i + 1]
+
+    try:
+        roots = p_k_method(structure, interpolated, k_ref, tol=1e-8)
+    except RuntimeError:
+        roots = k_method(structure, interpolated, k_ref)
+    k_mode = k_ref * roots.frequency
+    n = structure.n_blades
+    m = n // period
+    v = roots.shapes.reshape(m, period, -1)                  # (cell, blade in cell, mode)
+    phases = np.exp(-2j * np.pi * np.outer(np.arange(m), np.arange(m)) / m)   # (q, cell)
+    share = (np.abs(np.einsum("qc,cpj->qpj", phases, v)) ** 2).sum(axis=1)    # (q, mode)
+    owner = np.argmax(share, axis=0)                         # group index q of each mode
+    leans = []
+    for kc, ph in crossings:
+        q = int(round(ph / 360.0 * m)) % m
+        mine = owner == q if structure.repeats(period) else np.ones(k_mode.size, bool)
+        pool = k_mode[mine] if mine.any() else k_mode
+        nearest = pool[np.argmin(np.abs(pool - kc))]
+        leans.append(0 if abs(nearest - kc) >= NEEDLE else (1 if nearest < kc else -1))
+    return leans

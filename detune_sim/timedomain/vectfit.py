@@ -7,7 +7,10 @@ Semlyen's vector fitting (IEEE Trans. Power Delivery 14, 1999; relaxed form: Gus
 pole relocation by the zeros of a weighting function sigma(s) = d~ + sum_j c~_j/(s - p_j), fitted
 together with sigma H by linear least squares, then the residues for the final poles.  Poles
 that come out in the right half-plane are flipped into the left (Re p -> -|Re p|), so the fit is
-a stable transfer function.  No symmetry is imposed: for samples at negative k the caller gives
+a stable transfer function.  Fixed poles (``fixed``: e.g. timedomain.rfa's poles along a branch
+cut) take part in the residue fits but are never relocated: sigma has the free poles only, and
+sigma H is fitted on the free and the fixed poles (the partial fractions of sigma times a
+fixed-pole term have only those poles).  No symmetry is imposed: for samples at negative k the caller gives
 the data the real-valued system must have there (timedomain.rfa).
 """
 from dataclasses import dataclass
@@ -39,12 +42,13 @@ class PoleResidueFit:
 
 
 def vector_fit(s, h, n_poles: int, weight=None, linear: bool = False,
-               iterations: int = ITERATIONS) -> PoleResidueFit:
-    """Fit samples h (n_s, P, P) at s (n_s,) (imaginary axis) with n_poles common poles.
+               iterations: int = ITERATIONS, fixed=()) -> PoleResidueFit:
+    """Fit samples h (n_s, P, P) at s (n_s,) (imaginary axis) with n_poles common free poles.
 
     weight: (n_s,) non-negative sample weights (default 1: absolute error).  Starting poles are
     spread evenly over the sampled Im s (as quantiles, so none in a gap between two bands),
-    lightly damped.  linear: also fit the term E s.
+    lightly damped.  linear: also fit the term E s.  fixed: poles (Re < 0) kept as given; the
+    fit's poles are the free ones followed by the fixed ones.
     """
     s = np.asarray(s, dtype=complex)
     h = np.asarray(h, dtype=complex)
@@ -52,15 +56,19 @@ def vector_fit(s, h, n_poles: int, weight=None, linear: bool = False,
         raise ValueError(f"h must be (n_s, P, P) with n_s = {s.size}, got {h.shape}")
     if int(n_poles) != n_poles or n_poles < 1:
         raise ValueError(f"n_poles must be an integer >= 1, got {n_poles}")
-    if s.size < n_poles + 1:
-        raise ValueError(f"{s.size} samples cannot fit {n_poles} poles")
+    fixed = np.asarray(fixed, dtype=complex).ravel()
+    if np.any(fixed.real >= 0):
+        raise ValueError("fixed poles must have Re p < 0")
+    if s.size < n_poles + fixed.size + 1:
+        raise ValueError(f"{s.size} samples cannot fit {n_poles} + {fixed.size} poles")
     w = np.ones(s.size) if weight is None else np.asarray(weight, dtype=float)
     p = h.shape[1]
     f = h.reshape(s.size, p * p)
     omega = _spread(s.imag, int(n_poles))
     poles = -MIN_DAMPING * np.maximum(np.abs(omega), 1e-2 * np.abs(s.imag).max()) + 1j * omega
     for _ in range(int(iterations)):
-        poles = _relocate(s, f, w, poles, linear)
+        poles = _relocate(s, f, w, poles, fixed, linear)
+    poles = np.concatenate([poles, fixed])
     residues, const, lin = _residues(s, f, w, poles, linear)
     return PoleResidueFit(poles, residues.reshape(-1, p, p), const.reshape(p, p),
                           lin.reshape(p, p))
@@ -79,12 +87,12 @@ def _polynomial(s, linear):
     return np.stack([np.ones_like(s), s], axis=1) if linear else np.ones((s.size, 1), complex)
 
 
-def _relocate(s, f, w, poles, linear):
-    """One relaxed pole relocation: new poles = zeros of sigma, flipped into Re < 0."""
+def _relocate(s, f, w, poles, fixed, linear):
+    """One relaxed pole relocation: new free poles = zeros of sigma, flipped into Re < 0."""
     n_s, n_e = f.shape
     n = poles.size
     phi = _basis(s, poles)                                  # (n_s, n)
-    a_f = np.concatenate([phi, _polynomial(s, linear)], axis=1)   # each entry's unknowns
+    a_f = np.concatenate([phi, _basis(s, fixed), _polynomial(s, linear)], axis=1)  # per entry
     n_f = a_f.shape[1]
     # per entry: [a_f, -f_e sig] [c_e; c~, d~] = 0, sigma's constant d~ free (relaxed) with the
     # normalisation sum_i sigma(s_i) = n_s; the c_e are eliminated by QR, keeping the rows
