@@ -1,7 +1,9 @@
 """Whole-process times of the commands users run (fresh processes, medians).
 
-`detune-sim aero --k 1.0 --json` (the CLI's start-up plus one solve) and `detune-sim reproduce
---json --no-plots` from a cold and a warm aerodynamic-table cache; writes bench/results/cli.json.
+`detune-sim aero --k 1.0 --json` (the CLI's start-up plus one solve), measured alternately with
+the floor under it in the same venv (`python -c "import numpy, scipy.special"`, the imports a
+solve cannot do without, and `python -c pass`), and `detune-sim reproduce --json --no-plots`
+from a cold and a warm aerodynamic-table cache; writes bench/results/cli.json.
 
     .venv/bin/python -m bench.bench_cli [--repeats 5]
 """
@@ -19,9 +21,13 @@ RESULTS = Path(__file__).parent / "results" / "cli.json"
 EXE = str(ROOT / ".venv" / "bin" / "detune-sim")
 
 
-def _time(args, env=None):
+PYTHON = str(ROOT / ".venv" / "bin" / "python")
+FLOOR = "import numpy, scipy.special"
+
+
+def _time(args, env=None, exe=EXE):
     t0 = time.perf_counter()
-    subprocess.run([EXE, *args], check=True, stdout=subprocess.DEVNULL, env=env)
+    subprocess.run([exe, *args], check=True, stdout=subprocess.DEVNULL, env=env)
     return time.perf_counter() - t0
 
 
@@ -30,7 +36,11 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args(argv)
     out = tempfile.mkdtemp(prefix="detune_bench_cli_")
-    aero = [_time(["aero", "--k", "1.0", "--json"]) for _ in range(args.repeats)]
+    aero, floor, bare = [], [], []
+    for _ in range(3 * args.repeats):             # alternately: the same load on all three
+        aero.append(_time(["aero", "--k", "1.0", "--json"]))
+        floor.append(_time(["-c", FLOOR], exe=PYTHON))
+        bare.append(_time(["-c", "pass"], exe=PYTHON))
     cold_env = dict(os.environ, DETUNE_SIM_CACHE=tempfile.mkdtemp(prefix="detune_bench_cache_"))
     repro = ["reproduce", "--json", "--no-plots", "--out", out]
     cold = _time(repro, cold_env)
@@ -38,6 +48,10 @@ def main(argv=None):
     command = f".venv/bin/python -m bench.bench_cli --repeats {args.repeats}"
     rows = [{"what": "detune-sim aero --k 1.0 --json (whole process)",
              "seconds": statistics.median(aero), "samples": aero, "target_s": 0.3},
+            {"what": f'floor: python -c "{FLOOR}" (same venv, alternately)',
+             "seconds": statistics.median(floor), "samples": floor, "target_s": None},
+            {"what": 'python -c pass (same venv: start-up and the ROS wheels\' re-exec)',
+             "seconds": statistics.median(bare), "samples": bare, "target_s": None},
             {"what": "detune-sim reproduce --json --no-plots, empty table cache",
              "seconds": cold, "samples": [cold], "target_s": 10.0},
             {"what": "detune-sim reproduce --json --no-plots, cached tables",

@@ -5,8 +5,11 @@ Every sample is a fresh process that builds the data first (not timed) and then 
 file written to a temporary directory: (a) the bare mcap Writer with pre-encoded JointState
 bytes, one add_message per message (the per-message bound of mcap's Python writer), (b)
 TelemetryWriter.write_states on the raw arrays in blocks of 10 000 (CDR encoding included,
-numpy-built chunks), and with ``--baseline REV`` (c) the TelemetryWriter of git revision REV
-(extracted with ``git archive``) in the same run.  Figures are medians over the samples
+numpy-built chunks) at mcap's zstd level (3: the same bytes as mcap's Writer), (c) the same at
+the zstd level `detune-sim run` streams with (run.MCAP_ZSTD_LEVEL, 1: the same compression
+ratio on these messages), and with ``--baseline REV`` (d) the TelemetryWriter of git revision
+REV (extracted with ``git archive``) in the same run.  The zstd target is judged on (c), what
+users' runs write.  Figures are medians over the samples
 (wall clock, and per CPU second of the process, which a shared machine's load disturbs less);
 rows are interleaved so that load changes hit every row alike.
 
@@ -31,6 +34,12 @@ COMMAND = ".venv/bin/python bench/bench_telemetry.py"
 N_BLADES = 12
 BLOCK = 10_000
 TARGETS = {"zstd": 450_000.0, "lz4": 700_000.0, "none": 1_500_000.0}   # issue 11, msg/s
+
+
+def _target(compression, writer):
+    if compression == "zstd":
+        return TARGETS["zstd"] if writer == "run" else None
+    return TARGETS.get(compression) if writer == "ours" else None
 
 
 # ---------------------------------------------------------------- worker (fresh process)
@@ -81,9 +90,13 @@ def _worker(spec: dict) -> dict:
         path = path.with_suffix(".rrd")
     else:
         from detune_sim.telemetry import TelemetryWriter
+        options = {}
+        if spec["writer"] == "run":
+            from detune_sim.run import MCAP_ZSTD_LEVEL
+            options["compression_level"] = MCAP_ZSTD_LEVEL
         start, cpu = time.perf_counter(), time.process_time()
         with TelemetryWriter(path, N_BLADES, moment_unit=rec.moment_unit, params=rec.params,
-                             compression=spec["compression"]) as writer:
+                             compression=spec["compression"], **options) as writer:
             for i in range(0, rec.time_s.size, BLOCK):
                 s = slice(i, i + BLOCK)
                 writer.write_states(rec.time_s[s], rec.angle[s], rec.velocity[s], rec.moment[s])
@@ -139,7 +152,8 @@ def main(argv=None):
         out_dir = Path(tmp) / "out"
         out_dir.mkdir()
         jobs = [(c, w) for c in compressions
-                for w in ("bare", "ours") + (("baseline",) if old else ())]
+                for w in ("bare", "ours") + (("run",) if c == "zstd" else ())
+                + (("baseline",) if old else ())]
         if not args.no_rrd:
             jobs.append(("zstd", "rrd"))
         samples = {job: [] for job in jobs}
@@ -158,7 +172,7 @@ def main(argv=None):
                          "msg_per_s_samples": [x["rate"] for x in s],
                          "msg_per_cpu_s": statistics.median(x["cpu_rate"] for x in s),
                          "bytes": s[0]["bytes"],
-                         "target_msg_per_s": TARGETS.get(c) if w == "ours" else None})
+                         "target_msg_per_s": _target(c, w)})
     info["loadavg_end"] = os.getloadavg()
     result = {"what": f"sensor_msgs/JointState, {N_BLADES} joints, {args.steps} messages per file",
               "samples": args.samples, "command": command, "machine": info, "rows": rows}
@@ -166,6 +180,7 @@ def main(argv=None):
           f"{args.samples} fresh processes:")
     names = {"bare": "bare mcap Writer, pre-encoded bytes",
              "ours": "TelemetryWriter (numpy chunks)",
+             "run": "TelemetryWriter, run's zstd level",
              "baseline": f"TelemetryWriter at {args.baseline}", "rrd": "Rerun write_rrd"}
     for r in rows:
         if r["writer"] == "rrd":
