@@ -41,7 +41,7 @@ def measure_case(case, repeats, n_steps):
     from detune_sim.identify import ModalBasis, identify_decay
     from detune_sim.rotor import random_mistuning
     from detune_sim.timedomain import Simulator, pluck
-    from detune_sim.timedomain.rfa import fit_aero
+    from detune_sim.timedomain.plan import fit_aero
 
     cascade, structure = build(case, CALIBRATED)
     aero = RotorAero(cascade, 12)

@@ -1,14 +1,14 @@
 """Verification of the time-domain model against the exact continued roots (the acceptance table).
 
-For each paper case (calibrated parameters) at k_ref = 0.9, 1.0, 1.1, 1.2 on the SWEEP_DISC
-tables: the per-group fit and its state space; every structural eigenvalue against the root of
+For each paper case (calibrated parameters) at k_ref = 0.9, 1.0, 1.1, 1.2 (the acceptance) and
+0.95, 1.05, 1.15 (between them) on the SWEEP_DISC tables: the per-group fit and its state space; every structural eigenvalue against the root of
 the continued aerodynamics (continuation.py, independent of the fit), the least-stable mode,
 the stability verdict against p-k, the largest real part of the non-structural eigenvalues, and
 a 400-tau pluck identified from the blade angles alone (identify_decay) against the model's
 eigenvalues and the exact root, also at other identification orders (IDENT_ORDERS).  Writes bench/results/timedomain_verification.json, from which
 `python -m bench.readme` renders the README table.
 
-    .venv/bin/python -m bench.verify_timedomain [--cases 1,2,3,4,5] [--k 0.9,1.0,1.1,1.2]
+    .venv/bin/python -m bench.verify_timedomain [--cases 1,2,3,4,5] [--k 0.9,0.95,1.0,1.05,1.1,1.15,1.2]
 """
 import argparse
 import json
@@ -23,12 +23,14 @@ from detune_sim.aero.tables import RotorAero
 from detune_sim.cases import CALIBRATED, build
 from detune_sim.continuation import continued_roots
 from detune_sim.identify import DECAY_EXTRA_ORDER, ModalBasis, identify_decay, match_modes
+from detune_sim.run import mode_band
 from detune_sim.stability import k_method
 from detune_sim.timedomain import Simulator, pluck
-from detune_sim.timedomain.rfa import fit_aero
+from detune_sim.timedomain.plan import fit_aero
 
 RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
-IDENT_ORDERS = (24, 28, 40, 48)     # identification orders compared with the default
+IDENT_ORDERS = (24, 32, 48)         # identification orders compared with the default
+ACCEPTANCE_K = (0.9, 1.0, 1.1, 1.2)  # the flow speeds of the acceptance; the others are checks
 COMMAND = ".venv/bin/python -m bench.verify_timedomain"
 
 
@@ -47,11 +49,12 @@ def verify(case, k_ref, tables):
     sim.reset(pluck(12, 0, 0.01))
     angle = np.concatenate([[sim.output()[:12]], sim.step(8000).angle])
     basis = ModalBasis.travelling_waves(12, model.period)
-    ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref, basis)}
+    band = mode_band(structure)            # what `detune-sim run` identifies with
+    ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref, basis, band=band)}
     # convergence of the identification in its model order (extra poles beyond the structural)
     by_order = {}
     for order in IDENT_ORDERS:
-        found = identify_decay(angle, 0.05, k_ref, basis, extra_order=order)
+        found = identify_decay(angle, 0.05, k_ref, basis, extra_order=order, band=band)
         model_d = dict(zip(modes.labels, modes.p.real))
         by_order[str(order)] = max(abs(m.damping - model_d[m.label]) for m in found)
     structural = set(np.round(modes.s, 9))
@@ -71,6 +74,7 @@ def verify(case, k_ref, tables):
     conv = [r for r in rows if r["exact_converged"]]
     out = {
         "case": case, "k_ref": k_ref, "n_states": model.n_states,
+        "mode_selection": modes.selection,
         "poles_per_group": [g.n_poles for g in sim.fit.groups],
         "fit_max_error": sim.fit.max_error, "fit_held_out_error": sim.fit.held_out_error,
         "max_dd_converged": max(abs(r["d_model"] - r["d_exact"]) for r in conv),
@@ -97,7 +101,7 @@ def verify(case, k_ref, tables):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="1,2,3,4,5")
-    ap.add_argument("--k", default="0.9,1.0,1.1,1.2")
+    ap.add_argument("--k", default="0.9,0.95,1.0,1.05,1.1,1.15,1.2")
     args = ap.parse_args(argv)
     tables, results = {}, []
     for case in (int(c) for c in args.cases.split(",")):
@@ -112,10 +116,13 @@ def main(argv=None):
     RESULTS.parent.mkdir(exist_ok=True)
     RESULTS.write_text(json.dumps({"command": f"{COMMAND} --cases {args.cases} --k {args.k}",
                                    "identify_extra_order": DECAY_EXTRA_ORDER,
+                                   "acceptance_k": list(ACCEPTANCE_K),
                                    "results": results}, indent=1, default=float))
     ok = all(r["least_ok"] and r["verdict_ok"] and r["all_modes_ok"] and r["ident_ok"]
-             and r["max_re_nonstructural"] < 0 for r in results)
-    print(f"acceptance: {'met' if ok else 'NOT met'}; written {RESULTS}")
+             and r["max_re_nonstructural"] < 0 for r in results
+             if any(abs(r["k_ref"] - k) < 1e-9 for k in ACCEPTANCE_K))
+    print(f"acceptance (k_ref {', '.join(map(str, ACCEPTANCE_K))}): "
+          f"{'met' if ok else 'NOT met'}; written {RESULTS}")
     print(f"reproduce: {COMMAND} --cases {args.cases} --k {args.k}")
 
 

@@ -37,10 +37,13 @@ from .record import DampingTrack, ModeEstimate
 
 SAMPLES_PER_PERIOD = 10     # after decimation, per reference period 2 pi / k_ref (tau)
 HANKEL_COLUMNS = 60         # target width (block rows x channels) of the pencil's Hankel matrix
-DECAY_HANKEL_COLUMNS = 120  # the same for free decays (poles of a branch cut beside a mode)
+DECAY_HANKEL_COLUMNS = 200  # the same for free decays (poles of a branch cut beside a mode)
+NOISE_FLOOR_FACTOR = 10.0   # free decays: singular values above this times the noise floor count
+CLEAN_FLOOR = 1e-9          # a record whose noise floor is below this (relative) is clean
 EXTRA_ORDER = 4             # poles beyond 2 per mode (white-noise method): aerodynamic states, noise
-DECAY_EXTRA_ORDER = 32      # free decays: the oscillatory aerodynamic poles of the per-group fits
-                            # (6-24 per group) must not be taken for, or corrupt, the structural ones
+DECAY_EXTRA_ORDER = 40      # free decays: the oscillatory aerodynamic poles of the per-group fits
+                            # (6-24 free and 8 per resolved cut) must not be taken for, or corrupt,
+                            # the structural ones (bench.verify_timedomain tables it against order)
 LAG_PERIODS = 24            # default correlation lags, reference periods (white-noise method)
 REFINE_STEPS = 100          # Levenberg-Marquardt trials on the pencil's poles (free-decay method)
 REFINE_XTOL = 1e-10         # stop when a step moves the modal poles less than this, relative
@@ -141,18 +144,27 @@ class _Poles:
 
 
 def identify_decay(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None = None,
-                   extra_order: int = DECAY_EXTRA_ORDER, expected: dict | None = None) -> list:
+                   extra_order: int = DECAY_EXTRA_ORDER, expected: dict | None = None,
+                   band: tuple | None = None) -> list:
     """Modes of a free decay (or growth) record alpha (n_t, N) -> [ModeEstimate] in basis order.
+
+    band: (lo, hi) frequency ratios omega / omega_0 the modes lie in (e.g. the blade frequency
+    range widened by the aerodynamic shift); poles outside are the record's other content and
+    never taken for a mode.  Default: any frequency.
 
     expected: optional {label: d + i nu} (e.g. the model's eigenvalues).  With it, a group in
     which fewer modes are visible than it holds (an unstable run: the growing mode outgrows its
     decaying partner by many orders of magnitude) gives the modes it resolves, matched to the
     nearest expected value, and NaN for the others instead of failing."""
     q, dt, basis = _coordinates(angle, dt_tau, k_ref, basis)
+    if band is not None and not (0 <= band[0] < band[1]):
+        raise ValueError(f"band must be (lo, hi) with 0 <= lo < hi, got {band}")
+    window = None if band is None else (band[0] * k_ref, band[1] * k_ref)
     out = []
     for g, group in enumerate(basis.groups):
         poles = _fit_group(q[:, group], dt, len(group), extra_order, basis.labels[g], True,
-                           allow_fewer=expected is not None, columns=DECAY_HANKEL_COLUMNS)
+                           allow_fewer=expected is not None, columns=DECAY_HANKEL_COLUMNS,
+                           window=window)
         out += _estimates(poles, g, basis, k_ref, expected)
     return _in_basis_order(out, basis)
 
@@ -260,20 +272,37 @@ def _correlations(y, n_lag):
 
 
 def _fit_group(y, dt, n_modes, extra_order, labels, refine=False, allow_fewer=False,
-               columns=HANKEL_COLUMNS) -> _Poles:
+               columns=HANKEL_COLUMNS, window=None) -> _Poles:
     """_fit_exponentials for the coordinates of one group; a failure of the linear algebra
     (which only a record that is no sum of exponentials should cause) as a ValueError."""
     try:
-        return _fit_exponentials(y, dt, n_modes, extra_order, refine, allow_fewer, columns)
+        return _fit_exponentials(y, dt, n_modes, extra_order, refine, allow_fewer, columns,
+                                 window)
     except np.linalg.LinAlgError as e:
         raise ValueError(f"identification of {', '.join(labels)} failed ({e}): the record is "
                          f"not a sum of {2 * n_modes + extra_order} exponentials") from e
 
 
+def _hankel_svd(y, order, columns):
+    """Singular values and right vectors of the block-Hankel matrix of y (n, ch), about
+    `columns` wide: block rows [y_t, ..., y_{t+rows-1}] every `stride` samples (overlapping
+    rows still use every sample while the QR, then an SVD of its small R, stays cheap)."""
+    n, ch = y.shape
+    rows = min(n // 2, max(-(-order // ch) + 2, -(-columns // ch)))
+    stride = max(1, min(rows // 4, (n - rows + 1) // (rows * ch)))
+    windows = sliding_window_view(y, rows, axis=0)[::stride]
+    if (rows - 1) * ch < order or windows.shape[0] < order:
+        raise ValueError(f"record too short: {n} decimated samples cannot resolve {order} poles")
+    r = np.linalg.qr(windows.transpose(0, 2, 1).reshape(windows.shape[0], -1), mode="r")
+    _, sv, vh = np.linalg.svd(r)
+    return sv, vh
+
+
 def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=False,
-                      columns=HANKEL_COLUMNS) -> _Poles:
+                      columns=HANKEL_COLUMNS, window=None) -> _Poles:
     """Matrix pencil on y (n, ch) ~ sum_i R_i exp(s_i dt t); keep the n_modes poles of largest
-    energy among the oscillating ones of positive frequency (|Re s| < Im s).
+    energy among the oscillating ones of positive frequency (|Re s| < Im s), with Im s in
+    `window` (1/tau) when given.
 
     refine: Levenberg-Marquardt steps on all the pencil's poles together (all amplitudes
     projected out: variable projection) while the residual falls; the final linearisation gives
@@ -287,17 +316,22 @@ def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=Fal
     peak = np.abs(y).max()
     if peak > 0:
         y = y / peak                             # the poles do not depend on the scale
-    rows = min(n // 2, max(-(-order // ch) + 2, -(-columns // ch)))
-    # block-Hankel rows [y_t, ..., y_{t+rows-1}] every `stride` samples: overlapping rows still
-    # use every sample while the QR (then an SVD of its small R) stays cheap and accurate
-    stride = max(1, min(rows // 4, (n - rows + 1) // (rows * ch)))
-    windows = sliding_window_view(y, rows, axis=0)[::stride]
-    if (rows - 1) * ch < order or windows.shape[0] < order:
-        raise ValueError(f"record too short: {n} decimated samples cannot resolve {order} poles")
+    sv, vh = _hankel_svd(y, order, columns)
     if not peak > 0:
         raise ValueError("the record is identically zero: no modes to identify")
-    r = np.linalg.qr(windows.transpose(0, 2, 1).reshape(windows.shape[0], -1), mode="r")
-    w = np.linalg.svd(r)[2][:order].T
+    if refine and sv.size >= order + 8:
+        # no more poles than the record resolves above its noise floor (the median singular
+        # value beyond the order): on a clean record every pole there is, on a noisy one the
+        # extra order would only fit the noise, and the wide Hankel matrix that separates a
+        # heavily damped mode from a cut's poles on a clean record understates the variance
+        # on a noisy one (measured: 6.6 sigma at width 200, 2.1 at 60)
+        floor = np.median(sv[order:])
+        if columns > HANKEL_COLUMNS and floor > CLEAN_FLOOR * sv[0]:
+            sv, vh = _hankel_svd(y, order, HANKEL_COLUMNS)
+            floor = np.median(sv[order:]) if sv.size >= order + 8 else 0.0
+        order = int(np.clip(np.sum(sv > NOISE_FLOOR_FACTOR * floor), 2 * n_modes + EXTRA_ORDER,
+                            order))
+    w = vh[:order].T
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.log(np.linalg.eigvals(_lstsq(w[:-ch], w[ch:]))) / dt
     s = s[np.isfinite(s)]                        # a zero eigenvalue is no exponential
@@ -310,6 +344,8 @@ def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=Fal
                   / gram_inv.diagonal().real)
     energy[~np.isfinite(energy)] = -1.0          # a column the fit cannot use
     energy[np.abs(s.real) >= s.imag] = -1.0      # not an oscillating mode of positive frequency
+    if window is not None:
+        energy[(s.imag < window[0]) | (s.imag > window[1])] = -1.0
     pick = np.argsort(energy)[::-1][:n_modes]
     if allow_fewer:
         pick = pick[energy[pick] > 0]

@@ -115,12 +115,13 @@ def run(cfg: RunConfig, tables=None):
     if cfg.excitation == "eo":
         rec.modes_identified = []
     else:
+        options = {} if method == "noise" else {"band": mode_band(structure)}
         ident = identify_noise if method == "noise" else identify_decay
-        rec.modes_identified = ident(angle, cfg.dt, k_ref, basis)
+        rec.modes_identified = ident(angle, cfg.dt, k_ref, basis, **options)
         window = cfg.window or min(cfg.duration / 2, 40 * 2 * np.pi / k_ref)
         if window < cfg.duration:
             rec.track = damping_track(angle, cfg.dt, k_ref, window, method=method, basis=basis,
-                                      seconds_per_tau=cfg.scales.seconds_per_tau)
+                                      seconds_per_tau=cfg.scales.seconds_per_tau, **options)
     rec.references = references(structure, aero, k_ref, rec)
     loc = root_locus(structure, aero, k_ref)
     rec.root_locus = {"k": float(loc.k), "ibpa_deg": np.asarray(loc.ibpa_deg).tolist(),
@@ -638,21 +639,28 @@ def _warm():
     return True
 
 
-def _identify_job(angle, dt, k_ref, period, method, expected):
+def mode_band(structure) -> tuple:
+    """Frequency ratios omega / omega_0 the structural modes lie in: the blade frequency range
+    widened as the fit band (timedomain.rfa.band_for); what identify_decay takes for a mode."""
+    from .timedomain import band_for
+    return band_for(structure.freq_ratio, 1.0)
+
+
+def _identify_job(angle, dt, k_ref, period, method, expected, band=None):
     """In the identification worker: [(label, d, f, d_std, f_std)] of one window."""
     from .identify import ModalBasis, identify_decay, identify_noise
     basis = ModalBasis.travelling_waves(angle.shape[1], period)
     if method == "noise":
         modes = identify_noise(angle, dt, k_ref, basis)
     else:
-        modes = identify_decay(angle, dt, k_ref, basis, expected=expected)
+        modes = identify_decay(angle, dt, k_ref, basis, expected=expected, band=band)
     return [(m.label, m.damping, m.frequency, m.damping_std, m.frequency_std) for m in modes]
 
 
-def _track_job(angle, dt, k_ref, period, method, expected):
+def _track_job(angle, dt, k_ref, period, method, expected, band=None):
     """_identify_job and the worker's seconds for it (the cost that sets the track's stride)."""
     t0 = time.perf_counter()
-    rows = _identify_job(angle, dt, k_ref, period, method, expected)
+    rows = _identify_job(angle, dt, k_ref, period, method, expected, band)
     return time.perf_counter() - t0, rows
 
 
@@ -669,11 +677,11 @@ class OnlineIdentification:
     the queued windows remain.  Memory: the last n_win samples and the summary record."""
 
     def __init__(self, n_blades, dt, k_ref, period, method, window_tau, step_tau, id_samples,
-                 expected, seconds_per_tau, track=True):
+                 expected, seconds_per_tau, track=True, band=None):
         from concurrent.futures import ProcessPoolExecutor
         from multiprocessing import get_context
         self.dt, self.k_ref, self.period, self.method = dt, k_ref, period, method
-        self.expected, self.to_s = expected, seconds_per_tau
+        self.expected, self.to_s, self.band = expected, seconds_per_tau, band
         self.n_win = int(round(window_tau / dt))
         self.n_step = max(1, int(round(step_tau / dt)))
         self.track = track
@@ -695,7 +703,7 @@ class OnlineIdentification:
 
     def _submit(self, angle):
         return self.pool.submit(_track_job, np.ascontiguousarray(angle), self.dt, self.k_ref,
-                                self.period, self.method, self.expected)
+                                self.period, self.method, self.expected, self.band)
 
     def _note_cost(self, seconds):
         """A window took `seconds` in the worker: the stride that keeps it under TRACK_DUTY."""
@@ -759,7 +767,7 @@ class OnlineIdentification:
             record = np.concatenate(self.id_parts)
             self.id_parts = []
             self.id_future = self.pool.submit(_identify_job, record, self.dt, self.k_ref,
-                                              self.period, self.method, self.expected)
+                                              self.period, self.method, self.expected, self.band)
 
     def poll(self):
         """Finished track windows [(time_s, labels, d, f)] in time order."""
@@ -917,7 +925,7 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
                     n, dt, setup.k_ref, sim.model.period, method, window, window / 2,
                     min(n_steps + 1, int(round(min(ID_SPAN_TAU, cfg.duration) / dt)) + 1),
                     {m.label: complex(m.damping, m.frequency) for m in eig}, to_s,
-                    track=window < cfg.duration)
+                    track=window < cfg.duration, band=mode_band(setup.structure))
             sim.reset(setup.initial)
             for k in setup.kicks:               # run's kicks are at tau = 0
                 sim.kick(k.blade, k.amplitude)

@@ -5,7 +5,7 @@ case's detunings are only defaults, the node's parameters override them.
 
 The model is the one `detune-sim run` uses: the aerodynamic tables of detune_sim.aero.tables
 (cascade solver at SWEEP_DISC, cached on disk) fitted per cell-phase group by
-detune_sim.timedomain.rfa.fit_aero.  Missing table samples are computed in worker processes, so
+detune_sim.timedomain.plan.fit_aero.  Missing table samples are computed in worker processes, so
 the node keeps publishing on its old model while a new one is planned; a cached case is fitted at
 once.  Timing changes only re-discretise (the fit is kept).
 
@@ -26,7 +26,8 @@ from detune_sim.aero.tables import SWEEP_DISC, RotorAero
 from detune_sim.geometry import Cascade
 from detune_sim.rotor import RotorStructure
 from detune_sim.timedomain.excitation import BladeState, pluck
-from detune_sim.timedomain.rfa import RotorFit, band_for, fit_aero, sample_points
+from detune_sim.timedomain.plan import fit_aero
+from detune_sim.timedomain.rfa import RotorFit, band_for, sample_points
 from detune_sim.timedomain.simulator import Scales, Simulator, StateBlock
 
 STEPS_PER_PERIOD = 40         # at least, per period of the stiffest blade

@@ -161,3 +161,20 @@ def test_no_overflow_or_linalg_error_on_spurious_poles():
         identify_decay(spike, 0.1, 1.0)
     with pytest.raises(ValueError, match="identically zero"):
         identify_decay(np.zeros((3000, N)), 0.1, 1.0)
+
+
+def test_band_keeps_a_strong_out_of_band_oscillation_from_being_taken_for_a_mode():
+    """A clean record of one weakly excited mode (s = -0.001 + 1.0i, amplitude 1e-3) beside a
+    strong decaying oscillation far below the blade frequencies (-0.03 + 0.7i, amplitude 1):
+    by energy alone the pencil takes the strong one; with the band of the blade frequencies
+    the mode comes out to rounding."""
+    from detune_sim.identify import _fit_exponentials
+    t = np.arange(600) * 0.7
+    mode, other = -0.001 + 1.0j, -0.03 + 0.7j
+    y = (1e-3 * np.exp(mode * t) + np.exp(other * t))[:, None]
+    found = _fit_exponentials(y, 0.7, 1, 8, refine=True)
+    assert abs(found.s[0] - other) < 1e-9
+    found = _fit_exponentials(y, 0.7, 1, 8, refine=True, window=(0.82, 1.18))
+    assert abs(found.s[0] - mode) < 1e-9
+    with pytest.raises(ValueError, match="band"):
+        identify_decay(np.ones((1000, N)), DT, 1.0, band=(1.2, 0.8))

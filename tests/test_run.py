@@ -75,7 +75,7 @@ def _model_and_exact(case, k_ref):
     from detune_sim.cases import CALIBRATED, build
     from detune_sim.continuation import continued_roots
     from detune_sim.timedomain import build_state_space
-    from detune_sim.timedomain.rfa import fit_aero
+    from detune_sim.timedomain.plan import fit_aero
 
     cascade, structure = build(case, CALIBRATED)
     aero = RotorAero(cascade, 12, COARSE)
@@ -88,15 +88,17 @@ def _model_and_exact(case, k_ref):
     return fit, model, exact, gaps
 
 
-@pytest.mark.parametrize("case, k_ref", [(1, 1.0), (3, 1.0), (5, 1.0), (3, 0.9)])
+@pytest.mark.parametrize("case, k_ref", [(1, 1.0), (3, 1.0), (5, 1.0), (3, 0.9), (1, 0.95)])
 def test_time_domain_eigenvalues_vs_exact_continued_roots(case, k_ref):
     """The model's eigenvalues converge to the roots of the continued cascade aerodynamics
     (continuation.py, an independent use of the same tables): acceptance of the time-domain
     issue, on coarse aerodynamics: every mode within 1e-4 in d and nu, the least stable within
     max(5 % |d|, 2e-5), the verdict of p-k, no unstable aerodynamic (non-structural) eigenvalue.
-    Case 3 at k_ref = 0.9 has a mode 0.005 below its group's resonance crossing."""
+    Case 3 at k_ref = 0.9 has a mode 0.005 below its group's resonance crossing, case 1 at 0.95
+    one 0.006 above it."""
     _, model, exact, gaps = _model_and_exact(case, k_ref)
     modes = model.modes()
+    assert modes.selection == "roots"
     assert exact.converged.sum() >= 11 and gaps.max() < 1e-4
     least = exact.least_stable()
     d_model = modes.p.real.max()
@@ -112,7 +114,7 @@ def test_mode_beside_a_crossing_needs_the_resolved_cut(monkeypatch):
     """Case 3, k_ref = 0.9 (coarse): with the crossing resolved by a cut leaning away from the
     mode the model is within 1e-4 of every exact root (measured 7.8e-6); leaving the needle
     out instead, as for a crossing far from every mode, leaves that mode 1.1e-3 off."""
-    from detune_sim.timedomain import rfa
+    from detune_sim.timedomain import plan, rfa
 
     fit, _, _, gaps = _model_and_exact(3, 0.9)
     assert [g.n_branch for g in fit.groups] == [0, 0, 0, 2 * rfa.BRANCH_POLES]
@@ -121,6 +123,40 @@ def test_mode_beside_a_crossing_needs_the_resolved_cut(monkeypatch):
     upper = cut[cut.imag > 0]                  # the mode lies below k_cr: the cut leans up
     assert upper.size == rfa.BRANCH_POLES and np.all(upper.imag > k_cr) and np.all(cut.real < 0)
     assert gaps.max() < 1e-4
-    monkeypatch.setattr(rfa, "cut_leans", lambda *args: [0] * len(args[-1]))
+    monkeypatch.setattr(plan, "cut_leans", lambda *args: [0] * len(args[-1]))
     fit, _, _, gaps = _model_and_exact(3, 0.9)
     assert all(g.n_branch == 0 for g in fit.groups) and gaps.max() > 5e-4
+
+
+def test_structural_modes_are_the_continued_roots_not_the_largest_residues(monkeypatch):
+    """Case 1, k_ref = 0.95 (coarse): the sigma = +90 mode lies 0.006 above its crossing and
+    shares its residue with a root of the cut (d ~ -3e-2, the larger residue).  The modes are
+    the model's roots continued from its p-k roots (measured within 2.3e-6 of every exact
+    root); picking by residue alone, the fallback, takes the cut's root (1.5e-2 off)."""
+    from detune_sim.timedomain import statespace
+
+    _, model, _, gaps = _model_and_exact(1, 0.95)
+    assert model.modes().selection == "roots" and gaps.max() < 1e-4
+    monkeypatch.setattr(statespace, "structural_roots", lambda *args: None)
+    _, model, _, gaps = _model_and_exact(1, 0.95)
+    assert model.modes().selection == "residue" and gaps.max() > 1e-2
+
+
+def test_a_fit_whose_coupled_model_is_unstable_in_an_aerodynamic_pole_is_refitted(monkeypatch):
+    """Case 3, k_ref = 1.2 (coarse): the first fit of the pi pair group gives the coupled model
+    an unstable eigenvalue that is no structural mode (a free pole coupling with the blades);
+    plan.fit_aero fits that group again with another number of poles, and the model it returns
+    has none, with every mode still within 1e-4 of the exact roots."""
+    from detune_sim.timedomain import plan
+    from detune_sim.timedomain.statespace import build_state_space, unstable_groups
+
+    seen = []
+    check = plan.unstable_groups
+    monkeypatch.setattr(plan, "unstable_groups", lambda model: seen.append(check(model))
+                        or seen[-1])
+    fit, model, _, gaps = _model_and_exact(3, 1.2)
+    assert seen[0] == {3} and seen[-1] == set() and len(seen) == 2
+    assert unstable_groups(model) == set() and gaps.max() < 1e-4
+    monkeypatch.setattr(plan, "MAX_REFITS", 0)
+    fit, model, _, _ = _model_and_exact(3, 1.2)
+    assert unstable_groups(model) == {3}

@@ -107,7 +107,7 @@ def test_vector_fit_keeps_fixed_poles_and_recovers_the_free_ones():
 
 def test_branch_cut_leaning_away_continues_the_square_root():
     """G(s) = sqrt(s - i k_cr) + a pole: the continuation from the axis below k_cr into
-    Re s < 0 is the principal branch there.  Fitted on the axis (samples as fit_aero takes them),
+    Re s < 0 is the principal branch there.  Fitted on the axis (samples as plan.fit_aero takes them),
     with the fixed poles of a cut leaning away from the evaluation points (+1), the model's
     value at mode-like points (damping 0.005-0.02, 0.005-0.02 below k_cr) converges to it with
     the free poles (measured 1.6e-4, 4.8e-5, 5.9e-6 relative at 6, 10, 14); a cut leaning
@@ -195,6 +195,8 @@ def test_state_space_eigenvalues_match_exact_frequency_domain_roots(structure, p
     model = build_state_space(structure, exact_fit(aero), k_ref)
     assert model.period == period
     modes = model.modes()
+    assert modes.selection == "roots"             # the continued p-k roots, all eigenvalues
+    assert_allclose(np.sort_complex(model.seeds), np.sort_complex(modes.s), rtol=1e-9)
     exact = exact_roots(structure, aero, k_ref, period)
     assert exact.size == N
     gap = np.abs(modes.s[:, None] - exact[None, :]).min(axis=1)

@@ -8,6 +8,7 @@ _EXPORTS = {
     "excitation": ("BladeState", "EngineOrderForcing", "Kick", "pluck", "random_state",
                    "travelling_wave", "white_noise", "EXCITATIONS"),
     "integrate": ("MAX_OMEGA_DT", "Stepper", "check_time_step"),
+    "plan": ("fit_aero",),
     "rfa": ("GroupFit", "RotorFit", "band_for", "fit_rotor", "sample_points"),
     "simulator": ("Scales", "Simulator", "StateBlock", "simulate"),
     "statespace": ("Modes", "StateSpaceModel", "build_state_space"),

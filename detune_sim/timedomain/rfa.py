@@ -19,18 +19,21 @@ fixed lattice of k (multiples of DK) so runs at neighbouring k_ref share cached 
 
 Branch points.  Where an allowed phase of group q sits on an acoustic resonance (aero.resonance)
 at k_cr, G_q has a square-root branch point at s = i k_cr, and its continuation into Re s < 0
-(where the damped eigenvalues lie) needs a cut.  If the group's nearest mode is NEEDLE or more
-from k_cr, the samples within NEEDLE are simply left out.  Nearer, the crossing is resolved: the
-fit gets BRANCH_POLES fixed poles on a straight cut from i k_cr into Re s < 0 (distances
+(where the damped eigenvalues lie) needs a cut.  If the group's nearest mode is RESOLVE_WITHIN
+or more from k_cr, the samples within NEEDLE are simply left out.  Nearer, the crossing is
+resolved: the fit gets BRANCH_POLES fixed poles on a straight cut from i k_cr into Re s < 0 (distances
 geometric from BRANCH_NEAR to BRANCH_FAR: the clustering of Trefethen's "lightning"
 approximations), extra samples CLUSTER on both sides of k_cr, and leaves out only those within
 NEEDLE_RESOLVED.  A rational model follows the continued function only away from its cut, and
 the eigenvalue a mode must have is the root continued from its own side of k_cr
 (continuation.py): so the cut leaves the axis at BRANCH_ANGLE, leaning away from the group's
-nearest mode (cut_leans).  tests/test_timedomain.py checks this on sqrt(s - i k_cr) itself,
+nearest mode (plan.cut_leans).  tests/test_timedomain.py checks this on sqrt(s - i k_cr) itself,
 tests/test_run.py on case 3 at k_ref = 0.9 (a mode 0.005 below k_cr with |Re s| = 0.008: 1.1e-3
 from the exact root with the needle left out, 8e-6 with the cut; a horizontal cut, measured
-once, only reached 2e-4 even with 30 poles).
+once, only reached 2e-4 even with 30 poles).  RESOLVE_WITHIN: with 0.015 (the needle) a heavily
+damped mode 0.020 from its crossing (case 3, k_ref = 1.05, d = -0.016) was 4.2e-4 off; with
+0.04 every mode of the five cases at k_ref 0.9 .. 1.2 in steps of 0.05 is within 3e-5
+(bench.verify_timedomain).
 
 The number of free poles is raised (ORDERS) until the error on held-out samples (every other
 sample, the fit using the rest) is at most `tol` of max |G| over the rotor; the chosen order is
@@ -45,6 +48,7 @@ from .vectfit import PoleResidueFit, vector_fit
 BAND_LOW, BAND_HIGH = 0.82, 1.18   # band edges on the lowest / highest blade frequency f k_ref
 DK = 0.005                         # lattice of sample k
 NEEDLE = 0.015                     # half-width (in k) left out around a crossing with no mode
+RESOLVE_WITHIN = 0.04              # a crossing this near (in k) a mode of its group is resolved
 NEEDLE_RESOLVED = 1e-3             # the same around a crossing resolved by a cut
 CLUSTER = np.geomspace(NEEDLE_RESOLVED, DK, 8)   # extra samples at k_cr -/+ CLUSTER there
 BRANCH_POLES = 8                   # fixed poles along each cut
@@ -156,15 +160,20 @@ def sample_points(band) -> np.ndarray:
 
 
 def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
-              orders=ORDERS) -> RotorFit:
+              orders=ORDERS, cluster=None, skip=None) -> RotorFit:
     """Fit samples a[i] = A(k[i]) (n_k, N, N), k > 0 increasing, repeating every `period` blades.
 
     crossings: (k, beta_deg) or (k, beta_deg, lean) where a group phase sits on an acoustic
     resonance (aero.tables.group_crossings).  lean 0 (default): the samples within NEEDLE are
     left out; +1 / -1: the crossing is resolved by fixed poles on a cut leaning towards higher /
-    lower frequency and only NEEDLE_RESOLVED is left out (cut_leans).
+    lower frequency and only NEEDLE_RESOLVED is left out (plan.cut_leans).
     tol: held-out error goal (default TOL_TUNED for P = 1, TOL_ALTERNATE for P = 2; 3e-3 for
     P = 2 left the least-stable mode of case 5 1e-4 from the exact root on coarse tables).
+    skip: {q: orders} the numbers of free poles group q must not take (plan.fit_aero: the
+    orders whose model had an unstable aerodynamic eigenvalue).
+    cluster: (n_k,) bool, the samples added about resolved crossings (plan.fit_aero); a group fits
+    only those about its own cuts, so the other groups' fits are those of the lattice alone
+    (another group's cluster once gave a group without crossings an unstable coupled pole).
     """
     k = np.asarray(k, dtype=float)
     a = np.asarray(a, dtype=complex)
@@ -176,6 +185,10 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
         raise ValueError(f"period must be 1 or 2, got {period}")
     tol = (TOL_TUNED if period == 1 else TOL_ALTERNATE) if tol is None else float(tol)
     crossings = [(float(c[0]), float(c[1]), int(c[2]) if len(c) > 2 else 0) for c in crossings]
+    cluster = np.zeros(k.size, bool) if cluster is None else np.asarray(cluster, bool)
+    if cluster.shape != k.shape:
+        raise ValueError(f"cluster must be a ({k.size},) mask, got {cluster.shape}")
+    extra = np.concatenate([cluster, cluster[::-1]])         # on both sides of the band
     g = group_matrices(a, period)                            # (n_k, M, P, P)
     m = g.shape[1]
     scale = np.abs(g).max()
@@ -189,12 +202,16 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
         # the mirror side holds conj G_(M-q): its cut is the mirror image of that group's
         cuts = ([(kc, lean) for kc, ph, lean in crossings if _same_phase(ph, beta)]
                 + [(-kc, -lean) for kc, ph, lean in crossings if _same_phase(ph, -beta)])
-        keep = np.ones(kk.size, bool)
+        own = np.zeros(kk.size, bool)
+        for kc, lean in cuts:
+            own |= bool(lean) & (np.abs(kk - kc) <= CLUSTER.max() * (1 + 1e-9))
+        keep = ~extra | own
         for kc, lean in cuts:
             keep &= np.abs(kk - kc) >= (NEEDLE_RESOLVED if lean else NEEDLE) * (1 - 1e-9)
         fixed = np.concatenate([branch_poles(kc, lean) for kc, lean in cuts if lean]
                                or [np.zeros(0)])
-        groups.append(_fit_group(q, beta, mirror == q, s, h, keep, scale, tol, orders,
+        mine = tuple(n for n in orders if n not in (skip or {}).get(q, ()))
+        groups.append(_fit_group(q, beta, mirror == q, s, h, keep, scale, tol, mine or orders,
                                  tuple(kc for kc, _ in cuts), fixed))
     return RotorFit(a.shape[1], period, (float(k[0]), float(k[-1])), tuple(groups), tol, k.size)
 
@@ -240,77 +257,3 @@ def aero_period(a, rtol: float = 1e-9) -> int:
     a = np.asarray(a, dtype=complex)
     shifted = np.roll(np.roll(a, 1, axis=-1), 1, axis=-2)
     return 1 if np.allclose(shifted, a, rtol=0, atol=rtol * np.abs(a).max()) else 2
-
-
-def fit_aero(aero, structure, k_ref: float, band=None, tol: float | None = None,
-             workers: int = 1) -> RotorFit:
-    """Sample ``aero`` (callable k -> (N, N), or aero.tables.RotorAero, whose many() computes in
-    `workers` processes and whose cascade gives the resonance crossings) on the lattice covering
-    `band` (default band_for the structure at k_ref), and CLUSTER about each crossing, and fit
-    it.  The group period is 2 if the aerodynamics or the structure alternate, else 1."""
-    from ..aero.tables import group_crossings     # aerodynamics: one floor below
-
-    band = band_for(structure.freq_ratio, k_ref) if band is None else band
-    k = sample_points(band)
-    a = _sample(aero, k, workers, structure.n_blades)
-    period = aero_period(a)
-    if period == 1 and not structure.repeats(1) and structure.n_blades % 2 == 0 \
-            and structure.repeats(2):
-        period = 2
-    crossings = (group_crossings(aero.cascade, structure.n_blades, period, k[0], k[-1])
-                 if hasattr(aero, "cascade") else ())
-    if crossings:
-        leans = cut_leans(structure, k, a, k_ref, period, crossings)
-        crossings = [(kc, ph, lean) for (kc, ph), lean in zip(crossings, leans)]
-        near = [kc + sign * CLUSTER for kc, _, lean in crossings if lean for sign in (-1, 1)]
-        if near:
-            near = np.concatenate(near)
-            k = np.unique(np.round(np.concatenate([k, near[(near > k[0]) & (near < k[-1])]]), 12))
-            a = _sample(aero, k, workers, structure.n_blades)
-    return fit_rotor(k, a, period, crossings, tol)
-
-
-def _sample(aero, k, workers, n_blades):
-    if hasattr(aero, "many"):
-        a = aero.many(k, workers)
-    else:
-        a = np.array([np.asarray(aero(x), dtype=complex) for x in k])
-    if a.ndim != 3 or a.shape[1:] != (n_blades,) * 2:
-        raise ValueError(f"aero(k) must return ({n_blades}, {n_blades}) matrices, got {a.shape[1:]}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError("aero(k) returned non-finite values on the band")
-    return a
-
-
-def cut_leans(structure, k, a, k_ref: float, period: int, crossings) -> list:
-    """For each crossing (k_cr, beta_deg): 0 if the group's nearest mode is NEEDLE or more from
-    k_cr (the needle is left out), else the lean of a cut away from it: +1 (towards higher
-    frequency) if it lies below k_cr, -1 above.  The modes are p-k roots at k_ref with A
-    interpolated linearly between the samples (k, a); a mode belongs to the cell phase that
-    carries most of its shape (with non-repeating structure: the nearest mode of any phase)."""
-    from ..stability import k_method, p_k_method     # analyses at real k: one floor below
-
-    def interpolated(x):                                     # linear in k, clamped
-        i = int(np.clip(np.searchsorted(k, x) - 1, 0, k.size - 2))
-        w = float(np.clip((x - k[i]) / (k[i + 1] - k[i]), 0.0, 1.0))
-        return (1.0 - w) * a[i] + w * a[i + 1]
-
-    try:
-        roots = p_k_method(structure, interpolated, k_ref, tol=1e-8)
-    except RuntimeError:
-        roots = k_method(structure, interpolated, k_ref)
-    k_mode = k_ref * roots.frequency
-    n = structure.n_blades
-    m = n // period
-    v = roots.shapes.reshape(m, period, -1)                  # (cell, blade in cell, mode)
-    phases = np.exp(-2j * np.pi * np.outer(np.arange(m), np.arange(m)) / m)   # (q, cell)
-    share = (np.abs(np.einsum("qc,cpj->qpj", phases, v)) ** 2).sum(axis=1)    # (q, mode)
-    owner = np.argmax(share, axis=0)                         # group index q of each mode
-    leans = []
-    for kc, ph in crossings:
-        q = int(round(ph / 360.0 * m)) % m
-        mine = owner == q if structure.repeats(period) else np.ones(k_mode.size, bool)
-        pool = k_mode[mine] if mine.any() else k_mode
-        nearest = pool[np.argmin(np.abs(pool - kc))]
-        leans.append(0 if abs(nearest - kc) >= NEEDLE else (1 if nearest < kc else -1))
-    return leans

@@ -15,7 +15,8 @@ from ..rotor import RotorStructure
 from ..checks import blade_index, finite, positive
 from .excitation import BladeState, EngineOrderForcing, white_noise
 from .integrate import BlockStepper, Stepper, check_time_step
-from .rfa import RotorFit, fit_aero
+from .plan import fit_aero
+from .rfa import RotorFit
 from .statespace import StateSpaceModel, build_state_space
 
 
@@ -88,7 +89,7 @@ class StateBlock:
 class Simulator:
     """Rotor in the time domain, stepped in blocks.
 
-    aero: a ready RotorFit, or what timedomain.rfa.fit_aero samples (a callable k -> (N, N)
+    aero: a ready RotorFit, or what timedomain.plan.fit_aero samples (a callable k -> (N, N)
     complex moment matrix, or an aero.tables.RotorAero) on `band` (default rfa.band_for).
     forcing: optional EngineOrderForcing applied on every step; seed: for white noise.
     stepper: "block" (BlockStepper, in the cell-phase basis; needs a structure that repeats with

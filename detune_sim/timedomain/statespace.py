@@ -34,6 +34,8 @@ from ..stability import AERO_FACTOR
 from .rfa import RotorFit
 
 BLOCK_CHECK = 1e-9      # largest off-block coupling (relative) accepted for the block form
+NEWTON_STEPS = 50       # Newton iterations for a structural root (structural_roots)
+SEED_MATCH = 1e-7       # a seed is the eigenvalue within this (relative) of it
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,7 @@ class Modes:
     shapes: np.ndarray
     labels: list
     k_ref: float
+    selection: str = "roots"      # "roots" (StateSpaceModel.seeds) or "residue" (the fallback)
 
     @property
     def p(self) -> np.ndarray:
@@ -86,6 +89,7 @@ class StateSpaceModel:
     basis: np.ndarray | None = None
     group_states: tuple = ()      # per group: indices of its aerodynamic states in x
     group_of: np.ndarray | None = None
+    seeds: np.ndarray | None = None   # the structural roots s of the model (structural_roots)
 
     @property
     def n_states(self) -> int:
@@ -130,32 +134,116 @@ class StateSpaceModel:
         return out
 
     def modes(self) -> "Modes":
-        """The N structural modes (Im s >= 0): per block (or for the whole model) the
-        eigenvalues with the largest residue from moment input to blade angle, as many as the
-        block has angle coordinates; labelled as identify.ModalBasis.travelling_waves(N, period)
-        labels them.  Computed once."""
+        """The N structural modes (Im s >= 0): the eigenvalues at the `seeds` (the model's own
+        roots continued from its p-k roots, structural_roots) when every seed is one, else per
+        block (or for the whole model) the eigenvalues with the largest residue from moment
+        input to blade angle, as many as the block has angle coordinates; labelled as
+        identify.ModalBasis.travelling_waves(N, period) labels them.  Computed once."""
         return self._once("_modes", self._modes)
 
     def _modes(self) -> "Modes":
         n = self.n_blades
         if self.basis is not None:
-            blocks = self.blocks()
-            found = [_structural(blk.a, blk.b, blk.c[:blk.coords.size], blk.coords.size)
-                     for blk in blocks]
-            s = np.concatenate([f[0] for f in found])
-            shapes = np.concatenate([self.basis[:, blk.coords] @ f[1]
-                                     for blk, f in zip(blocks, found)], axis=1)
+            parts = [(blk.a, blk.b, blk.c[:blk.coords.size], self.basis[:, blk.coords])
+                     for blk in self.blocks()]
         else:
-            s, shapes = _structural(self.a, self.b, self.c[:n], n)
+            parts = [(self.a, self.b, self.c[:n], np.eye(n))]
+        found, selection = _seeded(parts, self.seeds), "roots"
+        if found is None:
+            selection = "residue"
+            found = [_structural(a, b, c, c.shape[0]) for a, b, c, _ in parts]
+            found = (np.concatenate([f[0] for f in found]),
+                     np.concatenate([u @ f[1] for (*_, u), f in zip(parts, found)], axis=1))
+        s, shapes = found
         shapes = shapes / np.linalg.norm(shapes, axis=0)
         labels, order = label_modes(shapes, s.imag, self.period)
-        return Modes(s[order], shapes[:, order], [labels[i] for i in order], self.k_ref)
+        return Modes(s[order], shapes[:, order], [labels[i] for i in order], self.k_ref,
+                     selection)
 
     def eigenvalues(self) -> np.ndarray:
         """Every eigenvalue s (1/tau) of the model."""
         if self.basis is not None:
             return np.concatenate([np.linalg.eigvals(blk.a) for blk in self.blocks()])
         return np.linalg.eigvals(self.a)
+
+
+def unstable_groups(model: StateSpaceModel) -> set:
+    """Indices (into the fit's groups) of the groups owning an eigenvalue with Re s > 0 that is
+    not a structural mode: an instability of the fit, not of the rotor.  Per block when the
+    model has blocks, else by where the eigenvector's aerodynamic states are largest."""
+    structural = model.modes().s
+    tol = 1e-9 * np.abs(structural).max()
+
+    def spurious(ev):
+        return (ev.real > 0) & (ev.imag >= 0) & (
+            np.abs(ev[:, None] - structural[None, :]).min(axis=1) > tol)
+
+    if model.basis is not None:
+        return {g for g, blk in enumerate(model.blocks())
+                if spurious(np.linalg.eigvals(blk.a)).any()}
+    ev, v = np.linalg.eig(model.a)
+    return {int(np.argmax([np.linalg.norm(v[idx, i]) for idx in model.group_states]))
+            for i in np.flatnonzero(spurious(ev))}
+
+
+def _seeded(parts, seeds):
+    """(s, angle shapes) of the eigenvalues nearest the seeds, one each, if every seed is an
+    eigenvalue (to SEED_MATCH relative) and no eigenvalue is taken twice; else None."""
+    if seeds is None:
+        return None
+    values, shapes = [], []
+    for a, _, c, u in parts:
+        ev, v = np.linalg.eig(a)
+        keep = ev.imag >= 0
+        values.append(ev[keep])
+        shapes.append(u @ (c @ v[:, keep]))
+    values, shapes = np.concatenate(values), np.concatenate(shapes, axis=1)
+    pick = np.array([np.argmin(np.abs(values - x)) for x in seeds])
+    close = np.abs(values[pick] - seeds) <= SEED_MATCH * np.abs(seeds)
+    if not close.all() or np.unique(pick).size != pick.size:
+        return None
+    return values[pick], shapes[:, pick]
+
+
+def structural_roots(structure: RotorStructure, fit: RotorFit, k_ref: float):
+    """Roots s (1/tau) of the model's own characteristic matrix
+    Z(s) = I (s^2 + 2 g kappa s + kappa^2) - (8/pi) A_fit(s), one per p-k root of the same
+    fitted aerodynamics on the real axis: from it, Newton on the eigenvalue mu(s) of Z(s) that
+    carries the mode (followed by its shape; mu' = u^H Z' v for the left and right eigenvectors,
+    u^H v = 1), which leaves the other modes' roots out of the step.  The exact reference
+    (continuation.py) defines a structural mode the same way.  A mode next to a resolved branch
+    cut shares its residue with a root of the cut, so the residue alone can pick the wrong one.
+    None if p-k or a Newton iteration does not converge."""
+    from ..stability import p_k_method        # analyses at real k: one floor below
+
+    inertia = structure.inertia
+    kappa = structure.freq_ratio * k_ref
+    damp = 2 * structure.damping * kappa
+
+    def z(x):
+        return np.diag(inertia * (x * x + damp * x + kappa ** 2)) - AERO_FACTOR * fit(x)
+
+    try:
+        pk = p_k_method(structure, lambda k: fit(1j * k), k_ref, tol=1e-10)
+    except RuntimeError:
+        return None
+    roots = []
+    for x, shape in zip(k_ref * pk.p, pk.shapes.T):
+        for _ in range(NEWTON_STEPS):
+            mu, right = np.linalg.eig(z(x))
+            left = np.linalg.inv(right)                  # rows: left eigenvectors, u^H v = 1
+            mac = np.abs(shape.conj() @ right) / np.linalg.norm(right, axis=0)
+            j = int(np.argmax(mac))
+            h = 1e-6 * abs(x)
+            slope = left[j] @ ((z(x + h) - z(x - h)) / (2 * h)) @ right[:, j]
+            step = -mu[j] / slope
+            x, shape = x + step, right[:, j]
+            if abs(step) <= 1e-13 * abs(x):
+                break
+        else:
+            return None
+        roots.append(x)
+    return np.array(roots)
 
 
 def _structural(a, b, c_angle, count):
@@ -246,4 +334,5 @@ def build_state_space(structure: RotorStructure, fit: RotorFit, k_ref: float) ->
     c = np.concatenate([np.eye(2 * n, dim), moment])
     d = np.zeros((3 * n, n))
     basis, group_of = cell_basis(n, period) if structure.repeats(period) else (None, None)
-    return StateSpaceModel(a, b, c, d, n, k_ref, period, basis, tuple(groups), group_of)
+    return StateSpaceModel(a, b, c, d, n, k_ref, period, basis, tuple(groups), group_of,
+                           structural_roots(structure, fit, k_ref))

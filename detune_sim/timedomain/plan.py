@@ -1,0 +1,107 @@
+"""Planning the time-domain model of a rotor: sample its aerodynamic tables, resolve the
+resonance crossings next to modes, fit (timedomain.rfa) and check the coupled model.
+
+``fit_aero`` samples ``aero`` on the lattice covering the fit band, finds the acoustic-resonance
+crossings of each group (aero.tables.group_crossings), decides for each whether a mode of the
+group is near enough to resolve it with a cut and which way the cut leans (``cut_leans``), adds
+the cluster samples about the resolved ones and fits.  A rational fit is constrained on its band
+only; outside it, a lightly damped free pole with a large residue can couple with the blades into
+an unstable eigenvalue that the aerodynamics do not have (measured: cases 4 and 5 at
+k_ref = 1.05, +3.6e-3 at nu = 0.63).  So the coupled model is built (statespace) and each group
+with an unstable non-structural eigenvalue is fitted again with another number of free poles,
+up to MAX_REFITS times.
+"""
+import numpy as np
+
+from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, aero_period, band_for, fit_rotor, \
+    sample_points
+from .statespace import build_state_space, unstable_groups
+
+MAX_REFITS = 4      # refits of the groups whose coupled model has an unstable aerodynamic pole
+
+
+def fit_aero(aero, structure, k_ref: float, band=None, tol: float | None = None,
+             workers: int = 1) -> RotorFit:
+    """Sample ``aero`` (callable k -> (N, N), or aero.tables.RotorAero, whose many() computes in
+    `workers` processes and whose cascade gives the resonance crossings) on the lattice covering
+    `band` (default band_for the structure at k_ref), and rfa.CLUSTER about each resolved
+    crossing, fit it, and refit the groups whose model with `structure` is unstable in an
+    aerodynamic eigenvalue.  The group period is 2 if the aerodynamics or the structure
+    alternate, else 1."""
+    from ..aero.tables import group_crossings     # aerodynamics: one floor below
+
+    band = band_for(structure.freq_ratio, k_ref) if band is None else band
+    k = sample_points(band)
+    a = _sample(aero, k, workers, structure.n_blades)
+    period = aero_period(a)
+    if period == 1 and not structure.repeats(1) and structure.n_blades % 2 == 0 \
+            and structure.repeats(2):
+        period = 2
+    crossings = (group_crossings(aero.cascade, structure.n_blades, period, k[0], k[-1])
+                 if hasattr(aero, "cascade") else ())
+    cluster = None
+    if crossings:
+        leans = cut_leans(structure, k, a, k_ref, period, crossings)
+        crossings = [(kc, ph, lean) for (kc, ph), lean in zip(crossings, leans)]
+        near = [kc + sign * CLUSTER for kc, _, lean in crossings if lean for sign in (-1, 1)]
+        if near:
+            near = np.concatenate(near)
+            lattice = k
+            k = np.unique(np.round(np.concatenate([k, near[(near > k[0]) & (near < k[-1])]]), 12))
+            a = _sample(aero, k, workers, structure.n_blades)
+            cluster = ~np.isin(k, lattice)
+    skip = {}
+    for _ in range(MAX_REFITS + 1):
+        fit = fit_rotor(k, a, period, crossings, tol, cluster=cluster, skip=skip)
+        bad = unstable_groups(build_state_space(structure, fit, k_ref))
+        if not bad:
+            return fit
+        for q in bad:
+            skip.setdefault(q, set()).add(fit.groups[q].n_poles - fit.groups[q].n_branch)
+    return fit
+
+
+def _sample(aero, k, workers, n_blades):
+    if hasattr(aero, "many"):
+        a = aero.many(k, workers)
+    else:
+        a = np.array([np.asarray(aero(x), dtype=complex) for x in k])
+    if a.ndim != 3 or a.shape[1:] != (n_blades,) * 2:
+        raise ValueError(f"aero(k) must return ({n_blades}, {n_blades}) matrices, got {a.shape[1:]}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError("aero(k) returned non-finite values on the band")
+    return a
+
+
+def cut_leans(structure, k, a, k_ref: float, period: int, crossings) -> list:
+    """For each crossing (k_cr, beta_deg): 0 if the group's nearest mode is rfa.RESOLVE_WITHIN
+    or more from k_cr (the needle is left out), else the lean of a cut away from it: +1 (towards higher
+    frequency) if it lies below k_cr, -1 above.  The modes are p-k roots at k_ref with A
+    interpolated linearly between the samples (k, a); a mode belongs to the cell phase that
+    carries most of its shape (with non-repeating structure: the nearest mode of any phase)."""
+    from ..stability import k_method, p_k_method     # analyses at real k: one floor below
+
+    def interpolated(x):                                     # linear in k, clamped
+        i = int(np.clip(np.searchsorted(k, x) - 1, 0, k.size - 2))
+        w = float(np.clip((x - k[i]) / (k[i + 1] - k[i]), 0.0, 1.0))
+        return (1.0 - w) * a[i] + w * a[i + 1]
+
+    try:
+        roots = p_k_method(structure, interpolated, k_ref, tol=1e-8)
+    except RuntimeError:
+        roots = k_method(structure, interpolated, k_ref)
+    k_mode = k_ref * roots.frequency
+    n = structure.n_blades
+    m = n // period
+    v = roots.shapes.reshape(m, period, -1)                  # (cell, blade in cell, mode)
+    phases = np.exp(-2j * np.pi * np.outer(np.arange(m), np.arange(m)) / m)   # (q, cell)
+    share = (np.abs(np.einsum("qc,cpj->qpj", phases, v)) ** 2).sum(axis=1)    # (q, mode)
+    owner = np.argmax(share, axis=0)                         # group index q of each mode
+    leans = []
+    for kc, ph in crossings:
+        q = int(round(ph / 360.0 * m)) % m
+        mine = owner == q if structure.repeats(period) else np.ones(k_mode.size, bool)
+        pool = k_mode[mine] if mine.any() else k_mode
+        nearest = pool[np.argmin(np.abs(pool - kc))]
+        leans.append(0 if abs(nearest - kc) >= RESOLVE_WITHIN else (1 if nearest < kc else -1))
+    return leans
