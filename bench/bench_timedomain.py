@@ -40,6 +40,7 @@ def measure_case(case, repeats, n_steps):
     from detune_sim.cases import CALIBRATED, build
     from detune_sim.identify import ModalBasis, identify_decay
     from detune_sim.rotor import random_mistuning
+    from detune_sim.run import mode_band
     from detune_sim.timedomain import Simulator, pluck
     from detune_sim.timedomain.plan import fit_aero
 
@@ -76,8 +77,10 @@ def measure_case(case, repeats, n_steps):
     sim.reset(pluck(12, 0, 0.01))
     angle = sim.step(8000).angle                            # 400 tau
     basis = ModalBasis.travelling_waves(12, sim.model.period)
-    out["identify_8000_s"] = _median(lambda: identify_decay(angle, 0.05, 1.0, basis), repeats)
-    found = {m.label: m for m in identify_decay(angle, 0.05, 1.0, basis)}
+    band = mode_band(structure)                             # as `detune-sim run` identifies
+    out["identify_8000_s"] = _median(lambda: identify_decay(angle, 0.05, 1.0, basis, band=band),
+                                     repeats)
+    found = {m.label: m for m in identify_decay(angle, 0.05, 1.0, basis, band=band)}
     out["identify_max_error"] = max(abs(found[m.label].damping - m.damping)
                                     for m in sim.eigen_modes())
     return out

@@ -313,6 +313,8 @@ def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=Fal
     """
     n, ch = y.shape
     order = 2 * n_modes + extra_order
+    if refine:              # a short record (a track window) resolves fewer poles: no more
+        order = max(min(order, (n // 2 - 1) * ch, n - n // 2 + 1), 2 * n_modes + EXTRA_ORDER)
     peak = np.abs(y).max()
     if peak > 0:
         y = y / peak                             # the poles do not depend on the scale

@@ -213,8 +213,9 @@ def structural_roots(structure: RotorStructure, fit: RotorFit, k_ref: float):
     u^H v = 1), which leaves the other modes' roots out of the step.  The exact reference
     (continuation.py) defines a structural mode the same way.  A mode next to a resolved branch
     cut shares its residue with a root of the cut, so the residue alone can pick the wrong one.
-    None if p-k or a Newton iteration does not converge."""
-    from ..stability import p_k_method        # analyses at real k: one floor below
+    Where p-k does not converge, the k-method roots at k_ref start Newton.  None if a Newton
+    iteration does not converge."""
+    from ..stability import k_method, p_k_method     # analyses at real k: one floor below
 
     inertia = structure.inertia
     kappa = structure.freq_ratio * k_ref
@@ -223,10 +224,11 @@ def structural_roots(structure: RotorStructure, fit: RotorFit, k_ref: float):
     def z(x):
         return np.diag(inertia * (x * x + damp * x + kappa ** 2)) - AERO_FACTOR * fit(x)
 
+    axis = (lambda k: fit(1j * k))
     try:
-        pk = p_k_method(structure, lambda k: fit(1j * k), k_ref, tol=1e-10)
-    except RuntimeError:
-        return None
+        pk = p_k_method(structure, axis, k_ref, tol=1e-10)
+    except RuntimeError:    # p-k cycles next to a cusp (case 1, k_ref = 0.85): the k-method
+        pk = k_method(structure, axis, k_ref)      # roots at k_ref start Newton instead
     roots = []
     for x, shape in zip(k_ref * pk.p, pk.shapes.T):
         for _ in range(NEWTON_STEPS):
