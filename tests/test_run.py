@@ -160,3 +160,33 @@ def test_a_fit_whose_coupled_model_is_unstable_in_an_aerodynamic_pole_is_refitte
     monkeypatch.setattr(plan, "MAX_REFITS", 0)
     fit, model, _, _ = _model_and_exact(3, 1.2)
     assert unstable_groups(model) == {3}
+
+
+def test_modes_where_p_k_cycles_next_to_a_cusp():
+    """Case 1, k_ref = 0.85 (coarse): p-k on the fitted aerodynamics does not converge (the
+    sigma = +120 mode sits 0.03 above its crossing), so the structural roots start from the
+    k-method roots.  The modes are then what a pluck shows: identified from the blade angles
+    alone, every mode within 1e-5 of the model, sigma = +120 unstable (d ~ +8.7e-3; the residue
+    fallback took a root of the cut at d = -5.2e-2 before)."""
+    from detune_sim import stability
+    from detune_sim.aero.tables import RotorAero
+    from detune_sim.cases import CALIBRATED, build
+    from detune_sim.identify import ModalBasis, identify_decay
+    from detune_sim.run import mode_band
+    from detune_sim.timedomain import Simulator, pluck
+    from detune_sim.timedomain.plan import fit_aero
+
+    cascade, structure = build(1, CALIBRATED)
+    fit = fit_aero(RotorAero(cascade, 12, COARSE), structure, 0.85)
+    with pytest.raises(RuntimeError, match="did not converge"):
+        stability.p_k_method(structure, lambda k: fit(1j * k), 0.85, tol=1e-10)
+    sim = Simulator(structure, fit, 0.85, 0.05)
+    assert sim.modes.selection == "roots"
+    model = dict(zip(sim.modes.labels, sim.modes.p))
+    assert model["sigma=+120"].real > 5e-3
+    sim.reset(pluck(12, 0, 0.01))
+    angle = np.concatenate([[sim.output()[:12]], sim.step(8000).angle])
+    found = identify_decay(angle, 0.05, 0.85, ModalBasis.travelling_waves(12, 1),
+                           band=mode_band(structure))
+    for m in found:
+        assert abs(m.damping - model[m.label].real) < 1e-5, m
