@@ -11,6 +11,7 @@ a fresh process (medians of --repeats inside it); results go to bench/results/ti
 """
 import argparse
 import json
+import statistics
 import os
 from pathlib import Path
 import subprocess
@@ -169,7 +170,10 @@ def main(argv=None):
                "warm": _fresh(["--planner", "1", cold_dir])}
     node_dir = tempfile.mkdtemp(prefix="detune_bench_cache_")
     try:
-        node = {"cold": _fresh(["--node", "5", node_dir]), "warm": _fresh(["--node", "5", node_dir])}
+        node = {"cold": _fresh(["--node", "5", node_dir])}
+        warm = [_fresh(["--node", "5", node_dir]) for _ in range(3)]   # DDS discovery varies
+        node["warm"] = {"case": 5, "seconds": statistics.median(w["seconds"] for w in warm),
+                        "samples": [w["seconds"] for w in warm]}
     except (subprocess.CalledProcessError, ImportError) as e:     # no rclpy: skipped
         node = {"error": str(e)}
     command = (f".venv/bin/python -m bench.bench_timedomain --repeats {args.repeats} "
