@@ -455,7 +455,11 @@ def _newton(fun, p0, tol, max_iter):
     return p, False, fun(p)[0]
 
 
-def _pk_group(inertia, stiffness, g_of_k, k_ref, tol=1e-13, max_iter=200):
+PK_RELAXATION = (1.0, 0.5, 0.25, 0.1, 0.03)     # p-k frequency updates tried in turn on aero
+
+
+def _pk_group(inertia, stiffness, g_of_k, k_ref, tol=1e-13, max_iter=200,
+              relaxation=(1.0,)):
     """p-k (stability.p_k_method's iteration, MAC tracking) for one group: (p (m,), vec (m, m))."""
     c = AERO_FACTOR / k_ref ** 2
 
@@ -467,20 +471,32 @@ def _pk_group(inertia, stiffness, g_of_k, k_ref, tol=1e-13, max_iter=200):
     p, vec = roots(1.0)
     out_p, out_v = p.copy(), vec.copy()
     for i in range(p.size):
-        pi, vi = p[i], vec[:, i]
-        for _ in range(max_iter):
-            if pi.imag <= 0.0:
-                raise RuntimeError(f"p-k: a mode frequency reached {pi.imag:.3g} <= 0")
-            pa, va = roots(pi.imag)
-            mac = np.abs(vi.conj() @ va) / np.linalg.norm(va, axis=0)
-            j = int(np.argmax(mac))
-            pn, vi = pa[j], va[:, j]
-            done = abs(pn - pi) <= tol * abs(pn)
-            pi = pn
-            if done:
-                break
+        for relax in relaxation:
+            # next to a cusp the plain iteration (relax 1) can cycle: |d nu_new / d nu| > 1
+            # where A has its square-root slope; under-relaxing the frequency at which A is
+            # taken converges to the same fixed point (case 1, k_ref = 0.85)
+            pi, vi, nu = p[i], vec[:, i], p[i].imag
+            failure = f"p-k iteration did not converge at k_ref = {k_ref}"
+            try:
+                for _ in range(max_iter):
+                    if not nu > 0.0:
+                        raise RuntimeError(f"p-k: a mode frequency reached {nu:.3g} <= 0")
+                    pa, va = roots(nu)
+                    mac = np.abs(vi.conj() @ va) / np.linalg.norm(va, axis=0)
+                    j = int(np.argmax(mac))
+                    pn, vi = pa[j], va[:, j]
+                    done = abs(pn - pi) <= tol * abs(pn) and abs(pn.imag - nu) <= tol * abs(pn)
+                    pi, nu = pn, nu + relax * (pn.imag - nu)
+                    if done:
+                        break
+                else:
+                    continue
+            except (RuntimeError, np.linalg.LinAlgError) as e:
+                failure = str(e)
+                continue
+            break
         else:
-            raise RuntimeError(f"p-k iteration did not converge at k_ref = {k_ref}")
+            raise RuntimeError(failure)
         out_p[i], out_v[:, i] = pi, vi
     return out_p, out_v
 
@@ -665,13 +681,23 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
         for mid in pk:
             g, i = mid
             f = fit(assign[mid], g)
-            try:
-                with np.errstate(all="ignore"):
-                    p, v = _pk_group(inertia, stiff_h, lambda k, f=f: f(k, n_nodes - 1)[0], k_ref)
-            except (np.linalg.LinAlgError, RuntimeError):
-                # the fit does not hold where this p-k iteration went: iterate on aero itself
-                p, v = _pk_group(inertia, stiff_h, lambda k, g=g: sampler([k])[0, g], k_ref,
-                                 tol=1e-12)
+            on_fit = (lambda k, f=f: f(k, n_nodes - 1)[0])
+            on_aero = (lambda k, g=g: sampler([k])[0, g])
+            # the window's fit first; where that iteration leaves the fit's validity, aero
+            # itself; where the plain iteration cycles next to a cusp, under-relaxed, on aero
+            # and then on the fit (not before: a fit can have a spurious relaxed fixed point
+            # outside its window, which took case 5 at k_ref 0.9 to a wrong root)
+            tries = [(on_fit, 1e-13, (1.0,)), (on_aero, 1e-12, (1.0,)),
+                     (on_aero, 1e-12, PK_RELAXATION), (on_fit, 1e-13, PK_RELAXATION)]
+            for n_try, (g_of_k, tol_pk, relax) in enumerate(tries):
+                try:
+                    with np.errstate(all="ignore"):
+                        p, v = _pk_group(inertia, stiff_h, g_of_k, k_ref, tol=tol_pk,
+                                         relaxation=relax)
+                    break
+                except (np.linalg.LinAlgError, RuntimeError):
+                    if n_try == len(tries) - 1:
+                        raise
             # the group's root on this window that tracks mode i
             j = int(np.argmax(np.abs(pk[mid][1].conj() @ v) - 1e-3 * np.abs(p - pk[mid][0])))
             out[mid] = (p[j], v[:, j])

@@ -262,3 +262,25 @@ def test_cascade_continuation_converged_and_small(number):
                        abs(((2 * ph if number == 2 else ph) - m.group_phase_deg + 180) % 360 - 180)
                        < 1e-6 for k, ph, _ in crossings)
     assert res.n_evaluations <= 180          # Puiseux windows: 2 n_nodes samples (rational fit)
+
+
+def test_p_k_converges_where_the_plain_iteration_cycles():
+    """A 1 x 1 group whose p-k map nu -> nu_new has slope -3 at its fixed point nu* = 1.01 (as a
+    steep square-root cusp gives): the plain iteration oscillates outwards and relaxation 0.5
+    cycles, so both fail; 0.25 lands on the fixed point (continuation.PK_RELAXATION)."""
+    from detune_sim import continuation
+    from detune_sim.stability import AERO_FACTOR
+
+    nu_star = 1.01
+
+    def g_of_k(k):
+        nu_t = nu_star - 3.0 * (k - nu_star)          # k_ref = 1: k = nu
+        return np.array([[(1.0 - nu_t ** 2) / AERO_FACTOR]], dtype=complex)
+
+    def pk(relaxation):
+        return continuation._pk_group(np.ones(1), np.ones(1, dtype=complex), g_of_k, 1.0,
+                                      relaxation=relaxation)
+
+    assert abs(pk(continuation.PK_RELAXATION)[0][0] - 1j * nu_star) < 1e-12
+    with pytest.raises(RuntimeError, match="did not converge"):
+        pk((1.0, 0.5))

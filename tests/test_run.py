@@ -167,7 +167,8 @@ def test_modes_where_p_k_cycles_next_to_a_cusp():
     sigma = +120 mode sits 0.03 above its crossing), so the structural roots start from the
     k-method roots.  The modes are then what a pluck shows: identified from the blade angles
     alone, every mode within 1e-5 of the model, sigma = +120 unstable (d ~ +8.7e-3; the residue
-    fallback took a root of the cut at d = -5.2e-2 before)."""
+    fallback took a root of the cut at d = -5.2e-2 before).  (On these coarse tables p-k has no
+    fixed point at all for that mode: the frequency map jumps across the crossing.)"""
     from detune_sim import stability
     from detune_sim.aero.tables import RotorAero
     from detune_sim.cases import CALIBRATED, build

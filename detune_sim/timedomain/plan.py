@@ -75,8 +75,8 @@ def _sample(aero, k, workers, n_blades):
 
 def cut_leans(structure, k, a, k_ref: float, period: int, crossings) -> list:
     """For each crossing (k_cr, beta_deg): 0 if the group's nearest mode is rfa.RESOLVE_WITHIN
-    or more from k_cr (the needle is left out), else the lean of a cut away from it: +1 (towards higher
-    frequency) if it lies below k_cr, -1 above.  The modes are p-k roots at k_ref with A
+    or more from k_cr (the needle is left out), else the lean of a cut away from it: +1
+    (towards higher frequency) if it lies below k_cr, -1 above.  The modes are p-k roots at k_ref with A
     interpolated linearly between the samples (k, a); a mode belongs to the cell phase that
     carries most of its shape (with non-repeating structure: the nearest mode of any phase)."""
     from ..stability import k_method, p_k_method     # analyses at real k: one floor below
