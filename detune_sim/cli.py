@@ -543,10 +543,22 @@ def _print_run(args, out):
     print(f"{'mode':14} {'d (model)':>11} {'d (exact)':>11} {'d (p-k)':>11} {'d (k-meth.)':>11} "
           f"{'d (ident.)':>11} {'nu (model)':>10}")
     fmt = lambda v: f"{v:+11.3e}" if v is not None else f"{'-':>11}"
+
+    def exact(m):                       # "?": the continued root did not converge
+        v = m.get("damping_exact")
+        if v is None or m.get("exact_converged", True):
+            return fmt(v)
+        return f"{v:+10.3e}?"
+
     for m in out["modes"]:
-        print(f"{m['label']:14} {fmt(m['damping_eig'])} {fmt(m.get('damping_exact'))} "
+        print(f"{m['label']:14} {fmt(m['damping_eig'])} {exact(m)} "
               f"{fmt(m.get('damping_pk'))} {fmt(m.get('damping_k_method'))} "
               f"{fmt(m['damping_identified'])} {m['frequency_eig']:10.5f}")
+    loose = [m for m in out["modes"] if m.get("damping_exact") is not None
+             and not m.get("exact_converged", True)]
+    if loose:
+        print("? exact root not converged (estimate " + ", ".join(
+            f"{m['label']} {m.get('exact_estimate', float('nan')):.1e}" for m in loose) + ")")
     for p in out["files"]:
         print(f"written: {p}")
     print(verdict_line(out))

@@ -455,6 +455,7 @@ def _newton(fun, p0, tol, max_iter):
     return p, False, fun(p)[0]
 
 
+_K_FLOOR = 0.8         # a Puiseux window below k_cr reaches down to (1 - _K_FLOOR) k_cr at most
 PK_RELAXATION = (1.0, 0.5, 0.25, 0.1, 0.03)     # p-k frequency updates tried in turn on aero
 
 
@@ -568,6 +569,8 @@ def _puiseux_window(k0, delta, branches, width):
     beyond = [x for x in branches if side * (x - b) > 0]
     limit = 0.5 * min(abs(x - b) for x in beyond) if beyond else np.inf
     h = min(max(width, need), max(limit, need))
+    if side < 0:            # below the branch point: the samples must stay at k > 0 (a target
+        h = min(h, _K_FLOOR * b)        # that far off is then reported as not converged)
     return _Window("puiseux", b, float(np.sqrt(h)), side)
 
 

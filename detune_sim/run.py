@@ -288,7 +288,8 @@ def summary(rec, written) -> dict:
     least = max(modes, key=lambda m: m["damping_eig"])
     verdict = {"stable": bool(least["damping_eig"] < 0), "least_stable": least["label"],
                "damping_eig": least["damping_eig"],
-               "damping_exact": least.get("damping_exact"), "damping_pk": least.get("damping_pk")}
+               "damping_exact": least.get("damping_exact"), "damping_pk": least.get("damping_pk"),
+               "exact_converged": least.get("exact_converged")}
     return {"outputs": [str(p) for p in written], "modes": modes, "fit": rec.params.get("fit"),
             "verdict": verdict}
 
@@ -297,6 +298,8 @@ def verdict_line(out) -> str:
     """One line: STABLE / UNSTABLE, the least-stable mode and its d."""
     v = out["verdict"]
     exact = "" if v.get("damping_exact") is None else f", exact root {v['damping_exact']:+.3e}"
+    if exact and v.get("exact_converged") is False:
+        exact += ", not converged"
     return (f"{'STABLE' if v['stable'] else 'UNSTABLE'}: least-stable mode {v['least_stable']}, "
             f"d = {v['damping_eig']:+.3e} (time-domain model{exact})")
 

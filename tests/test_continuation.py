@@ -284,3 +284,18 @@ def test_p_k_converges_where_the_plain_iteration_cycles():
     assert abs(pk(continuation.PK_RELAXATION)[0][0] - 1j * nu_star) < 1e-12
     with pytest.raises(RuntimeError, match="did not converge"):
         pk((1.0, 0.5))
+
+
+def test_puiseux_window_below_a_branch_point_stays_at_positive_k():
+    """A target far below its branch point (as a wild p-k root gives) would need a window
+    reaching k < 0, where the cascade has no solution; the window stops at 0.2 k_cr instead
+    (and the root is reported as not converged if it lies beyond)."""
+    from detune_sim.continuation import _K_FLOOR, _puiseux_window
+
+    window = _puiseux_window(0.3, 0.5, np.array([0.8]), 0.04)
+    assert window.side == -1
+    lo, hi = window.k_range
+    assert hi == 0.8 and abs(lo - (1 - _K_FLOOR) * 0.8) < 1e-12
+    assert window.sample_k(14).min() > 0
+    near = _puiseux_window(0.78, 0.005, np.array([0.8]), 0.04)        # the usual case: unchanged
+    assert abs(near.k_range[0] - 0.76) < 1e-12
