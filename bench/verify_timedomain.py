@@ -26,7 +26,6 @@ from detune_sim.identify import DECAY_EXTRA_ORDER, ModalBasis, identify_decay, m
 from detune_sim.run import mode_band
 from detune_sim.stability import k_method
 from detune_sim.timedomain import Simulator, pluck
-from detune_sim.timedomain.plan import fit_aero
 
 RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
 IDENT_ORDERS = (24, 32, 48)         # identification orders compared with the default
@@ -53,9 +52,9 @@ def verify(case, k_ref, tables):
     ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref, basis, band=band)}
     # convergence of the identification in its model order (extra poles beyond the structural)
     by_order = {}
+    model_d = dict(zip(modes.labels, modes.p.real))
     for order in IDENT_ORDERS:
         found = identify_decay(angle, 0.05, k_ref, basis, extra_order=order, band=band)
-        model_d = dict(zip(modes.labels, modes.p.real))
         by_order[str(order)] = max(abs(m.damping - model_d[m.label]) for m in found)
     structural = set(np.round(modes.s, 9))
     others = [s for s in model.eigenvalues() if s.imag >= 0 and np.round(s, 9) not in structural]

@@ -13,8 +13,8 @@ up to MAX_REFITS times.
 """
 import numpy as np
 
-from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, aero_period, band_for, fit_rotor, \
-    sample_points
+from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
+    fit_rotor, sample_points
 from .statespace import build_state_space, unstable_groups
 
 MAX_REFITS = 4      # refits of the groups whose coupled model has an unstable aerodynamic pole
@@ -22,7 +22,13 @@ MAX_REFITS = 4      # refits of the groups whose coupled model has an unstable a
 
 def fit_aero(aero, structure, k_ref: float, band=None, tol: float | None = None,
              workers: int = 1) -> RotorFit:
-    """Sample ``aero`` (callable k -> (N, N), or aero.tables.RotorAero, whose many() computes in
+    """The RotorFit of plan_model."""
+    return plan_model(aero, structure, k_ref, band, tol, workers)[0]
+
+
+def plan_model(aero, structure, k_ref: float, band=None, tol: float | None = None,
+               workers: int = 1) -> tuple:
+    """(RotorFit, StateSpaceModel).  Sample ``aero`` (callable k -> (N, N), or aero.tables.RotorAero, whose many() computes in
     `workers` processes and whose cascade gives the resonance crossings) on the lattice covering
     `band` (default band_for the structure at k_ref), and rfa.CLUSTER about each resolved
     crossing, fit it, and refit the groups whose model with `structure` is unstable in an
@@ -53,12 +59,13 @@ def fit_aero(aero, structure, k_ref: float, band=None, tol: float | None = None,
     skip = {}
     for _ in range(MAX_REFITS + 1):
         fit = fit_rotor(k, a, period, crossings, tol, cluster=cluster, skip=skip)
-        bad = unstable_groups(build_state_space(structure, fit, k_ref))
+        model = build_state_space(structure, fit, k_ref)
+        bad = unstable_groups(model)
         if not bad:
-            return fit
+            break
         for q in bad:
             skip.setdefault(q, set()).add(fit.groups[q].n_poles - fit.groups[q].n_branch)
-    return fit
+    return fit, model
 
 
 def _sample(aero, k, workers, n_blades):
@@ -91,16 +98,11 @@ def cut_leans(structure, k, a, k_ref: float, period: int, crossings) -> list:
     except RuntimeError:
         roots = k_method(structure, interpolated, k_ref)
     k_mode = k_ref * roots.frequency
-    n = structure.n_blades
-    m = n // period
-    v = roots.shapes.reshape(m, period, -1)                  # (cell, blade in cell, mode)
-    phases = np.exp(-2j * np.pi * np.outer(np.arange(m), np.arange(m)) / m)   # (q, cell)
-    share = (np.abs(np.einsum("qc,cpj->qpj", phases, v)) ** 2).sum(axis=1)    # (q, mode)
-    owner = np.argmax(share, axis=0)                         # group index q of each mode
+    owner = roots.ibpa_deg if period == 1 else roots.pair_phase_deg    # dominant cell phase
     leans = []
     for kc, ph in crossings:
-        q = int(round(ph / 360.0 * m)) % m
-        mine = owner == q if structure.repeats(period) else np.ones(k_mode.size, bool)
+        mine = (np.array([_same_phase(o, ph) for o in owner]) if structure.repeats(period)
+                else np.ones(k_mode.size, bool))
         pool = k_mode[mine] if mine.any() else k_mode
         nearest = pool[np.argmin(np.abs(pool - kc))]
         leans.append(0 if abs(nearest - kc) >= RESOLVE_WITHIN else (1 if nearest < kc else -1))

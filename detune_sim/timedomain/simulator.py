@@ -15,7 +15,7 @@ from ..rotor import RotorStructure
 from ..checks import blade_index, finite, positive
 from .excitation import BladeState, EngineOrderForcing, white_noise
 from .integrate import BlockStepper, Stepper, check_time_step
-from .plan import fit_aero
+from .plan import plan_model
 from .rfa import RotorFit
 from .statespace import StateSpaceModel, build_state_space
 
@@ -103,14 +103,16 @@ class Simulator:
                  forcing: EngineOrderForcing | None = None, seed=None, workers: int = 1,
                  stepper: str = "auto"):
         kappa = structure.freq_ratio * positive("k_ref", k_ref)
-        self.fit = aero if isinstance(aero, RotorFit) else fit_aero(aero, structure, k_ref, band,
-                                                                     workers=workers)
+        if isinstance(aero, RotorFit):
+            self.fit, model = aero, None
+        else:                              # the planner's model, built (and checked) once
+            self.fit, model = plan_model(aero, structure, k_ref, band, workers=workers)
         lo, hi = self.fit.band
         if kappa.min() < lo or kappa.max() > hi:
             raise ValueError(f"band must contain the blade frequencies k = {kappa.min():.4g}.."
                              f"{kappa.max():.4g}, got [{lo:.4g}, {hi:.4g}]")
         self.structure = structure
-        self.model = build_state_space(structure, self.fit, k_ref)
+        self.model = build_state_space(structure, self.fit, k_ref) if model is None else model
         if forcing is not None:
             check_time_step(dt_tau, forcing.frequency * self.model.k_ref, "engine-order forcing")
         self.modes = self.model.modes()
