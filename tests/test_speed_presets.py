@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from detune_sim.aero.cascade import PRESET_ERROR, PRESETS, CascadeSolver, Discretisation
+from detune_sim.aero.cascade import (HIGH_K_CELLS, PRESET_ERROR, PRESET_ERROR_K, PRESETS,
+                                     CascadeSolver, Discretisation)
 from detune_sim.aero.influence import rotor_phases
 from detune_sim.aero.kernels import (UGrid, Wavenumbers, antiderivatives, pressure_antiderivatives,
                                      pressure_kernel, velocity_antiderivatives, velocity_kernel)
@@ -36,8 +37,29 @@ def test_preset_error_within_its_bound(reference, name):
     assert _err(_cm(Cascade(), 1.0, PRESETS[name]), reference) < PRESET_ERROR[name]
 
 
+@pytest.mark.parametrize("spacing, k", [(0.0, 0.3), (0.0, 1.4), (0.133, 1.4), (0.133, 2.0)])
+def test_preset_error_across_k(spacing, k):
+    """Every preset within PRESET_ERROR_K at low and high k on both geometries: above k = 1 the
+    cells grow as HIGH_K_CELLS k (with 100 cells the default was 5.7e-4 at k = 1.4 uniform and
+    7.5e-4 at 2.0 alternate; measured now 1.3e-4 and 1.3e-4)."""
+    cascade = Cascade(spacing_detuning=spacing)
+    phases = rotor_phases(12, cascade.period)
+
+    def cm(disc):
+        s = CascadeSolver(cascade, k, disc)
+        return s.tuned(phases).cm if cascade.period == 1 else s.pair(phases).cm_matrix
+
+    ref = cm(REFERENCE)
+    for name in PRESETS:
+        assert _err(cm(Discretisation.preset(name, k)), ref) < PRESET_ERROR_K[name], name
+    if k > 1:           # the fixed 100 cells would not do: the growth is what holds the bound
+        assert _err(cm(PRESETS["default"]), ref) > PRESET_ERROR_K["default"]
+
+
 def test_preset_lookup():
     assert Discretisation.preset("default") == PRESETS["default"]
+    assert Discretisation.preset("default", 1.0) == PRESETS["default"]
+    assert Discretisation.preset("default", 1.5).cells == np.ceil(100 * HIGH_K_CELLS * 1.5)
     # the CLI's flags (100 cells, 80 periods) are the default preset
     assert PRESETS["default"] == Discretisation(cells=100, periods=80)
     with pytest.raises(ValueError, match="preset"):

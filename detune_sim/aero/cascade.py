@@ -16,7 +16,7 @@ cell (Galerkin).  The kernels of all sources are computed in one vectorised pass
 (kernels.velocity_antiderivatives) and all phases are assembled and solved as one batch.
 Accuracy presets: ``Discretisation.preset('fast' | 'default' | 'fine')``.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import warnings
 
 import numpy as np
@@ -65,13 +65,18 @@ class Discretisation:
             raise ValueError(f"reflections must be >= 1 or None, got {self.reflections}")
 
     @classmethod
-    def preset(cls, name: str) -> "Discretisation":
-        """'fast', 'default' or 'fine' (PRESETS; error bounds in PRESET_ERROR)."""
+    def preset(cls, name: str, k: float | None = None) -> "Discretisation":
+        """'fast', 'default' or 'fine' (PRESETS; error bounds in PRESET_ERROR) for reduced
+        frequency k: above k = 1 the cells grow as HIGH_K_CELLS k, since the error is set by
+        the cells per wavelength."""
         try:
-            return PRESETS[name]
+            disc = PRESETS[name]
         except KeyError:
             raise ValueError(f"accuracy preset must be one of {sorted(PRESETS)}, got {name!r}") \
                 from None
+        if k is not None and k > 1.0:
+            disc = replace(disc, cells=int(np.ceil(disc.cells * HIGH_K_CELLS * k)))
+        return disc
 
 
 # Accuracy presets.  PRESET_ERROR: the bound on max |C_M - C_M(reference)| / max |C_M| that
@@ -85,6 +90,14 @@ PRESETS = {
     "fine": Discretisation(cells=200, periods=160, du=1.0 / 50.0),
 }
 PRESET_ERROR = {"fast": 4e-3, "default": 3e-4, "fine": 6e-5}
+# Above k = 1 the presets' cells grow as HIGH_K_CELLS k (Discretisation.preset(name, k)).  With
+# 100 cells at every k the default was 3.3e-4 at k = 1.2, 5.7e-4 at 1.4 and 7.8e-4 at 1.7
+# (uniform; alternate spacing 13.3 %: up to 7.5e-4 at 2.0); the periods do not matter there
+# (80 and 160 agree to 2 digits).  PRESET_ERROR_K: the bounds tests/test_speed_presets.py
+# checks at k = 0.3-2.0 on both geometries (measured: default <= 2.0e-4 at k = 0.3-2.5, fine
+# <= 4.1e-5; fast, whose jump points sit on few cells, 2e-3-7e-3).
+HIGH_K_CELLS = 1.2
+PRESET_ERROR_K = {"fast": 1e-2, "default": 3e-4, "fine": 6e-5}
 
 
 _LAYOUTS = {}          # geometry-only parts of recent solvers (CascadeSolver._layout)

@@ -7,10 +7,10 @@ Schwarz functions f_n = int_0^1 u^n exp(-i w u) J0(w u / M) du, computed by Gaus
 quadrature (the integrands are entire, so 64 points give machine precision for w < 40).
 """
 import numpy as np
-from scipy.special import j0
 
 from ..checks import finite
 from ..geometry import validate_k
+from .special import j0
 
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(64)
 

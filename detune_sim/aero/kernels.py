@@ -15,7 +15,8 @@ the kernel's jump (the Mach line u = s).
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import j0, j1
+
+from .special import j0, j0j1, j1
 
 _GU, _GW = np.polynomial.legendre.leggauss(6)      # per u-interval
 _HU, _HW = np.polynomial.legendre.leggauss(8)      # per rho-panel of the h integral
@@ -68,10 +69,10 @@ def _h_integrand(rho, y, w: Wavenumbers):
 def velocity_kernel(x, y, w: Wavenumbers):
     """g(X, Y) of the module docstring for X >= Y >= 0 (X increasing)."""
     r = np.sqrt(np.maximum(x * x - y * y, 0.0))
-    nr = w.nu * r
+    j0r, j1r = j0j1(w.nu * r)
     safe = np.where(r > 1e-12, r, 1.0)
-    xj1 = np.where(r > 1e-12, x * j1(nr) / safe, x * w.nu / 2.0)
-    return -w.nu * xj1 + 1j * w.kappa * j0(nr) + (w.nu ** 2 - w.kappa ** 2) * _h_integral(x, y, w)
+    xj1 = np.where(r > 1e-12, x * j1r / safe, x * w.nu / 2.0)
+    return -w.nu * xj1 + 1j * w.kappa * j0r + (w.nu ** 2 - w.kappa ** 2) * _h_integral(x, y, w)
 
 
 def pressure_kernel(x, y_signed, w: Wavenumbers):
@@ -93,7 +94,9 @@ class UGrid:
     def build(cls, du: float, jumps):
         base = np.linspace(-1.0, 1.0, int(np.ceil(2.0 / du)) + 1)
         extra = [j for j in jumps if -1.0 < j < 1.0]
-        return cls(np.unique(np.concatenate([base, extra])))
+        nodes = np.sort(np.concatenate([base, extra]))
+        # = np.unique, which in numpy 2.4 imports numpy.ma on first use (13-16 ms of a cold solve)
+        return cls(nodes[np.concatenate([[True], nodes[1:] != nodes[:-1]])])
 
 
 def antiderivatives(grid: UGrid, shift: float, dx: float, kernel):
@@ -205,15 +208,14 @@ def _batched_antiderivatives(grid, shift, dx, y, w, order, velocity):
     ys = y[sid][:, None]
     if velocity:
         r = np.sqrt(np.maximum(x * x - ys * ys, 0.0))
-        nr = w.nu * r
+        j0r, j1r = j0j1(w.nu * r)
         safe = np.where(r > 1e-12, r, 1.0)
-        xj1 = np.where(r > 1e-12, x * j1(nr) / safe, x * w.nu / 2.0)
-        j0r = j0(nr)
+        xj1 = np.where(r > 1e-12, x * j1r / safe, x * w.nu / 2.0)
         vals = -w.nu * xj1 + 1j * w.kappa * j0r
         c = w.nu ** 2 - w.kappa ** 2
         if c != 0.0:
             # exp(-i kappa X) = exp(-i kappa u) exp(i kappa dx): node factor times source factor
-            used = np.unique(iid)
+            used = np.flatnonzero(np.bincount(iid, minlength=a.size))     # sorted unique iid
             e_grid = np.empty((a.size, order), complex)
             e_grid[used] = np.exp(-1j * w.kappa * (a[used, None] + 0.5 * (b - a)[used, None]
                                                    * (gu + 1.0)))

@@ -49,7 +49,7 @@ def clear_cache(cache_dir=None) -> int:
 def _solver_fingerprint() -> str:
     """Hash of the solver's source: tables computed by another version are not reused."""
     h = hashlib.sha256()
-    for name in ("cascade.py", "kernels.py", "tail.py", "influence.py"):
+    for name in ("cascade.py", "kernels.py", "special.py", "tail.py", "influence.py"):
         h.update((Path(__file__).parent / name).read_bytes())
     return h.hexdigest()[:16]
 

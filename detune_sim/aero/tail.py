@@ -10,14 +10,17 @@ at ``_PSI_FLOOR`` there, which reaches the limit to solver precision (tests/test
 checks continuity across the resonance).
 """
 from dataclasses import dataclass
+import math
 
 import numpy as np
-from scipy.special import factorial, gamma, zeta
+
+from .special import zeta
 
 _POWERS = (0.5, 1.5, 2.5)
 _SERIES = 60          # terms of the polylogarithm expansion about z = 1
 _PSI_FLOOR = 1e-6     # |psi| floor at an exact resonance (rad)
-_ZETA = {s: zeta(s - np.arange(_SERIES)) / factorial(np.arange(_SERIES)) for s in _POWERS}
+_ZETA = {s: zeta(s - np.arange(_SERIES)) / np.array([float(math.factorial(n)) for n in range(_SERIES)])
+         for s in _POWERS}
 
 
 def polylog(psi, s):
@@ -27,7 +30,7 @@ def polylog(psi, s):
     psi = np.where(np.abs(psi) < _PSI_FLOOR, _PSI_FLOOR, psi)
     m = 1j * psi
     series = np.polynomial.polynomial.polyval(m, _ZETA[s])
-    return gamma(1.0 - s) * (-m) ** (s - 1.0) + series
+    return math.gamma(1.0 - s) * (-m) ** (s - 1.0) + series
 
 
 def remainder(psi, s, last):
