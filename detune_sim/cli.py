@@ -51,10 +51,11 @@ def _aero_parser(sub):
                         "--spacing-detuning")
     p.add_argument("--isolated", action="store_true", help="single flat plate, analytic")
     p.add_argument("--accuracy", choices=("fast", "default", "fine"), default="default",
-                   help="discretisation preset (max |C_M| error at k = 1: fast <= 4e-3, default "
-                        "<= 3e-4, fine <= 6e-5; docs/verification.md)")
+                   help="discretisation preset (max |C_M| error at k = 0.3-2: fast <= 1e-2, "
+                        "default <= 3e-4, fine <= 6e-5; docs/verification.md)")
     p.add_argument("--cells", type=int, default=None,
-                   help="cells on the chord (overrides the preset; default preset: 100)")
+                   help="cells on the chord (overrides the preset; default preset: 100, and "
+                        "120 k above k = 1)")
     p.add_argument("--periods", type=int, default=None,
                    help="periods summed before the far-field tail (overrides the preset; 80)")
     p.add_argument("--influence", type=int, metavar="N",
@@ -95,7 +96,7 @@ def cmd_aero(args):
     pair = cascade.period == 2 or args.pair_phase is not None
     if not pair:
         ibpa = parse_values(args.ibpa, "--ibpa")
-        solver = CascadeSolver(cascade, k, _aero_disc(args))
+        solver = CascadeSolver(cascade, k, _aero_disc(args, k))
         r = solver.tuned(np.radians(ibpa))
         results = [dict(base, ibpa_deg=float(a), cm=_pair(m), cl=_pair(l),
                         wave=conventions.wave_direction(np.radians(a)))
@@ -104,7 +105,7 @@ def cmd_aero(args):
         res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
     else:
         beta = parse_values(args.pair_phase or "0:300:60", "--pair-phase")
-        solver = CascadeSolver(cascade, k, _aero_disc(args),
+        solver = CascadeSolver(cascade, k, _aero_disc(args, k),
                                period=2)
         r = solver.pair(np.radians(beta))
         base["spacing_detuning"] = cascade.spacing_detuning
@@ -353,12 +354,12 @@ def cmd_calibrate(args):
     return 0
 
 
-def _aero_disc(args):
-    """The --accuracy preset with --cells / --periods overrides."""
+def _aero_disc(args, k: float):
+    """The --accuracy preset at k with --cells / --periods overrides."""
     from dataclasses import replace
 
     from .aero.cascade import Discretisation
-    disc = Discretisation.preset(args.accuracy)
+    disc = Discretisation.preset(args.accuracy, k)
     over = {f: getattr(args, f) for f in ("cells", "periods") if getattr(args, f) is not None}
     return replace(disc, **over)
 
@@ -419,8 +420,10 @@ def _cache_dir(value):
 
 
 def _cache_parser(sub):
-    p = sub.add_parser("cache", help="the on-disk aerodynamic tables: where they are, clear them")
-    p.add_argument("action", choices=("info", "clear"), help="info: where and how large; clear: remove the tables")
+    p = sub.add_parser("cache", help="the on-disk aerodynamic tables and time-domain fits: where "
+                       "they are, clear them")
+    p.add_argument("action", choices=("info", "clear"), help="info: where and how large; clear: "
+                   "remove the tables and the fits")
     p.add_argument("--cache", default=None, metavar="DIR", help="cache directory (default: the "
                    "default one)")
     p.set_defaults(func=cmd_cache)
@@ -428,14 +431,18 @@ def _cache_parser(sub):
 
 def cmd_cache(args):
     from .aero.tables import clear_cache, default_cache_dir
+    from .timedomain.plan import clear_fits
 
     d = Path(args.cache) if args.cache else default_cache_dir()
     if args.action == "clear":
-        print(f"removed {clear_cache(d)} table file(s) from {d}")
+        tables, fits = clear_cache(d), clear_fits(d)
+        print(f"removed {tables} table file(s) and {fits} time-domain fit(s) from {d}")
     else:
-        files = sorted(d.glob("aero-*.npz")) if d.is_dir() else []
-        size = sum(f.stat().st_size for f in files)
-        print(f"{d}: {len(files)} table file(s), {size / 1e6:.1f} MB")
+        tables = sorted(d.glob("aero-*.npz")) if d.is_dir() else []
+        fits = sorted(d.glob("fit-*.npz")) if d.is_dir() else []
+        size = sum(f.stat().st_size for f in tables + fits)
+        print(f"{d}: {len(tables)} table file(s), {len(fits)} time-domain fit(s), "
+              f"{size / 1e6:.1f} MB")
     return 0
 
 

@@ -37,7 +37,10 @@ from .record import DampingTrack, ModeEstimate
 
 SAMPLES_PER_PERIOD = 10     # after decimation, per reference period 2 pi / k_ref (tau)
 HANKEL_COLUMNS = 60         # target width (block rows x channels) of the pencil's Hankel matrix
-DECAY_HANKEL_COLUMNS = 200  # the same for free decays (poles of a branch cut beside a mode)
+DECAY_HANKEL_COLUMNS = 300  # the same for free decays (poles of a branch cut beside a mode):
+                            # at 200 the heavily damped mode beside case 3's cut moved by up to
+                            # 1.3e-5 when the record changed at rounding level (1e-15), at 300
+                            # by 3e-7 (bench.verify_timedomain tables it against the width)
 NOISE_FLOOR_FACTOR = 10.0   # free decays: singular values above this times the noise floor count
 CLEAN_FLOOR = 1e-9          # a record whose noise floor is below this (relative) is clean
 EXTRA_ORDER = 4             # poles beyond 2 per mode (white-noise method): aerodynamic states, noise
@@ -145,12 +148,13 @@ class _Poles:
 
 def identify_decay(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None = None,
                    extra_order: int = DECAY_EXTRA_ORDER, expected: dict | None = None,
-                   band: tuple | None = None) -> list:
+                   band: tuple | None = None, columns: int | None = None) -> list:
     """Modes of a free decay (or growth) record alpha (n_t, N) -> [ModeEstimate] in basis order.
 
     band: (lo, hi) frequency ratios omega / omega_0 the modes lie in (e.g. the blade frequency
     range widened by the aerodynamic shift); poles outside are the record's other content and
-    never taken for a mode.  Default: any frequency.
+    never taken for a mode.  Default: any frequency.  columns: width of the pencil's Hankel
+    matrix on a clean record (default DECAY_HANKEL_COLUMNS).
 
     expected: optional {label: d + i nu} (e.g. the model's eigenvalues).  With it, a group in
     which fewer modes are visible than it holds (an unstable run: the growing mode outgrows its
@@ -163,7 +167,8 @@ def identify_decay(angle, dt_tau: float, k_ref: float, basis: ModalBasis | None 
     out = []
     for g, group in enumerate(basis.groups):
         poles = _fit_group(q[:, group], dt, len(group), extra_order, basis.labels[g], True,
-                           allow_fewer=expected is not None, columns=DECAY_HANKEL_COLUMNS,
+                           allow_fewer=expected is not None,
+                           columns=DECAY_HANKEL_COLUMNS if columns is None else int(columns),
                            window=window)
         out += _estimates(poles, g, basis, k_ref, expected)
     return _in_basis_order(out, basis)

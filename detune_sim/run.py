@@ -465,7 +465,8 @@ def prepare(cfg: RunConfig, progress=None) -> Setup:
     k_ref = cfg.params.k_scale * cfg.k
     prefetch_tables(aero, sample_points(band_for(structure.freq_ratio, k_ref)), WORKERS, progress)
     init, kicks, noise, forcing = _excite(cfg, n, k_ref)
-    sim = Simulator(structure, aero, k_ref, cfg.dt, forcing=forcing, seed=cfg.seed)
+    sim = Simulator(structure, aero, k_ref, cfg.dt, forcing=forcing, seed=cfg.seed,
+                    workers=WORKERS)        # the cluster samples about resolved crossings
     return Setup(cascade, structure, aero, sim, k_ref, init, kicks, noise, forcing)
 
 

@@ -116,6 +116,7 @@ def test_mode_beside_a_crossing_needs_the_resolved_cut(monkeypatch):
     out instead, as for a crossing far from every mode, leaves that mode 1.1e-3 off."""
     from detune_sim.timedomain import plan, rfa
 
+    monkeypatch.setattr(plan, "STORE_FITS", False)        # the planner's functions are replaced
     fit, _, _, gaps = _model_and_exact(3, 0.9)
     assert [g.n_branch for g in fit.groups] == [0, 0, 0, 2 * rfa.BRANCH_POLES]
     (k_cr,) = [k for k in fit.groups[3].needles if k > 0]
@@ -150,6 +151,7 @@ def test_a_fit_whose_coupled_model_is_unstable_in_an_aerodynamic_pole_is_refitte
     from detune_sim.timedomain import plan
     from detune_sim.timedomain.statespace import build_state_space, unstable_groups
 
+    monkeypatch.setattr(plan, "STORE_FITS", False)        # the planner's functions are replaced
     seen = []
     check = plan.unstable_groups
     monkeypatch.setattr(plan, "unstable_groups", lambda model: seen.append(check(model))

@@ -47,7 +47,7 @@ class Stepper:
     c: np.ndarray
     d: np.ndarray
     dt: float
-    powers: np.ndarray      # (L + 1, n, n): Phi^0 .. Phi^L
+    phi_block: np.ndarray   # (n, n): Phi^L
     observe: np.ndarray     # (L, p, n): C Phi^(i+1)
     toeplitz: np.ndarray    # (L p, L m): y_i from u_j, j <= i
     reach: np.ndarray       # (n, L m): [Phi^(L-1) Gamma, ..., Gamma]
@@ -59,24 +59,30 @@ class Stepper:
 
     @classmethod
     def from_matrices(cls, a, b, c, d, dt_tau: float, block: int = BLOCK) -> "Stepper":
+        """The block matrices by products with the p outputs and m inputs only (C Phi^k,
+        Phi^k Gamma: (p + m) n^2 per power) and Phi^L by squaring, not the L powers of Phi
+        (L n^3: 60 ms of a 304-state model's set-up, measured)."""
         n, m = b.shape
         aug = np.zeros((n + m, n + m), dtype=np.result_type(a, b))
         aug[:n, :n], aug[:n, n:] = a, b
         e = expm(aug * dt_tau)
         phi, gamma = e[:n, :n], e[:n, n:]
-        powers = np.empty((block + 1, n, n))
-        powers[0] = np.eye(n)
-        for i in range(block):
-            powers[i + 1] = phi @ powers[i]
         p = c.shape[0]
+        observe = np.empty((block, p, n))          # C Phi^(i+1)
+        observe[0] = c @ phi
+        drives = np.empty((block, n, m))           # Phi^i Gamma
+        drives[0] = gamma
+        for i in range(1, block):
+            observe[i] = observe[i - 1] @ phi
+            drives[i] = phi @ drives[i - 1]
         # Markov parameters H_0 = C Gamma + D, H_k = C Phi^k Gamma, k < L
-        markov = np.concatenate([(c @ gamma + d)[None], c @ powers[1:block] @ gamma])
+        markov = np.concatenate([(c @ gamma + d)[None], observe[:block - 1] @ gamma])
         toeplitz = np.zeros((block, p, block, m), dtype=markov.dtype)
         for i in range(block):
             toeplitz[i, :, :i + 1] = markov[i::-1].transpose(1, 0, 2)
-        reach = (powers[block - 1::-1] @ gamma).transpose(1, 0, 2).reshape(n, block * m)
-        return cls(phi, gamma, c, d, float(dt_tau), powers, c @ powers[1:],
-                   toeplitz.reshape(block * p, block * m), reach)
+        reach = drives[::-1].transpose(1, 0, 2).reshape(n, block * m)
+        return cls(phi, gamma, c, d, float(dt_tau), np.linalg.matrix_power(phi, block),
+                   observe, toeplitz.reshape(block * p, block * m), reach)
 
     @property
     def block(self) -> int:
@@ -97,7 +103,7 @@ class Stepper:
             drive = ub @ self.reach.T
         starts = np.empty((n_blocks + 1, n))
         starts[0] = x0
-        phi_block = self.powers[big]
+        phi_block = self.phi_block
         for b in range(n_blocks):
             starts[b + 1] = phi_block @ starts[b]
             if u is not None:
@@ -108,16 +114,22 @@ class Stepper:
         y = y.reshape(n_blocks * big, p)[:n_steps]
         # the padded tail of the last block received zero input: back up to the true end
         tail = big - pad
-        x_end = self.powers[tail] @ starts[-2]
+        x_end = self.advance(starts[-2], tail)
         if u is not None:
             x_end += self.reach[:, (big - tail) * m:] @ ub[-1, :tail * m]
         return y, x_end
+
+    def advance(self, x, n_steps: int):
+        """Phi^n_steps x (free), n_steps <= L: as many products as the outputs cost."""
+        for _ in range(n_steps):
+            x = self.phi @ x
+        return x
 
     def _short(self, x0, u, n_steps):
         """Stepper.run for n_steps < block: y_i = C Phi^(i+1) x0 + sum_(j<=i) H_(i-j) u_j."""
         p, m = self.c.shape[0], self.gamma.shape[1]
         y = (self.observe[:n_steps] @ x0).reshape(n_steps, p)
-        x_end = self.powers[n_steps] @ x0
+        x_end = self.advance(x0, n_steps)
         if u is not None:
             t = self.toeplitz.reshape(self.block, p, self.block, m)[:n_steps, :, :n_steps]
             y += np.einsum("ipjm,jm->ip", t, u)
@@ -140,8 +152,8 @@ class BlockStepper:
     mask: np.ndarray          # (G, c) valid coordinates
     b: np.ndarray             # (G, n, c) continuous input matrices (kicks)
     c: np.ndarray             # (G, 3c, n) outputs: angle, rate, moment per coordinate
+    phi: np.ndarray           # (G, n, n) Phi
     phi_block: np.ndarray     # (G, n, n) Phi^L
-    powers: np.ndarray        # (G, L + 1, n, n)
     observe: np.ndarray       # (G, L 3c, n)
     toeplitz: np.ndarray      # (G, L 3c, L c)
     reach: np.ndarray         # (G, n, L c)
@@ -158,7 +170,7 @@ class BlockStepper:
         coords, mask = np.zeros((g, c), int), np.zeros((g, c), bool)
         b = np.zeros((g, n, c))
         out = np.zeros((g, 3 * c, n))
-        arrays = {k: [] for k in ("phi_block", "powers", "observe", "toeplitz", "reach")}
+        arrays = {k: [] for k in ("phi", "phi_block", "observe", "toeplitz", "reach")}
         for i, blk in enumerate(blocks):
             nb, cb = blk.a.shape[0], blk.coords.size
             coords[i, :cb], mask[i, :cb] = blk.coords, True
@@ -168,8 +180,8 @@ class BlockStepper:
             for j in range(3):
                 out[i, j * c:j * c + cb, :nb] = blk.c[j * cb:(j + 1) * cb]
             s = Stepper.from_matrices(a, b[i], out[i], np.zeros((3 * c, c)), dt_tau, block)
-            arrays["phi_block"].append(s.powers[block])
-            arrays["powers"].append(s.powers)
+            arrays["phi"].append(s.phi)
+            arrays["phi_block"].append(s.phi_block)
             arrays["observe"].append(s.observe.reshape(block * 3 * c, n))
             arrays["toeplitz"].append(s.toeplitz)
             arrays["reach"].append(s.reach)
@@ -179,7 +191,7 @@ class BlockStepper:
 
     @property
     def block(self) -> int:
-        return self.powers.shape[1] - 1
+        return self.observe.shape[1] // self.c.shape[1]
 
     @property
     def cell_map(self) -> np.ndarray:
@@ -256,7 +268,9 @@ class BlockStepper:
         y = y.reshape(g, n_blocks * big, 3, c)[:, :n_steps].transpose(1, 2, 0, 3)  # (T, 3, G, c)
         blades = self.to_blades(y)                                                  # (T, 3, N)
         tail = big - pad
-        x_end = np.einsum("gij,gj->gi", self.powers[:, tail], starts[-2])
+        x_end = starts[-2]
+        for _ in range(tail):
+            x_end = np.einsum("gij,gj->gi", self.phi, x_end)
         if u is not None:
             x_end += np.einsum("gij,gj->gi", self.reach[:, :, (big - tail) * c:],
                                ub[:, -1, :tail * c])

@@ -10,7 +10,21 @@ an unstable eigenvalue that the aerodynamics do not have (measured: cases 4 and 
 k_ref = 1.05, +3.6e-3 at nu = 0.63).  So the coupled model is built (statespace) and each group
 with an unstable non-structural eigenvalue is fitted again with another number of free poles,
 up to MAX_REFITS times.
+
+The planned fit is cached beside the tables it came from (``fit-<hash>.npz`` in the tables'
+cache directory, when ``aero`` has one): the key hashes the lattice samples themselves, the
+structure, k_ref, band, tolerance, the tables' file (geometry, flow, discretisation and solver),
+the source of the modules the plan runs (FINGERPRINT_SOURCES) and their constants as they are at
+the call, so a stored fit is only used for exactly the inputs, code and settings that made it.
+A cached plan builds the model without fitting (measured: bench/bench_setup.py).
 """
+import hashlib
+import json
+import os
+from pathlib import Path
+import sys
+import tempfile
+
 import numpy as np
 
 from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
@@ -18,6 +32,22 @@ from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, ba
 from .statespace import build_state_space, unstable_groups
 
 MAX_REFITS = 4      # refits of the groups whose coupled model has an unstable aerodynamic pole
+FIT_FORMAT = 1      # bump when a stored fit changes meaning
+STORE_FITS = True   # the cache of planned fits (off where a test replaces the planner's functions)
+_HERE = Path(__file__).parent
+FINGERPRINT_SOURCES = (*sorted(_HERE.glob("*.py")), _HERE.parent / "stability.py",
+                       _HERE.parent / "rotor.py", _HERE.parent / "aero" / "resonance.py",
+                       _HERE.parent / "aero" / "tables.py")
+
+
+def _fingerprint() -> str:
+    h = hashlib.sha256()
+    for path in FINGERPRINT_SOURCES:
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+_FINGERPRINT = _fingerprint()
 
 
 def fit_aero(aero, structure, k_ref: float, band=None, tol: float | None = None,
@@ -39,6 +69,10 @@ def plan_model(aero, structure, k_ref: float, band=None, tol: float | None = Non
     band = band_for(structure.freq_ratio, k_ref) if band is None else band
     k = sample_points(band)
     a = _sample(aero, k, workers, structure.n_blades)
+    path = _fit_path(aero, structure, k_ref, band, tol, k, a)
+    fit = _load_fit(path)
+    if fit is not None:
+        return fit, build_state_space(structure, fit, k_ref)
     period = aero_period(a)
     if period == 1 and not structure.repeats(1) and structure.n_blades % 2 == 0 \
             and structure.repeats(2):
@@ -65,7 +99,71 @@ def plan_model(aero, structure, k_ref: float, band=None, tol: float | None = Non
             break
         for q in bad:
             skip.setdefault(q, set()).add(fit.groups[q].n_poles - fit.groups[q].n_branch)
+    _store_fit(path, fit)
     return fit, model
+
+
+def _fit_path(aero, structure, k_ref, band, tol, k, a) -> Path | None:
+    """fit-<hash>.npz in the tables' cache directory (None without one)."""
+    cache_dir, tables = getattr(aero, "cache_dir", None), getattr(aero, "path", None)
+    if cache_dir is None or tables is None or not STORE_FITS:
+        return None
+    h = hashlib.sha256(json.dumps(
+        {"format": FIT_FORMAT, "code": _FINGERPRINT, "settings": _settings(),
+         "tables": tables.name,
+         "k_ref": float(k_ref), "band": [float(b) for b in band],
+         "tol": None if tol is None else float(tol),
+         "structure": {f: getattr(structure, f).tolist()
+                       for f in ("mass_ratio", "r_alpha", "freq_ratio", "damping")}},
+        sort_keys=True).encode())
+    h.update(np.ascontiguousarray(k, dtype=float).tobytes())
+    h.update(np.ascontiguousarray(a, dtype=complex).tobytes())
+    return Path(cache_dir) / f"fit-{h.hexdigest()[:20]}.npz"
+
+
+def _settings() -> dict:
+    """The planner's module constants as they are now (a program may change them)."""
+    from . import rfa, statespace, vectfit
+    skip = {"FINGERPRINT_SOURCES", "STORE_FITS"}
+    return {m.__name__.rsplit(".", 1)[-1]: {n: repr(v) for n, v in sorted(vars(m).items())
+                                            if n.isupper() and n not in skip}
+            for m in (rfa, vectfit, statespace, sys.modules[__name__])}
+
+
+def _load_fit(path) -> RotorFit | None:
+    if path is None or not path.exists():
+        return None
+    try:
+        with np.load(path) as f:
+            return RotorFit.from_arrays(f)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None                     # unreadable: planned again, then overwritten
+
+
+def _store_fit(path, fit: RotorFit) -> None:
+    """Written to a temporary file renamed over the target (a reader never sees half a file);
+    a read-only cache only costs planning again."""
+    if path is None:
+        return
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **fit.to_arrays())
+        os.replace(tmp, path)
+    except OSError:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+
+
+def clear_fits(cache_dir) -> int:
+    """Remove the stored fits (fit-*.npz) in cache_dir; returns how many."""
+    d = Path(cache_dir)
+    files = list(d.glob("fit-*.npz")) if d.is_dir() else []
+    for f in files:
+        f.unlink(missing_ok=True)
+    return len(files)
 
 
 def _sample(aero, k, workers, n_blades):

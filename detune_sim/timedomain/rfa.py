@@ -40,6 +40,7 @@ sample, the fit using the rest) is at most `tol` of max |G| over the rotor; the 
 then refitted on every sample.
 """
 from dataclasses import dataclass
+import json
 
 import numpy as np
 
@@ -112,6 +113,33 @@ class RotorFit:
         s = np.asarray(s, dtype=complex)
         g = np.stack([self.group(q, s) for q in range(self.n_cells)], axis=-3)
         return matrix_from_groups(g, self.period)
+
+    def to_arrays(self) -> dict:
+        """Every field as numpy arrays and one JSON string (for np.savez, no pickle)."""
+        meta = {"n_blades": self.n_blades, "period": self.period, "band": list(self.band),
+                "tol": self.tol, "n_samples": self.n_samples,
+                "groups": [{"q": g.q, "beta_deg": g.beta_deg, "self_conjugate": g.self_conjugate,
+                            "max_error": g.max_error, "held_out_error": g.held_out_error,
+                            "needles": list(g.needles), "n_branch": g.n_branch}
+                           for g in self.groups]}
+        out = {"meta": np.array(json.dumps(meta))}
+        for i, g in enumerate(self.groups):
+            for name in ("poles", "residues", "const", "linear"):
+                out[f"g{i}_{name}"] = getattr(g.fit, name)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays) -> "RotorFit":
+        """Inverse of to_arrays."""
+        meta = json.loads(str(arrays["meta"]))
+        groups = tuple(
+            GroupFit(g["q"], g["beta_deg"], g["self_conjugate"],
+                     PoleResidueFit(*(np.asarray(arrays[f"g{i}_{name}"]) for name in
+                                      ("poles", "residues", "const", "linear"))),
+                     g["max_error"], g["held_out_error"], tuple(g["needles"]), g["n_branch"])
+            for i, g in enumerate(meta["groups"]))
+        return cls(meta["n_blades"], meta["period"], tuple(meta["band"]), groups, meta["tol"],
+                   meta["n_samples"])
 
     def as_json(self) -> dict:
         return {"band": list(self.band), "period": self.period, "tol": self.tol,

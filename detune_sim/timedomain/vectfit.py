@@ -97,18 +97,16 @@ def _relocate(s, f, w, poles, fixed, linear):
     # per entry: [a_f, -f_e sig] [c_e; c~, d~] = 0, sigma's constant d~ free (relaxed) with the
     # normalisation sum_i sigma(s_i) = n_s; the c_e are eliminated by QR, keeping the rows
     # that involve sigma's unknowns only
-    rows, rhs = [], []
     sig = np.concatenate([phi, np.ones((n_s, 1))], axis=1)  # sigma unknowns c~, d~
-    for e in range(n_e):
-        block = np.concatenate([a_f, -f[:, e:e + 1] * sig], axis=1) * w[:, None]
-        r = np.linalg.qr(block, mode="r")
-        rows.append(r[n_f:, n_f:])
-        rhs.append(np.zeros(r.shape[0] - n_f))
+    blocks = np.empty((n_e, n_s, n_f + n + 1), complex)      # every entry's QR in one call
+    blocks[:, :, :n_f] = a_f
+    blocks[:, :, n_f:] = -f.T[:, :, None] * sig
+    blocks *= w[:, None]
+    r = np.linalg.qr(blocks, mode="r")[:, n_f:, n_f:]
     scale = np.linalg.norm(f * w[:, None]) / n_s
-    rows.append(scale * np.sum(sig, axis=0, keepdims=True))
-    rhs.append(np.array([scale * n_s], dtype=complex))
-    m = np.concatenate(rows)
-    b = np.concatenate(rhs)
+    m = np.concatenate([r.reshape(-1, n + 1), scale * np.sum(sig, axis=0, keepdims=True)])
+    b = np.zeros(m.shape[0], complex)
+    b[-1] = scale * n_s
     x = np.linalg.lstsq(m, b, rcond=None)[0]
     c_t, d_t = x[:n], x[n]
     if abs(d_t) < 1e-8:
