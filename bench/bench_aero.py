@@ -15,7 +15,8 @@ process (time and memory of the first and last ones).  ``--errors-k`` adds the a
 every preset at further k (no timing).
 
     .venv/bin/python bench/bench_aero.py [--samples 5] [--baseline REV] [--blas-check]
-                                         [--errors-k 0.6,1.0,1.4] [--json bench/results/aero.json]
+                                         [--errors-k 0.3,0.6,1.0,1.4,2.0]
+                                         [--json bench/results/aero.json]
 """
 import argparse
 import json
@@ -167,8 +168,9 @@ def main(argv=None):
     parser.add_argument("--baseline", metavar="REV", help="also measure detune_sim at REV")
     parser.add_argument("--blas-check", action="store_true",
                         help="two BLAS threads and a 200-solve process (issue 11)")
-    parser.add_argument("--errors-k", metavar="K,K,...",
-                        help="also the error of every preset (and the old CLI default) at these k")
+    parser.add_argument("--errors-k", metavar="K,K,...", default="0.3,0.6,1.0,1.4,2.0",
+                        help="also the error of every preset (and the old CLI default) at these "
+                             "k ('' for none; default %(default)s)")
     parser.add_argument("--json", type=Path, default=ROOT / "bench" / "results" / "aero.json")
     parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -243,14 +245,14 @@ def main(argv=None):
 
 
 def _errors_by_k(ks) -> list:
-    """Accuracy only (no timing): every preset and the old CLI discretisation (100 cells, 80
-    periods, du 1/100, the whole jump closure) against the reference, per k and case."""
+    """Accuracy only (no timing): every preset at k (cells growing above k = 1), the default's
+    fixed 100 cells, and the old CLI discretisation (100 cells, 80 periods, du 1/100, the whole
+    jump closure) against the reference, per k and case."""
     import numpy as np
     from detune_sim.aero.cascade import PRESETS, CascadeSolver, Discretisation
     from detune_sim.aero.influence import rotor_phases
     from detune_sim.geometry import Cascade
-    discs = dict(PRESETS, old_cli_default=Discretisation(cells=100, periods=80, du=0.01,
-                                                         reflections=None))
+    old = Discretisation(cells=100, periods=80, du=0.01, reflections=None)
     out = []
     for case, cascade in (("uniform", Cascade()), ("pair", Cascade(spacing_detuning=0.133))):
         phases = rotor_phases(12, cascade.period)
@@ -259,6 +261,8 @@ def _errors_by_k(ks) -> list:
             s = CascadeSolver(cascade, k, disc)
             return s.tuned(phases).cm if cascade.period == 1 else s.pair(phases).cm_matrix
         for k in ks:
+            discs = {name: Discretisation.preset(name, k) for name in PRESETS}
+            discs.update(default_fixed_100_cells=PRESETS["default"], old_cli_default=old)
             ref = cm(Discretisation(**REFERENCE), k)
             out.append({"case": case, "k": k, "errors": {
                 name: float(np.abs(cm(d, k) - ref).max() / np.abs(ref).max())

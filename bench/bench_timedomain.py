@@ -1,7 +1,8 @@
 """Time-domain rotor on the cascade aerodynamics: fit, stepping and identification speed.
 
 Per paper case (calibrated parameters, k_ref = 1, dt = 0.05 tau, SWEEP_DISC tables): the
-per-group rational fit from cached tables, the model build (state space, discretisation),
+per-group rational fit from cached tables, the planned model from the cache of planned fits,
+the model build (state space, discretisation),
 free / white-noise stepping of the default (dense) stepper, of the block stepper and of a
 randomly mistuned rotor (std 0.01, dense only), and identify_decay of the free decay; plus the ROS node's model planning (what the
 node does before it publishes) from a cold and a warm table cache.  Every figure is measured in
@@ -47,9 +48,14 @@ def measure_case(case, repeats, n_steps):
 
     cascade, structure = build(case, CALIBRATED)
     aero = RotorAero(cascade, 12)
-    fit_aero(aero, structure, 1.0, workers=2)              # fills the cache
+    from detune_sim.timedomain import plan
+
+    fit_aero(aero, structure, 1.0, workers=2)              # fills the caches
     out = {"case": case}
+    plan.STORE_FITS = False                                # the fit itself, not its cache
     out["fit_s"] = _median(lambda: fit_aero(aero, structure, 1.0), repeats)
+    plan.STORE_FITS = True
+    out["plan_cached_s"] = _median(lambda: plan.plan_model(aero, structure, 1.0), repeats)
     fit = fit_aero(aero, structure, 1.0)
     out["states"] = None
     out["build_s"] = _median(lambda: Simulator(structure, fit, 1.0, 0.05), repeats)
@@ -178,11 +184,12 @@ def main(argv=None):
         node = {"error": str(e)}
     command = (f".venv/bin/python -m bench.bench_timedomain --repeats {args.repeats} "
                f"--steps {args.steps} --cases {args.cases}")
-    print(f"{'case':>4} {'states':>6} {'fit s':>7} {'build s':>8} {'free b-steps/s':>15} "
+    print(f"{'case':>4} {'states':>6} {'fit s':>7} {'cached':>7} {'build s':>8} {'free b-steps/s':>15} "
           f"{'block':>9} {'noise':>9} {'mistuned':>9} {'step(1) us':>10} {'ident s':>8} "
           f"{'ident err':>9}")
     for r in rows:
-        print(f"{r['case']:>4} {r['states']:>6} {r['fit_s']:7.3f} {r['build_s']:8.3f} "
+        print(f"{r['case']:>4} {r['states']:>6} {r['fit_s']:7.3f} {r['plan_cached_s']:7.3f} "
+              f"{r['build_s']:8.3f} "
               f"{r['free_blade_steps_per_s']:15.3g} {r['block_blade_steps_per_s']:9.3g} "
               f"{r['noise_blade_steps_per_s']:9.3g} "
               f"{r['dense_blade_steps_per_s']:9.3g} {r['stream_step1_us']:10.1f} "

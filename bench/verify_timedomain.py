@@ -22,13 +22,17 @@ from detune_sim.aero.resonance import resonance_crossings
 from detune_sim.aero.tables import RotorAero
 from detune_sim.cases import CALIBRATED, build
 from detune_sim.continuation import continued_roots
-from detune_sim.identify import DECAY_EXTRA_ORDER, ModalBasis, identify_decay, match_modes
+from detune_sim.identify import (DECAY_EXTRA_ORDER, DECAY_HANKEL_COLUMNS, ModalBasis,
+                                 identify_decay, match_modes)
 from detune_sim.run import mode_band
 from detune_sim.stability import k_method
 from detune_sim.timedomain import Simulator, pluck
 
 RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
 IDENT_ORDERS = (24, 32, 48)         # identification orders compared with the default
+IDENT_COLUMNS = (200, 400)          # Hankel widths compared with the default
+ROUNDING = 1e-15                    # relative perturbation of the record: identification's
+                                    # sensitivity to rounding
 ACCEPTANCE_K = (0.9, 1.0, 1.1, 1.2)  # the flow speeds of the acceptance; the others are checks
 COMMAND = ".venv/bin/python -m bench.verify_timedomain"
 
@@ -56,6 +60,12 @@ def verify(case, k_ref, tables):
     for order in IDENT_ORDERS:
         found = identify_decay(angle, 0.05, k_ref, basis, extra_order=order, band=band)
         by_order[str(order)] = max(abs(m.damping - model_d[m.label]) for m in found)
+    by_columns = {}
+    for width in IDENT_COLUMNS:
+        found = identify_decay(angle, 0.05, k_ref, basis, band=band, columns=width)
+        by_columns[str(width)] = max(abs(m.damping - model_d[m.label]) for m in found)
+    noisy = angle * (1 + ROUNDING * np.random.default_rng(case).standard_normal(angle.shape))
+    perturbed = {m.label: m for m in identify_decay(noisy, 0.05, k_ref, basis, band=band)}
     structural = set(np.round(modes.s, 9))
     others = [s for s in model.eigenvalues() if s.imag >= 0 and np.round(s, 9) not in structural]
     rows = []
@@ -85,6 +95,9 @@ def verify(case, k_ref, tables):
         "least_d_identified": max(r["d_identified"] for r in rows),
         "max_dd_identified_vs_model": max(abs(r["d_identified"] - r["d_model"]) for r in rows),
         "identified_by_extra_order": by_order,
+        "identified_by_columns": by_columns,
+        "identified_rounding_shift": max(abs(perturbed[r["label"]].damping - r["d_identified"])
+                                         for r in rows),
         "max_dd_pk_vs_exact": max(abs(r["d_pk"] - r["d_exact"]) for r in rows),
         "max_re_nonstructural": max(s.real for s in others) / k_ref,
         "seconds": time.perf_counter() - t0, "modes": rows}
@@ -115,6 +128,8 @@ def main(argv=None):
     RESULTS.parent.mkdir(exist_ok=True)
     RESULTS.write_text(json.dumps({"command": f"{COMMAND} --cases {args.cases} --k {args.k}",
                                    "identify_extra_order": DECAY_EXTRA_ORDER,
+                                   "identify_columns": DECAY_HANKEL_COLUMNS,
+                                   "rounding": ROUNDING,
                                    "acceptance_k": list(ACCEPTANCE_K),
                                    "results": results}, indent=1, default=float))
     ok = all(r["least_ok"] and r["verdict_ok"] and r["all_modes_ok"] and r["ident_ok"]
