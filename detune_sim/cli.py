@@ -14,6 +14,7 @@ for _sig in (_signal.SIGINT, _signal.SIGTERM):
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -773,7 +774,12 @@ def main(argv=None):
             _signal.signal(_signal.SIGINT, _signal.default_int_handler)
         if _signal.getsignal(_signal.SIGTERM) is _starting_interrupted:
             _signal.signal(_signal.SIGTERM, _signal.SIG_DFL)
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()           # a closed pipe shows here, not at the interpreter's exit
+        return code
+    except BrokenPipeError:          # output piped into e.g. head, which has exited: stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + _signal.SIGPIPE  # what a Unix tool killed by SIGPIPE reports
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
         print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -789,9 +795,6 @@ def main(argv=None):
     except KeyboardInterrupt:
         print(f"detune-sim {args.command}: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:          # output piped into e.g. head
-        sys.stderr.close()
-        return 0
 
 
 if __name__ == "__main__":

@@ -1,6 +1,8 @@
 """Catalog of bad inputs to every command's outputs: exit 2, one line naming the option, no
 traceback, checked before any work, no existing file changed.  Plus --help / --version of every
 console script."""
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -105,3 +107,18 @@ def test_console_scripts_help_and_version(script):
         assert "--ros-args -p" in h.stdout
         names = ["case", "real_time_factor"] if "rotor" in script else ["window_s", "method"]
         assert all(n in h.stdout for n in names)
+
+
+@pytest.mark.parametrize("argv", [["aero", "--k", "1.0"], ["aero", "--k", "1.0", "--json"]])
+def test_output_into_a_closed_pipe_stops_quietly(argv):
+    """`detune-sim ... | head` once head has exited: nothing on stderr and the status of a Unix
+    tool stopped by SIGPIPE, 141 (it printed 'error: [Errno 32] Broken pipe' and exited 1)."""
+    read, write = os.pipe()
+    os.close(read)                     # every write to the pipe now fails
+    exe = Path(sys.executable).parent / "detune-sim"
+    try:
+        p = subprocess.run([str(exe), *argv], stdout=write, stderr=subprocess.PIPE, text=True,
+                           timeout=60)
+    finally:
+        os.close(write)
+    assert p.returncode == 128 + signal.SIGPIPE and p.stderr == "", p.stderr
