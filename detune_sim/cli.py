@@ -431,16 +431,15 @@ def _cache_parser(sub):
 
 
 def cmd_cache(args):
-    from .aero.tables import clear_cache, default_cache_dir
-    from .timedomain.plan import clear_fits
+    from .aero.tables import cache_files, clear_cache, default_cache_dir
+    from .timedomain.plan import FIT_FILES, clear_fits
 
     d = Path(args.cache) if args.cache else default_cache_dir()
     if args.action == "clear":
         tables, fits = clear_cache(d), clear_fits(d)
         print(f"removed {tables} table file(s) and {fits} time-domain fit(s) from {d}")
     else:
-        tables = sorted(d.glob("aero-*.npz")) if d.is_dir() else []
-        fits = sorted(d.glob("fit-*.npz")) if d.is_dir() else []
+        tables, fits = cache_files(d), cache_files(d, FIT_FILES)
         size = sum(f.stat().st_size for f in tables + fits)
         print(f"{d}: {len(tables)} table file(s), {len(fits)} time-domain fit(s), "
               f"{size / 1e6:.1f} MB")

@@ -37,24 +37,50 @@ def default_cache_dir() -> Path:
     return Path(base) / "detune_sim"
 
 
-def clear_cache(cache_dir=None) -> int:
-    """Remove the table files in cache_dir (default directory); returns how many."""
+TABLE_FILES = "aero-*.npz"      # the tables' files in a cache directory
+
+
+def cache_files(cache_dir=None, pattern: str = TABLE_FILES) -> list:
+    """The files matching pattern in cache_dir (default directory), sorted."""
     d = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    files = list(d.glob("aero-*.npz")) if d.is_dir() else []
+    return sorted(d.glob(pattern)) if d.is_dir() else []
+
+
+def clear_cache(cache_dir=None, pattern: str = TABLE_FILES) -> int:
+    """Remove the files matching pattern (default: the tables) in cache_dir (default
+    directory); returns how many."""
+    files = cache_files(cache_dir, pattern)
     for f in files:
         f.unlink(missing_ok=True)
     return len(files)
 
 
-def _solver_fingerprint() -> str:
-    """Hash of the solver's source: tables computed by another version are not reused."""
+def save_npz(path: Path, **arrays) -> None:
+    """np.savez to a temporary file renamed over path: a reader never sees half a file.  A
+    failed write (read-only or full cache) leaves nothing behind: it only costs recomputation."""
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+    except OSError:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+
+
+def source_fingerprint(paths) -> str:
+    """Hash of the source files at paths: what was computed by other code is not reused."""
     h = hashlib.sha256()
-    for name in ("cascade.py", "kernels.py", "special.py", "tail.py", "influence.py"):
-        h.update((Path(__file__).parent / name).read_bytes())
+    for path in paths:
+        h.update(Path(path).read_bytes())
     return h.hexdigest()[:16]
 
 
-_FINGERPRINT = _solver_fingerprint()
+_FINGERPRINT = source_fingerprint(Path(__file__).parent / name for name in
+                                  ("cascade.py", "kernels.py", "special.py", "tail.py",
+                                   "influence.py"))
 
 
 def _key(cascade, n_blades, disc) -> dict:
@@ -169,15 +195,8 @@ class RotorAero:
         if path.exists() and len(merged) == len(disk):
             return
         ks = np.array(sorted(merged))
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, k=ks, a=np.array([merged[k] for k in ks]),
-                         key=json.dumps(_key(self.cascade, self.n_blades, self.disc)))
-            os.replace(tmp, path)
-        except OSError:
-            pass                           # a read-only cache only costs recomputation
+        save_npz(path, k=ks, a=np.array([merged[k] for k in ks]),
+                 key=json.dumps(_key(self.cascade, self.n_blades, self.disc)))
 
     def _save_all(self):
         for s in self.siblings.values():

@@ -20,13 +20,12 @@ A cached plan builds the model without fitting (measured: bench/bench_setup.py).
 """
 import hashlib
 import json
-import os
 from pathlib import Path
 import sys
-import tempfile
 
 import numpy as np
 
+from ..aero.tables import clear_cache, group_crossings, save_npz, source_fingerprint
 from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
     fit_rotor, sample_points
 from .statespace import build_state_space, unstable_groups
@@ -34,20 +33,12 @@ from .statespace import build_state_space, unstable_groups
 MAX_REFITS = 4      # refits of the groups whose coupled model has an unstable aerodynamic pole
 FIT_FORMAT = 1      # bump when a stored fit changes meaning
 STORE_FITS = True   # the cache of planned fits (off where a test replaces the planner's functions)
+FIT_FILES = "fit-*.npz"     # the stored fits in a cache directory
 _HERE = Path(__file__).parent
 FINGERPRINT_SOURCES = (*sorted(_HERE.glob("*.py")), _HERE.parent / "stability.py",
                        _HERE.parent / "rotor.py", _HERE.parent / "aero" / "resonance.py",
                        _HERE.parent / "aero" / "tables.py")
-
-
-def _fingerprint() -> str:
-    h = hashlib.sha256()
-    for path in FINGERPRINT_SOURCES:
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
-
-
-_FINGERPRINT = _fingerprint()
+_FINGERPRINT = source_fingerprint(FINGERPRINT_SOURCES)
 
 
 def fit_aero(aero, structure, k_ref: float, band=None, tol: float | None = None,
@@ -64,8 +55,6 @@ def plan_model(aero, structure, k_ref: float, band=None, tol: float | None = Non
     crossing, fit it, and refit the groups whose model with `structure` is unstable in an
     aerodynamic eigenvalue.  The group period is 2 if the aerodynamics or the structure
     alternate, else 1."""
-    from ..aero.tables import group_crossings     # aerodynamics: one floor below
-
     band = band_for(structure.freq_ratio, k_ref) if band is None else band
     k = sample_points(band)
     a = _sample(aero, k, workers, structure.n_blades)
@@ -124,7 +113,7 @@ def _fit_path(aero, structure, k_ref, band, tol, k, a) -> Path | None:
 def _settings() -> dict:
     """The planner's module constants as they are now (a program may change them)."""
     from . import rfa, statespace, vectfit
-    skip = {"FINGERPRINT_SOURCES", "STORE_FITS"}
+    skip = {"FINGERPRINT_SOURCES", "STORE_FITS", "FIT_FILES"}
     return {m.__name__.rsplit(".", 1)[-1]: {n: repr(v) for n, v in sorted(vars(m).items())
                                             if n.isupper() and n not in skip}
             for m in (rfa, vectfit, statespace, sys.modules[__name__])}
@@ -141,29 +130,13 @@ def _load_fit(path) -> RotorFit | None:
 
 
 def _store_fit(path, fit: RotorFit) -> None:
-    """Written to a temporary file renamed over the target (a reader never sees half a file);
-    a read-only cache only costs planning again."""
-    if path is None:
-        return
-    tmp = None
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **fit.to_arrays())
-        os.replace(tmp, path)
-    except OSError:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
+    if path is not None:
+        save_npz(path, **fit.to_arrays())
 
 
 def clear_fits(cache_dir) -> int:
-    """Remove the stored fits (fit-*.npz) in cache_dir; returns how many."""
-    d = Path(cache_dir)
-    files = list(d.glob("fit-*.npz")) if d.is_dir() else []
-    for f in files:
-        f.unlink(missing_ok=True)
-    return len(files)
+    """Remove the stored fits (FIT_FILES) in cache_dir; returns how many."""
+    return clear_cache(cache_dir, FIT_FILES)
 
 
 def _sample(aero, k, workers, n_blades):
