@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import conventions
+from .errors import EXIT_BAD_INPUT, DetuneSimError
 from .geometry import DEFAULT_GAP, DEFAULT_MACH, DEFAULT_STAGGER_DEG, DEFAULT_X0, Cascade, validate_k
 from .ranges import parse_values
 
@@ -502,7 +503,8 @@ def cmd_run(args):
 def _run(args, guard):
     from . import cases
     from .aero.cascade import Discretisation
-    from .run import EXIT_ANALYSIS, RunConfig, stream, verdict_line
+    from .errors import EXIT_ANALYSIS
+    from .run import RunConfig, stream, verdict_line
     from .timedomain import Scales
 
     for name in ("cells", "periods"):
@@ -779,9 +781,12 @@ def main(argv=None):
     except BrokenPipeError:          # output piped into e.g. head, which has exited: stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 128 + _signal.SIGPIPE  # what a Unix tool killed by SIGPIPE reports
+    except DetuneSimError as exc:     # its own class, its own exit status (errors.py)
+        print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
+        return exc.exit_status
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
         print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
     except Exception as exc:
         from .run import RunInterrupted
         if isinstance(exc, RunInterrupted):

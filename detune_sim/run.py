@@ -317,7 +317,6 @@ MCAP_ZSTD_LEVEL = 1         # zstd level 1: the ratio of level 3 (1.93) at ~1/5 
 MCAP_CHUNK = 1 << 20        # 1 MB chunks (mcap's default): the open chunk is part of the peak memory
 RERUN_SAMPLES_PER_PERIOD = 16   # the dashboard's blade series: >= 16 samples per shortest period
 RERUN_BATCH = 5_000         # decimated samples per Rerun send (per entity): fewer, larger sends
-EXIT_ANALYSIS = 3           # files complete, an analysis step failed (warnings[])
 
 
 class SignalGuard:
@@ -391,12 +390,14 @@ def _signals_blocked():
 
 def _kill_pool(pool):
     processes = list((getattr(pool, "_processes", None) or {}).values())   # before shutdown
-    pool.shutdown(wait=False, cancel_futures=True)
     for proc in processes:
         try:
             proc.kill()                 # SIGKILL: whatever the worker's signal state
         except (OSError, AttributeError):
             pass
+    # then wait for the pool's manager thread (it sees the dead workers and ends): left running,
+    # it races the interpreter's exit hook (Python 3.11: 'OSError: Bad file descriptor')
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def prefetch_tables(aero, ks, workers=WORKERS, progress=None):

@@ -151,12 +151,14 @@ class Planner:
     def close(self) -> None:
         if self._pool is not None:
             processes = list((getattr(self._pool, "_processes", None) or {}).values())
-            self._pool.shutdown(wait=False, cancel_futures=True)
             for proc in processes:          # a sample in progress is not waited for
                 try:
                     proc.terminate()
                 except (OSError, AttributeError):
                     pass
+            # then wait for the pool's manager thread: left running, it races the interpreter's
+            # exit hook (Python 3.11: 'OSError: Bad file descriptor' printed at exit)
+            self._pool.shutdown(wait=True, cancel_futures=True)
 
 
 class LiveRotor:

@@ -141,9 +141,12 @@ def main(argv=None) -> int:
     ap.add_argument("log", help="MCAP file written by detune-sim")
     ap.add_argument("--rate", type=float, default=1.0, help="speed factor (2 = twice as fast)")
     ap.add_argument("--clock", action="store_true", help="publish the log time on /clock")
+    ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                    help="wait (up to 10 s) for N subscribers of /blade_states before playing")
     args = ap.parse_args(argv)
     try:
-        republish(args.log, args.rate, clock=args.clock)
+        republish(args.log, args.rate, clock=args.clock,
+                  wait_for_subscribers=args.wait_for_subscribers)
     except ReplayError:
         return 2
     return 0

@@ -21,11 +21,13 @@ Topics (layouts as in the MCAP log, detune_sim.telemetry):
                       parameters and the derived model (time step, fit, structure, eigenvalues)
   /clock              rosgraph_msgs/msg/Clock, best effort, depth 1 (publish_clock:=true)
 
-Services:
+Services (each reply ends "at t = T s (simulated)": the /blade_states stamps after T are
+the first after the action):
   ~/reset  std_srvs/srv/Trigger  back to rest; with excitation=pluck blade 0 released from
                                  model.PLUCK_RAD
   ~/kick   std_srvs/srv/Trigger  moment impulse model.KICK_IMPULSE (int C_M dtau) on blade 0
-  ~/pause  std_srvs/srv/SetBool  data=true pauses (nothing is published), false resumes
+  ~/pause  std_srvs/srv/SetBool  data=true pauses (nothing is published: no stamp after T
+                                 until resumed), false resumes
 
 Parameters: params.DESCRIPTIONS, and ``qos`` (read only, set at start-up: reliable |
 sensor_data, common.BLADE_QOS_HELP).  A bad value is rejected with its reason and the node runs
@@ -88,6 +90,7 @@ class RotorNode(Node):
         self.target = params            # accepted parameters; the timer re-plans towards them
         self.failed = {}                # RotorParams -> reason its re-plan failed
         self.paused = False
+        self.published = 0              # samples published since start (diagnostics: at source)
         self.sim_time_s = 0.0           # monotone across resets and re-plans
         self.encoder = JointStateEncoder(blade_names(self.live.n_blades), FRAME_ID)
         self.pub_states = self.create_publisher(JointState, TOPIC_BLADES, BLADE_QOS[self.qos])
@@ -171,19 +174,26 @@ class RotorNode(Node):
 
     def _on_reset(self, request, response):
         self.live.reset()
-        response.success, response.message = True, f"reset ({self.live.params.excitation})"
+        response.success = True
+        response.message = f"reset ({self.live.params.excitation}) {self._at()}"
         return response
 
     def _on_kick(self, request, response):
         self.live.kick()
-        response.success, response.message = True, "kicked blade 0"
+        response.success, response.message = True, f"kicked blade 0 {self._at()}"
         return response
 
     def _on_pause(self, request, response):
         self.paused = bool(request.data)
         self._restart_schedule()
-        response.success, response.message = True, "paused" if self.paused else "running"
+        state = "paused" if self.paused else "running"
+        response.success = True
+        response.message = f"{state} {self._at()}"
         return response
+
+    def _at(self) -> str:
+        """When a service acted: every /blade_states stamp after this is after the action."""
+        return f"at t = {self.sim_time_s:.9g} s (simulated)"
 
     # ------------------------------------------------------------------ publishing
 
@@ -214,6 +224,7 @@ class RotorNode(Node):
             sec, nanosec = divmod(t_ns, 1_000_000_000)
             self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
         self._window["samples"] += 1
+        self.published += 1
 
     def _stamp_ns(self) -> int:
         return int(round(self.sim_time_s * 1e9))
@@ -264,7 +275,8 @@ class RotorNode(Node):
                   ("real_time_factor", f"{achieved_rtf:.4g}"),
                   ("requested_real_time_factor", f"{p.real_time_factor:g}"),
                   ("load", f"{self._window['busy_s'] / elapsed:.3f}"),
-                  ("sim_time_s", f"{self.sim_time_s:.6g}"))
+                  ("sim_time_s", f"{self.sim_time_s:.9g}"),
+                  ("samples_published", str(self.published)))
         return DiagnosticStatus(level, f"{HARDWARE_ID}: real time", message, HARDWARE_ID, values)
 
     def _model_status(self) -> DiagnosticStatus:

@@ -1,0 +1,67 @@
+"""detune_sim's error classes and the exit status of each (every command; README 'Exit status').
+
+* ``BadInput`` (a ValueError): an option, a parameter or a rotor file out of its valid range;
+  raised before any expensive work, nothing written.  Exit 2.
+* ``ComputationFailed`` (an ArithmeticError): a numerical method did not give a usable answer
+  (non-finite aerodynamics, a fit that cannot be made stable, ...).  Exit 4.
+* ``IOFault`` (an OSError): reading or writing failed (disk full, a file vanished); what was
+  written before stays valid.  Exit 5.
+* ``ClusterLost``: the Dask scheduler or every worker went away during a study; the blocks
+  already written are kept and ``--resume`` continues.  Exit 6.
+
+A plain ValueError from the library is bad input too (the physics objects validate with it).
+"""
+
+EXIT_OK = 0
+EXIT_FAILURE = 1            # an unexpected error (a bug): the traceback is printed
+EXIT_BAD_INPUT = 2
+EXIT_ANALYSIS = 3           # `run`: simulation and files complete, an analysis step failed
+EXIT_COMPUTATION = 4
+EXIT_IO = 5
+EXIT_CLUSTER_LOST = 6
+EXIT_SIGNAL_BASE = 128      # stopped by signal N: 128 + N (SIGINT 130, SIGTERM 143, SIGPIPE 141)
+
+
+class DetuneSimError(Exception):
+    """Base of detune_sim's own errors; ``exit_status`` is what the command line returns."""
+
+    exit_status = EXIT_FAILURE
+
+
+class BadInput(DetuneSimError, ValueError):
+    """An input outside its valid range; the message names the option / key and the range."""
+
+    exit_status = EXIT_BAD_INPUT
+
+
+class ComputationFailed(DetuneSimError, ArithmeticError):
+    """A computation that did not give a usable result."""
+
+    exit_status = EXIT_COMPUTATION
+
+
+class IOFault(DetuneSimError, OSError):
+    """Reading or writing failed; what was written before is valid."""
+
+    exit_status = EXIT_IO
+
+
+class ClusterLost(DetuneSimError):
+    """The Dask scheduler (or every worker) was lost mid-study; written blocks are kept."""
+
+    exit_status = EXIT_CLUSTER_LOST
+
+
+EXIT_STATUSES = {
+    EXIT_OK: "done",
+    EXIT_FAILURE: "unexpected error (a bug: please report the traceback)",
+    EXIT_BAD_INPUT: "bad input: an option, parameter or rotor file out of range (nothing done)",
+    EXIT_ANALYSIS: "run: simulation and files complete, an analysis step failed (warnings[])",
+    EXIT_COMPUTATION: "a computation failed (the message says which)",
+    EXIT_IO: "an I/O fault (disk full, unwritable file); what was written before stays valid",
+    EXIT_CLUSTER_LOST: "study: the Dask scheduler was lost; the blocks written are kept, "
+                       "--resume continues",
+    130: "stopped by SIGINT (Ctrl-C); files kept and valid",
+    141: "output pipe closed (SIGPIPE)",
+    143: "stopped by SIGTERM; files kept and valid",
+}
