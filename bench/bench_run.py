@@ -68,11 +68,11 @@ def main():
             for f in Path(work).glob(f"d{d:g}*"):
                 subprocess.run(["rm", "-rf", str(f)])
     rss = [r["peak_rss_mb"] for r in rows]
-    from detune_sim import run as R
-    settings = {k: getattr(R, k) for k in ("BLOCK_STEPS", "PART_SAMPLES", "MCAP_ZSTD_LEVEL",
-                                           "MCAP_CHUNK", "RERUN_SAMPLES_PER_PERIOD",
-                                           "RERUN_BATCH", "MAX_IN_FLIGHT", "TRACK_DUTY",
-                                           "FINISH_WAIT_S")}
+    from detune_sim.run import online, parts, sinks, streaming
+    settings = {k: getattr(m, k) for m, names in (
+        (streaming, ("BLOCK_STEPS",)), (parts, ("PART_SAMPLES",)),
+        (sinks, ("MCAP_ZSTD_LEVEL", "MCAP_CHUNK", "RERUN_SAMPLES_PER_PERIOD", "RERUN_BATCH")),
+        (online, ("MAX_IN_FLIGHT", "TRACK_DUTY", "FINISH_WAIT_S"))) for k in names}
     result = {"what": "detune-sim run --case 1 (12 blades, dt 0.05, pluck, tables at 20 cells), "
                       "fresh process per duration, warm table cache",
               "settings": settings,

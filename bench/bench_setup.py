@@ -25,9 +25,10 @@ RESULTS = ROOT / "bench" / "results" / "setup.json"
 CHILD = r"""
 import json, sys, time
 t0 = time.perf_counter()
+from detune_sim.rotor import Rotor
 from detune_sim.run import RunConfig, prepare
 t1 = time.perf_counter()
-setup = prepare(RunConfig(case=int(sys.argv[1]), k=1.0, cache=sys.argv[2]))
+setup = prepare(RunConfig(Rotor.paper(int(sys.argv[1])), k=1.0, cache=sys.argv[2]))
 t2 = time.perf_counter()
 print(json.dumps({"import_s": t1 - t0, "prepare_s": t2 - t1,
                   "states": setup.sim.model.n_states}))

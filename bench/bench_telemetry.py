@@ -92,7 +92,7 @@ def _worker(spec: dict) -> dict:
         from detune_sim.telemetry import TelemetryWriter
         options = {}
         if spec["writer"] == "run":
-            from detune_sim.run import MCAP_ZSTD_LEVEL
+            from detune_sim.run.sinks import MCAP_ZSTD_LEVEL
             options["compression_level"] = MCAP_ZSTD_LEVEL
         start, cpu = time.perf_counter(), time.process_time()
         with TelemetryWriter(path, N_BLADES, moment_unit=rec.moment_unit, params=rec.params,

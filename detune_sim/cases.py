@@ -116,3 +116,13 @@ def build(number, params: ModelParameters = DEFAULTS, n_blades: int = N_BLADES,
 
 def with_overrides(params: ModelParameters, **kw) -> ModelParameters:
     return replace(params, **{k: v for k, v in kw.items() if v is not None})
+
+
+def paper_rotor(number, params: ModelParameters = CALIBRATED):
+    """Paper case `number` as a rotor.Rotor for the given parameters (CALIBRATED: the shipped
+    detune_sim/rotors/caseN.toml describes the same machine; tests/test_rotor.py)."""
+    from .rotor import Rotor
+    cascade, structure = build(number, params)
+    tag = "" if params is CALIBRATED else f" ({params.label})"
+    return Rotor(cascade, structure, name=f"paper case {number}: {CASES[number].title}{tag}",
+                 k=DESIGN_K)

@@ -366,18 +366,58 @@ def _aero_disc(args, k: float):
     return replace(disc, **over)
 
 
+def _rotor_options(p, required=True):
+    """ROTOR.toml (positional) or --case N, and --defaults for a paper case."""
+    p.add_argument("rotor", nargs="?", metavar="ROTOR.toml",
+                   help="rotor file (`detune-sim rotor new FILE` writes a commented one)")
+    p.add_argument("--case", type=int, default=None,
+                   help="the paper's case 1-5 instead of a rotor file (detune_sim/rotors/"
+                        "caseN.toml)" + ("" if required else "; default 5"))
+    p.add_argument("--defaults", action="store_true",
+                   help="with --case: the documented defaults (elastic axis 0.5) instead of "
+                        "the parameters calibrated on case 1")
+
+
+def load_rotor(args, default_case=None):
+    """The rotor of ROTOR.toml or --case N (BadInput naming the option if neither / both)."""
+    from .errors import BadInput
+    from .rotor import Rotor
+    if args.rotor is not None and args.case is not None:
+        raise BadInput("give a rotor file or --case N, not both")
+    if args.rotor is not None:
+        if args.defaults:
+            raise BadInput("--defaults applies to --case N only (a rotor file states its "
+                           "parameters)")
+        return Rotor.from_toml(args.rotor)
+    case = default_case if args.case is None else args.case
+    if case is None:
+        raise BadInput("give a rotor file (ROTOR.toml) or --case N (1-5)")
+    try:
+        if args.defaults:
+            from . import cases
+            cases.get_case(case)
+            return cases.paper_rotor(case, cases.DEFAULTS)
+        return Rotor.paper(case)
+    except ValueError as exc:
+        raise BadInput(f"--case: {exc}") from None
+
+
 def _run_parser(sub):
     from .timedomain.excitation import EXCITATIONS
-    p = sub.add_parser("run", help="time-domain simulation of a paper case, with telemetry",
-                       description="Simulate in blocks and write each block as it is produced: "
-                       "PREFIX.parts/ (numpy .npz parts and meta.json; detune_sim.run."
-                       "load_parts reads them), PREFIX.mcap (ROS 2), PREFIX.rrd (Rerun).",
+    p = sub.add_parser("run", help="time-domain simulation of a rotor, with telemetry",
+                       description="Simulate a rotor (ROTOR.toml or --case N) in blocks and "
+                       "write each block as it is produced: PREFIX.parts/ (numpy .npz parts "
+                       "and meta.json; detune_sim.run.load_parts reads them), PREFIX.mcap "
+                       "(ROS 2), PREFIX.rrd (Rerun).",
                        epilog="exit status: 0 done; 2 bad input (nothing written); 3 the "
                        "simulation and files are complete but an analysis step failed "
-                       "(warnings[]); 130 / 143 stopped by SIGINT / SIGTERM (the files hold "
-                       "everything simulated so far, metadata interrupted: true)")
-    p.add_argument("--case", type=int, default=5, help="paper case 1-5")
-    p.add_argument("--k", type=float, default=1.0, help="reference reduced frequency omega_0 c/U")
+                       "(warnings[]); 4 a computation failed; 5 an I/O fault; 130 / 143 "
+                       "stopped by SIGINT / SIGTERM (the files hold everything simulated so "
+                       "far, metadata interrupted: true)")
+    _rotor_options(p, required=False)
+    p.add_argument("--k", type=float, default=None,
+                   help="reference reduced frequency omega_0 c/U (default: the rotor's "
+                        "[operating] k, else 1)")
     p.add_argument("--duration", type=float, default=400.0, help="length in tau = U t / c")
     p.add_argument("--dt", type=float, default=0.05, help="time step in tau")
     p.add_argument("--excitation", choices=EXCITATIONS, default="pluck",
@@ -389,9 +429,12 @@ def _run_parser(sub):
     p.add_argument("--noise", type=float, default=1e-6, help="white-noise moment intensity (noise)")
     p.add_argument("--engine-order", type=int, default=3, help="engine order of the forcing (eo)")
     p.add_argument("--seed", type=int, default=1, help="random seed (random, noise)")
-    p.add_argument("--chord", type=float, default=1.0, help="chord, m (for seconds)")
-    p.add_argument("--speed", type=float, default=1.0, help="relative speed, m/s (for seconds)")
-    p.add_argument("--density", type=float, help="air density, kg/m^3 (moments in N m/m)")
+    p.add_argument("--chord", type=float, help="chord, m (for seconds; overrides the rotor's "
+                   "[scales])")
+    p.add_argument("--speed", type=float, help="relative speed, m/s (for seconds; overrides the "
+                   "rotor's [scales])")
+    p.add_argument("--density", type=float, help="air density, kg/m^3 (moments in N m/m; "
+                   "overrides the rotor's [scales])")
     p.add_argument("--out", default="logs/run",
                    help="output prefix: PREFIX.parts/ (numpy parts), PREFIX.mcap, PREFIX.rrd")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
@@ -404,8 +447,6 @@ def _run_parser(sub):
                    help="aerodynamic tables: cells on the chord (20 is coarse and fast)")
     p.add_argument("--periods", type=int, default=40,
                    help="aerodynamic tables: periods summed before the far-field tail")
-    p.add_argument("--defaults", action="store_true",
-                   help="documented defaults instead of the parameters calibrated on case 1")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     _cache_option(p)
     p.set_defaults(func=cmd_run)
@@ -500,26 +541,35 @@ def cmd_run(args):
         return _run(args, guard)
 
 
+def _scales(rotor, args):
+    """The rotor's scales with --chord / --speed / --density applied."""
+    from dataclasses import replace
+
+    from .conventions import Scales
+    over = {k: v for k, v in (("chord_m", args.chord), ("speed_m_s", args.speed),
+                              ("density_kg_m3", args.density)) if v is not None}
+    return Scales(**{**vars(rotor.scales), **over}) if over else rotor.scales
+
+
 def _run(args, guard):
-    from . import cases
     from .aero.cascade import Discretisation
     from .errors import EXIT_ANALYSIS
-    from .run import RunConfig, stream, verdict_line
-    from .timedomain import Scales
+    from .run import RunConfig, stream
 
     for name in ("cells", "periods"):
         if getattr(args, name) < 4:
             raise ValueError(f"--{name} must be an integer >= 4, got {getattr(args, name)}")
     max_size = None if args.max_size is None else _size(args.max_size)
-    cfg = RunConfig(args.case, args.k, args.duration, args.dt, args.excitation, args.blade,
+    rotor = load_rotor(args, default_case=5)
+    rotor = rotor.replace(scales=_scales(rotor, args))
+    cfg = RunConfig(rotor, args.k, args.duration, args.dt, args.excitation, args.blade,
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
-                    scales=Scales(args.chord, args.speed, args.density),
-                    params=cases.DEFAULTS if args.defaults else cases.CALIBRATED,
                     disc=Discretisation(cells=args.cells, periods=args.periods),
                     cache=_cache_dir(args.cache))
-    progress = _RunProgress(not args.quiet and sys.stderr.isatty(), dt=args.dt)
-    out = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
-                 setup_progress=progress.setup, max_size=max_size)
+    progress = _RunProgress(not args.quiet and sys.stderr.isatty(), rotor.n_blades, args.dt)
+    result = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
+                    setup_progress=progress.setup, max_size=max_size)
+    out = result.as_json()
     span = out["span_tau"]
     for w in out["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
@@ -530,7 +580,7 @@ def _run(args, guard):
     if args.json:
         print(json.dumps(out, default=float))
     else:
-        _print_run(args, out)
+        _print_run(cfg, result)
     if out["interrupted"]:
         # everything is closed and flushed: skip the interpreter's slow teardown (worker and
         # Rerun threads), so that the process ends well within a second of the signal
@@ -541,11 +591,11 @@ def _run(args, guard):
     return EXIT_ANALYSIS if out["analysis_failed"] else 0
 
 
-def _print_run(args, out):
-    from .run import verdict_line
+def _print_run(cfg, result):
+    out = result.as_json()
     fit = out["fit"]
     span = out["span_tau"]
-    print(f"case {args.case}, k = {args.k}, {args.excitation}: {out['samples']} samples "
+    print(f"{cfg.rotor.name}, k = {cfg.k_ref:g}, {cfg.excitation}: {out['samples']} samples "
           f"(tau {span[0]:g}..{span[1]:.6g}); aerodynamic fit on k = {fit['band'][0]:.3f}.."
           f"{fit['band'][1]:.3f}, {fit['n_states']} states, max in-band error "
           f"{fit['max_error']:.1e} of max |C_M|")
@@ -555,7 +605,7 @@ def _print_run(args, out):
 
     def exact(m):                       # "?": the continued root did not converge
         v = m.get("damping_exact")
-        if v is None or m.get("exact_converged", True):
+        if v is None or m.get("exact_converged") is not False:
             return fmt(v)
         return f"{v:+10.3e}?"
 
@@ -564,13 +614,173 @@ def _print_run(args, out):
               f"{fmt(m.get('damping_pk'))} {fmt(m.get('damping_k_method'))} "
               f"{fmt(m['damping_identified'])} {m['frequency_eig']:10.5f}")
     loose = [m for m in out["modes"] if m.get("damping_exact") is not None
-             and not m.get("exact_converged", True)]
+             and m.get("exact_converged") is False]
     if loose:
         print("? exact root not converged (estimate " + ", ".join(
             f"{m['label']} {m.get('exact_estimate', float('nan')):.1e}" for m in loose) + ")")
     for p in out["files"]:
         print(f"written: {p}")
-    print(verdict_line(out))
+    print(result.verdict_line())
+
+
+# ---------------------------------------------------------------- rotor files and stability
+
+def _rotor_parser(sub):
+    p = sub.add_parser("rotor", help="rotor files: a commented template, or check one",
+                       description="A rotor file (TOML) describes one rotor: blades, flow, "
+                       "cascade geometry, per-blade structure (README 'Your rotor').")
+    rsub = p.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    new = rsub.add_parser("new", help="write a commented rotor file")
+    new.add_argument("file", help="the rotor file to write")
+    new.add_argument("--case", type=int, help="the paper's case 1-5 instead of the template")
+    new.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    new.set_defaults(func=cmd_rotor_new)
+    check = rsub.add_parser("check", help="validate a rotor file and describe the rotor")
+    check.add_argument("file", help="the rotor file")
+    check.add_argument("--json", action="store_true", help="the description as JSON")
+    check.set_defaults(func=cmd_rotor_check)
+
+
+def cmd_rotor_new(args):
+    from .errors import BadInput
+    from .rotor import ROTORS_DIR, paper_case_file
+    from .run import writable_location
+    out = Path(args.file)
+    if args.case is not None:
+        try:
+            source = paper_case_file(args.case)
+        except ValueError as exc:
+            raise BadInput(f"--case: {exc}") from None
+    else:
+        source = ROTORS_DIR / "template.toml"
+    writable_location(out, "FILE")
+    if out.exists() and not args.overwrite:
+        raise FileExistsError(f"FILE: {out} exists; pass --overwrite to replace it")
+    out.write_text(source.read_text())
+    print(f"written: {out} ({'paper case ' + str(args.case) if args.case else 'template'}); "
+          f"edit it, then: detune-sim rotor check {out}")
+    return 0
+
+
+def cmd_rotor_check(args):
+    from .rotor import Rotor
+    from .rotorfile import describe
+    rotor = Rotor.from_toml(args.file)
+    info = describe(rotor)
+    if args.json:
+        print(json.dumps(info, default=float))
+    else:
+        print(info["text"])
+    return 0
+
+
+def _stability_parser(sub):
+    p = sub.add_parser("stability", help="the stability of a rotor: k-method, p-k and the "
+                       "exact continued root; flutter intervals over a k range",
+                       description="Every mode at k by the k-method (paper eq. 8), p-k and the "
+                       "exact root of the continued aerodynamics; over a k range, the "
+                       "least-stable d of the three methods, the flutter intervals and figures.",
+                       epilog="exit status: 0 done (STABLE or UNSTABLE is in the output); 2 bad "
+                       "input; 4 a computation failed; 5 an I/O fault; 130 / 143 interrupted")
+    _rotor_options(p)
+    p.add_argument("--k", default=None,
+                   help="k_ref = omega_0 c / U: one value, or a range start:stop:step (default: "
+                        "the rotor's [operating] k)")
+    p.add_argument("--dk-roots", type=float, default=0.05,
+                   help="over a range: the step of the p-k and exact roots (the k-method uses "
+                        "the range's own step plus every resonance crossing)")
+    p.add_argument("--out", default=None, help="folder for stability.json and the figures "
+                   "(default: none written)")
+    p.add_argument("--no-plots", action="store_true", help="with --out: JSON only")
+    p.add_argument("--cells", type=int, default=50, help="aerodynamic tables: cells on the chord")
+    p.add_argument("--periods", type=int, default=40, help="aerodynamic tables: periods summed")
+    p.add_argument("--json", action="store_true", help="the report as one JSON object")
+    _cache_option(p)
+    p.set_defaults(func=cmd_stability)
+
+
+def _k_option(text):
+    """--k: one positive number, or start:stop:step."""
+    from .errors import BadInput
+    if text is None:
+        return None
+    parts = str(text).split(":")
+    try:
+        values = [float(x) for x in parts]
+    except ValueError:
+        raise BadInput(f"--k: expected a number or start:stop:step, got '{text}'") from None
+    if len(values) == 1:
+        if not (np.isfinite(values[0]) and 0 < values[0] <= 10):
+            raise BadInput(f"--k must be in (0, 10], got {text}")
+        return values[0]
+    if len(values) != 3:
+        raise BadInput(f"--k: a range is start:stop:step, got '{text}'")
+    lo, hi, step = values
+    if not (np.all(np.isfinite(values)) and 0 < lo < hi <= 10 and 0 < step <= hi - lo):
+        raise BadInput(f"--k: need 0 < start < stop <= 10 and 0 < step <= stop - start, got "
+                       f"'{text}'")
+    if (hi - lo) / step > 2000:
+        raise BadInput(f"--k: at most 2000 steps, got {(hi - lo) / step:.0f}")
+    return (lo, hi, step)
+
+
+def cmd_stability(args):
+    from .aero.cascade import Discretisation
+    from .analyses import stability
+    from .errors import BadInput
+    k = _k_option(args.k)
+    for name in ("cells", "periods"):
+        if getattr(args, name) < 4:
+            raise BadInput(f"--{name} must be an integer >= 4, got {getattr(args, name)}")
+    if not (np.isfinite(args.dk_roots) and 0 < args.dk_roots <= 0.5):
+        raise BadInput(f"--dk-roots must be in (0, 0.5], got {args.dk_roots}")
+    rotor = load_rotor(args)
+    out = _check_folder(args.out, "--out") if args.out else None
+    report = stability(rotor, k, dk_roots=args.dk_roots, cache=_cache_dir(args.cache),
+                       disc=Discretisation(cells=args.cells, periods=args.periods),
+                       progress=_progress("stability: roots"))
+    written = []
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / "stability.json"
+        path.write_text(json.dumps(report.as_json(), indent=1, default=float))
+        written.append(path)
+        if not args.no_plots:
+            from . import plots
+            written += plots.stability_figures(report, out)
+    if args.json:
+        print(json.dumps(report.as_json(), default=float))
+        return 0
+    _print_stability(report)
+    for path in written:
+        print(f"written: {path}")
+    print(report.verdict_line())
+    return 0
+
+
+def _print_stability(report):
+    r = report.rotor
+    print(f"# {r.name}: {r.n_blades} blades, M = {r.cascade.mach:g}, stagger "
+          f"{r.cascade.stagger_deg:g} deg, gap {r.cascade.gap:g}, elastic axis {r.cascade.x0:g}")
+    print("# d > 0 unstable (i omega / omega_0 = d + i nu); exact: the continued root the "
+          "time-domain model converges to ('?': not converged)")
+    for p in (report.points if report.sweep is None else ()):
+        print(f"k = {p.k_ref:g}")
+        print(f"{'mode':14} {'d (exact)':>11} {'d (p-k)':>11} {'d (k-meth.)':>11} "
+              f"{'nu (exact)':>10}")
+        for m in p.modes:
+            flag = " " if m.exact_converged else "?"
+            print(f"{m.label:14} {m.damping_exact:+11.3e}{flag}{m.damping_pk:+11.3e} "
+                  f"{m.damping_k_method:+11.3e} {m.frequency_exact:10.5f}")
+    s = report.sweep
+    if s is not None:
+        print(f"{'k_ref':>7} {'d (exact)':>11} {'d (p-k)':>11}   least stable")
+        for p, de, dp in zip(s.points, s.damping_exact, s.damping_pk):
+            print(f"{p.k_ref:7.3f} {de:+11.3e} {dp:+11.3e}   {p.least_stable.label}")
+        fmt = lambda ivs: ", ".join(f"{a:.4g}..{b:.4g}" for a, b in ivs) or "none"  # noqa: E731
+        print(f"unstable k_ref (p-k): {fmt(s.intervals_pk)}; (exact): {fmt(s.intervals_exact)}")
+        print(f"unstable k (k-method, the motion's k): {fmt(s.intervals_k_method)}; as k_ref: "
+              f"{fmt(s.intervals_k_method_k_ref)}")
 
 
 def _replay_parser(sub):
@@ -704,6 +914,8 @@ def build_parser():
     _cache_parser(sub)
     _calibrate_parser(sub)
     _run_parser(sub)
+    _rotor_parser(sub)
+    _stability_parser(sub)
     _replay_parser(sub)
     _logs_parser(sub)
     _delegated_placeholders(sub)

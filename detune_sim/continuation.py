@@ -317,7 +317,7 @@ class _RationalFit:
                     b = y[:, e:e + 1] * vd
                     blocks.append(b - q @ (q.conj().T @ b))
                 pen = _POLE_PENALTY * np.linalg.norm(y) * np.eye(m + 1)[1:]
-                d = np.linalg.svd(np.vstack(blocks + [pen]))[2][-1].conj()
+                d = np.linalg.svd(np.vstack(blocks + [pen]), full_matrices=False)[2][-1].conj()
                 d = d / d[np.argmax(np.abs(d))]
             else:
                 d = np.ones(1, complex)
@@ -574,6 +574,272 @@ def _puiseux_window(k0, delta, branches, width):
     return _Window("puiseux", b, float(np.sqrt(h)), side)
 
 
+# --------------------------------------------------------------------------- the stages
+
+ModeId = tuple          # (group, index within the group)
+
+
+@dataclass
+class Problem:
+    """The reduced characteristic equation at k_ref, and what every stage shares: the groups
+    (period P: waves, pair phases or the full rotor), their structure terms and branch points,
+    the sampler of A and the fits made so far (one per window, group and pole count)."""
+
+    k_ref: float
+    period: int
+    n_blades: int
+    inertia: np.ndarray          # (width,) per blade of a group
+    freq: np.ndarray
+    damp: np.ndarray
+    phases: np.ndarray           # group phases (deg; NaN for the full problem)
+    branches: dict               # group -> sorted k_cr
+    sampler: _Sampler
+    method: str = "auto"
+    n_nodes: int = 14
+    half_width: float = 0.02
+    puiseux_width: float = 0.04
+    orders: tuple = ()
+    converged_tol: float = 1e-6
+    tol: float = 1e-12
+    max_iter: int = 60
+    fits: dict = field(default_factory=dict)
+
+    @property
+    def width(self) -> int:
+        return self.period if self.period in (1, 2) else self.n_blades
+
+    @property
+    def n_groups(self) -> int:
+        return self.n_blades // self.width
+
+    @property
+    def stiff_h(self) -> np.ndarray:
+        """p-k (hysteretic) stiffness (1 + 2 i g) I f^2 per blade of a group."""
+        return (1.0 + 2j * self.damp) * self.inertia * self.freq ** 2
+
+    @property
+    def c(self) -> float:
+        return AERO_FACTOR / self.k_ref ** 2
+
+    def fit(self, window, g, poles=None):
+        """The group's A on a window: Chebyshev (Taylor) or rational in t (Puiseux) with
+        `poles` poles (default _POLES, read at the call)."""
+        poles = _POLES if poles is None else poles
+        key = (window, g, poles if window.kind == "puiseux" else None)
+        if key not in self.fits:
+            if window.kind == "taylor":
+                self.fits[key] = _Fit(window, self.sampler(window.sample_k(self.n_nodes))[:, g])
+            else:
+                vals = self.sampler(window.sample_k(_OVERSAMPLE * self.n_nodes))[:, g]
+                self.fits[key] = _RationalFit(window, vals, poles)
+        return self.fits[key]
+
+    def targets(self, pk, mids) -> dict:
+        """{mode: (complex k its root continues A to, the group's branch points)}."""
+        return {mid: (complex(self.k_ref * pk[mid][0].imag, -self.k_ref * pk[mid][0].real),
+                      self.branches[mid[0]]) for mid in mids}
+
+
+def setup_problem(structure: RotorStructure, aero, k_ref: float, *, period=None,
+                  branch_points=None, aero_many=None, **settings) -> Problem:
+    """Stage 0: detect the period from the structure and A(k_ref), reduce, map branch points."""
+    n = structure.n_blades
+    first = np.asarray(aero_many(np.array([k_ref]))[0] if aero_many is not None else aero(k_ref),
+                       dtype=complex)
+    if first.shape != (n, n):
+        raise ValueError(f"aero must return shape ({n}, {n}), got {first.shape}")
+    period = _detect_period(structure, first, period)
+    sampler = _Sampler(aero, aero_many, _reducer(period, n))
+    sampler.cache[k_ref] = _reducer(period, n)(first)
+    width = period if period in (1, 2) else n
+    return Problem(k_ref, period, n, structure.inertia[:width], structure.freq_ratio[:width],
+                   structure.damping[:width], _group_phases(period, n),
+                   _branch_map(branch_points, period, n), sampler, **settings)
+
+
+def pk_seeds(problem: Problem) -> dict:
+    """Stage 1: {mode: (p, vec)}, the p-k roots of each group on A(k_ref) (the starting guesses
+    that decide where each mode's window goes)."""
+    a_ref = problem.sampler.cache[problem.k_ref]
+    pk = {}
+    for g in range(problem.n_groups):
+        p0, v0 = _pk_group(problem.inertia, problem.stiff_h, lambda k, g=g: a_ref[g],
+                           problem.k_ref, tol=1e-10)
+        for i in range(problem.width):
+            pk[(g, i)] = (p0[i], v0[:, i])
+    return pk
+
+
+def plan_windows(problem: Problem, pk, mids, forced=None) -> dict:
+    """Stage 2: {mode: window}: shared Taylor windows where the group's branch points allow,
+    else a Puiseux window on the mode's side of its nearest branch point."""
+    items = problem.targets(pk, mids)
+    kind = forced or problem.method
+    assign, failed = ({}, list(items)) if kind == "puiseux" else _plan_taylor(items,
+                                                                              problem.half_width)
+    for mid in failed:
+        kt, br = items[mid]
+        if br.size and kind != "taylor":
+            assign[mid] = _puiseux_window(kt.real, abs(kt.imag), br, problem.puiseux_width)
+        elif kind == "puiseux":
+            raise ValueError(f"method 'puiseux' needs a branch point for group {mid[0]}")
+        else:          # forced Taylor next to a branch point: the widest window short of it
+            gap = np.min(np.abs(br - kt.real)) if br.size else np.inf
+            w = min(max(problem.half_width, abs(kt.imag)), 0.9 * gap)
+            assign[mid] = _Window("taylor", kt.real, float(w))
+    return assign
+
+
+def _still_fits(problem: Problem, window, item) -> bool:
+    kt, br = item
+    if window.kind == "taylor":
+        return _taylor_ok(window.centre, window.scale, item, slack=1.2) or \
+            problem.method == "taylor"
+    lo, hi = window.k_range
+    return lo < kt.real < hi
+
+
+def pk_on_windows(problem: Problem, pk, assign) -> dict:
+    """The p-k root of each mode with its group's A from its window's fit (falling back to A
+    itself, and to under-relaxed iterations where the plain one cycles next to a cusp)."""
+    out = {}
+    for mid in pk:
+        g, _ = mid
+        f = problem.fit(assign[mid], g)
+        on_fit = (lambda k, f=f: f(k, problem.n_nodes - 1)[0])
+        on_aero = (lambda k, g=g: problem.sampler([k])[0, g])
+        # the window's fit first; where that iteration leaves the fit's validity, aero
+        # itself; where the plain iteration cycles next to a cusp, under-relaxed, on aero
+        # and then on the fit (not before: a fit can have a spurious relaxed fixed point
+        # outside its window, which took case 5 at k_ref 0.9 to a wrong root)
+        tries = [(on_fit, 1e-13, (1.0,)), (on_aero, 1e-12, (1.0,)),
+                 (on_aero, 1e-12, PK_RELAXATION), (on_fit, 1e-13, PK_RELAXATION)]
+        for n_try, (g_of_k, tol_pk, relax) in enumerate(tries):
+            try:
+                with np.errstate(all="ignore"):
+                    p, v = _pk_group(problem.inertia, problem.stiff_h, g_of_k, problem.k_ref,
+                                     tol=tol_pk, relaxation=relax)
+                break
+            except (np.linalg.LinAlgError, RuntimeError):
+                if n_try == len(tries) - 1:
+                    raise
+        # the group's root on this window that tracks mode i
+        j = int(np.argmax(np.abs(pk[mid][1].conj() @ v) - 1e-3 * np.abs(p - pk[mid][0])))
+        out[mid] = (p[j], v[:, j])
+    return out
+
+
+def settle_windows(problem: Problem, pk, rounds: int = 4) -> tuple:
+    """Stage 2, iterated: plan, p-k on the windows, re-plan the modes whose root left its
+    window; (pk on the windows, {mode: window})."""
+    assign = plan_windows(problem, pk, list(pk))
+    for _ in range(rounds):
+        pk = pk_on_windows(problem, pk, assign)
+        items = problem.targets(pk, list(pk))
+        moved = [mid for mid in pk if not _still_fits(problem, assign[mid], items[mid])]
+        if not moved:
+            break
+        assign.update(plan_windows(problem, pk, moved))
+    return pk, assign
+
+
+@dataclass(frozen=True)
+class RootSolve:
+    """Stage 3's answer for one mode on one window: the root at each order, the estimate of
+    its error, convergence and the characteristic matrix at the root (its null vector is the
+    mode shape)."""
+
+    window: _Window
+    p_orders: np.ndarray
+    estimate: float
+    converged: bool
+    matrix: np.ndarray
+
+
+def _root(problem: Problem, f, deg, p_start):
+    """Newton on det M(p) with A continued by the fit f at degree deg."""
+    k_ref, c = problem.k_ref, problem.c
+    inertia, damp, freq = problem.inertia, problem.damp, problem.freq
+
+    def fun(p):
+        kk = -1j * k_ref * p
+        val, der = f(kk, deg)
+        m = np.diag(inertia * (p * p + 2 * damp * freq * p + freq ** 2)) - c * val
+        dm = np.diag(inertia * (2 * p + 2 * damp * freq)) + 1j * c * k_ref * der
+        return m, dm
+    p, ok, mat = _newton(fun, p_start, problem.tol, problem.max_iter)
+    return (p if ok else complex(np.nan, np.nan)), ok, mat
+
+
+def solve_root(problem: Problem, mid, window, p_start) -> RootSolve:
+    """Stage 3: the continued root of mode `mid` on `window` from p_start, at every order; for
+    Puiseux the estimate also covers one more pole and every other sample."""
+    g, _ = mid
+    orders = problem.orders
+    f = problem.fit(window, g)
+    results = [_root(problem, f, deg, p_start) for deg in orders]
+    p_orders = np.array([r[0] for r in results])
+    est = abs(p_orders[-1].real - p_orders[-2].real)
+    ok = results[-1][1] and results[-2][1]
+    if window.kind == "puiseux":
+        # the same samples with one more pole: the estimate covers the rational type too
+        q, ok_q, _ = _root(problem, problem.fit(window, g, _POLES + 1), orders[-1], p_start)
+        est = max(est, abs(q.real - p_orders[-1].real))
+        ok = ok and ok_q
+        # and every other sample (a different sample set at lower degree)
+        half = problem.fit(window, g).every_other()
+        q, ok_q, _ = _root(problem, half, min(orders[-1], half.x.size - _POLES - 3), p_start)
+        est = max(est, abs(q.real - p_orders[-1].real))
+        ok = ok and ok_q
+    est = float(est) if np.isfinite(est) else np.inf
+    return RootSolve(window, p_orders, est, bool(ok and est <= problem.converged_tol),
+                     results[-1][2])
+
+
+def _consistent(window, p, k_ref) -> bool:
+    """A Puiseux root lies on the side of k_cr whose sheet it was computed on."""
+    return window.kind != "puiseux" or window.side * (k_ref * p.imag - window.centre) >= 0
+
+
+def settle_root(problem: Problem, mid, window, p_start) -> RootSolve:
+    """Stage 3 with its fallbacks: a Taylor root that did not converge next to a branch point
+    is tried on a Puiseux window; a Puiseux root that crossed k_cr on the other sheet."""
+    best = solve_root(problem, mid, window, p_start)
+    if (problem.method == "auto" and not best.converged and window.kind == "taylor"
+            and problem.branches[mid[0]].size):
+        alt = plan_windows(problem, {mid: (p_start, None)}, [mid], forced="puiseux")[mid]
+        if alt.kind == "puiseux":
+            other = solve_root(problem, mid, alt, p_start)
+            if other.estimate < best.estimate:
+                best = other
+    if not _consistent(best.window, best.p_orders[-1], problem.k_ref):
+        # the root crossed k_cr: the sheet continued across the real axis on its own side
+        w = best.window
+        other = solve_root(problem, mid, _Window("puiseux", w.centre, w.scale, -w.side),
+                           p_start)
+        if _consistent(other.window, other.p_orders[-1], problem.k_ref) and \
+                np.isfinite(other.estimate):
+            best = other
+    return best
+
+
+def _mode(problem: Problem, mid, pk, solved: RootSolve) -> ContinuedMode:
+    g, width, win = mid[0], problem.width, solved.window
+    p, mat = solved.p_orders[-1], solved.matrix
+    if width == 1:
+        vec = np.ones(1, complex)
+    else:
+        vec = np.linalg.svd(mat)[2][-1].conj() if np.all(np.isfinite(mat)) else \
+            np.full(width, np.nan, complex)
+    return ContinuedMode(
+        p=complex(p), p_pk=complex(pk[mid][0]), k=complex(-1j * problem.k_ref * p),
+        shape=_shape(problem.period, problem.n_blades, g, vec), group=g,
+        group_phase_deg=None if problem.period not in (1, 2) else float(problem.phases[g]),
+        method=win.kind, orders=problem.orders, p_orders=solved.p_orders,
+        estimate=solved.estimate, converged=solved.converged, window=win.k_range,
+        branch_point=win.centre if win.kind == "puiseux" else None)
+
+
 # --------------------------------------------------------------------------- main entry
 
 def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarray], k_ref: float, *,
@@ -599,6 +865,8 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
     Newton to |dp| < tol; converged = Newton converged at the two highest orders and the estimate
     (|d(highest) - d(next)|, for Puiseux the largest change also with one more pole and with every
     other sample) <= converged_tol.
+    Stages: setup_problem, pk_seeds, settle_windows (plan_windows, pk_on_windows), settle_root
+    (solve_root) per mode.
     """
     if not callable(aero) and aero_many is None:
         raise ValueError("aero must be a callable aero(k) -> (N, N) (or give aero_many)")
@@ -607,7 +875,6 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
     k_ref = float(k_ref)
     if not (np.isfinite(k_ref) and k_ref > 0):
         raise ValueError(f"k_ref must be > 0, got {k_ref}")
-    n = structure.n_blades
     n_nodes = int(n_nodes)
     if n_nodes < 4:
         raise ValueError(f"n_nodes must be >= 4, got {n_nodes}")
@@ -615,171 +882,12 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
         tuple(sorted(int(o) for o in orders))
     if len(orders) < 2 or orders[0] < 0 or orders[-1] > n_nodes - 1:
         raise ValueError(f"orders must hold >= 2 degrees in [0, {n_nodes - 1}], got {orders}")
-
-    first = np.asarray(aero_many(np.array([k_ref]))[0] if aero_many is not None else aero(k_ref),
-                       dtype=complex)
-    if first.shape != (n, n):
-        raise ValueError(f"aero must return shape ({n}, {n}), got {first.shape}")
-    period = _detect_period(structure, first, period)
-    sampler = _Sampler(aero, aero_many, _reducer(period, n))
-    sampler.cache[k_ref] = _reducer(period, n)(first)
-    width = period if period in (1, 2) else n
-    n_groups = n // width
-    freq = structure.freq_ratio[:width]
-    damp = structure.damping[:width]
-    inertia = structure.inertia[:width]
-    stiff_h = (1.0 + 2j * damp) * inertia * freq ** 2            # p-k (hysteretic)
-    phases = _group_phases(period, n)
-    branches = _branch_map(branch_points, period, n)
-    c = AERO_FACTOR / k_ref ** 2
-
-    # ------------------------------------------------ p-k roots, windows (refined until stable)
-    a_ref = sampler.cache[k_ref]
-    pk = {}
-    for g in range(n_groups):
-        p0, v0 = _pk_group(inertia, stiff_h, lambda k, g=g: a_ref[g], k_ref, tol=1e-10)
-        for i in range(width):
-            pk[(g, i)] = (p0[i], v0[:, i])
-    fits = {}
-
-    def fit(window, g, poles=_POLES):
-        key = (window, g, poles if window.kind == "puiseux" else None)
-        if key not in fits:
-            if window.kind == "taylor":
-                fits[key] = _Fit(window, sampler(window.sample_k(n_nodes))[:, g])
-            else:
-                vals = sampler(window.sample_k(_OVERSAMPLE * n_nodes))[:, g]
-                fits[key] = _RationalFit(window, vals, poles)
-        return fits[key]
-
-    def targets(pk, mids):
-        return {mid: (complex(k_ref * pk[mid][0].imag, -k_ref * pk[mid][0].real), branches[mid[0]])
-                for mid in mids}
-
-    def plan(pk, mids, forced=None):
-        items = targets(pk, mids)
-        kind = forced or method
-        assign, failed = ({}, list(items)) if kind == "puiseux" else _plan_taylor(items, half_width)
-        for mid in failed:
-            kt, br = items[mid]
-            if br.size and kind != "taylor":
-                assign[mid] = _puiseux_window(kt.real, abs(kt.imag), br, puiseux_width)
-            elif kind == "puiseux":
-                raise ValueError(f"method 'puiseux' needs a branch point for group {mid[0]}")
-            else:          # forced Taylor next to a branch point: the widest window short of it
-                gap = np.min(np.abs(br - kt.real)) if br.size else np.inf
-                w = min(max(half_width, abs(kt.imag)), 0.9 * gap)
-                assign[mid] = _Window("taylor", kt.real, float(w))
-        return assign
-
-    def still_fits(window, item):
-        kt, br = item
-        if window.kind == "taylor":
-            return _taylor_ok(window.centre, window.scale, item, slack=1.2) or method == "taylor"
-        lo, hi = window.k_range
-        return lo < kt.real < hi
-
-    def pk_on(assign):
-        out = {}
-        for mid in pk:
-            g, i = mid
-            f = fit(assign[mid], g)
-            on_fit = (lambda k, f=f: f(k, n_nodes - 1)[0])
-            on_aero = (lambda k, g=g: sampler([k])[0, g])
-            # the window's fit first; where that iteration leaves the fit's validity, aero
-            # itself; where the plain iteration cycles next to a cusp, under-relaxed, on aero
-            # and then on the fit (not before: a fit can have a spurious relaxed fixed point
-            # outside its window, which took case 5 at k_ref 0.9 to a wrong root)
-            tries = [(on_fit, 1e-13, (1.0,)), (on_aero, 1e-12, (1.0,)),
-                     (on_aero, 1e-12, PK_RELAXATION), (on_fit, 1e-13, PK_RELAXATION)]
-            for n_try, (g_of_k, tol_pk, relax) in enumerate(tries):
-                try:
-                    with np.errstate(all="ignore"):
-                        p, v = _pk_group(inertia, stiff_h, g_of_k, k_ref, tol=tol_pk,
-                                         relaxation=relax)
-                    break
-                except (np.linalg.LinAlgError, RuntimeError):
-                    if n_try == len(tries) - 1:
-                        raise
-            # the group's root on this window that tracks mode i
-            j = int(np.argmax(np.abs(pk[mid][1].conj() @ v) - 1e-3 * np.abs(p - pk[mid][0])))
-            out[mid] = (p[j], v[:, j])
-        return out
-
-    assign = plan(pk, list(pk))
-    for _ in range(4):
-        pk = pk_on(assign)
-        items = targets(pk, list(pk))
-        moved = [mid for mid in pk if not still_fits(assign[mid], items[mid])]
-        if not moved:
-            break
-        assign.update(plan(pk, moved))
-
-    # ------------------------------------------------ continued roots per mode and order
-    def root(f, deg, p_start):
-        def fun(p):
-            kk = -1j * k_ref * p
-            val, der = f(kk, deg)
-            m = np.diag(inertia * (p * p + 2 * damp * freq * p + freq ** 2)) - c * val
-            dm = np.diag(inertia * (2 * p + 2 * damp * freq)) + 1j * c * k_ref * der
-            return m, dm
-        p, ok, mat = _newton(fun, p_start, tol, max_iter)
-        return (p if ok else complex(np.nan, np.nan)), ok, mat
-
-    def solve(mid, window):
-        g, _ = mid
-        f = fit(window, g)
-        p_start = pk[mid][0]
-        results = [root(f, deg, p_start) for deg in orders]
-        p_orders = np.array([r[0] for r in results])
-        est = abs(p_orders[-1].real - p_orders[-2].real)
-        ok = results[-1][1] and results[-2][1]
-        if window.kind == "puiseux":
-            # the same samples with one more pole: the estimate covers the rational type too
-            q, ok_q, _ = root(fit(window, g, _POLES + 1), orders[-1], p_start)
-            est = max(est, abs(q.real - p_orders[-1].real))
-            ok = ok and ok_q
-            # and every other sample (a different sample set at lower degree)
-            half = fit(window, g).every_other()
-            q, ok_q, _ = root(half, min(orders[-1], half.x.size - _POLES - 3), p_start)
-            est = max(est, abs(q.real - p_orders[-1].real))
-            ok = ok and ok_q
-        est = float(est) if np.isfinite(est) else np.inf
-        conv = bool(ok and est <= converged_tol)
-        return p_orders, est, conv, results[-1][2]
-
-    def consistent(window, p):
-        """A Puiseux root lies on the side of k_cr whose sheet it was computed on."""
-        return window.kind != "puiseux" or window.side * (k_ref * p.imag - window.centre) >= 0
-
-    modes = []
-    for mid in sorted(pk, key=lambda m: (m[0], pk[m][0].imag)):
-        win = assign[mid]
-        p_orders, est, conv, mat = solve(mid, win)
-        if (method == "auto" and not conv and win.kind == "taylor" and branches[mid[0]].size):
-            alt = plan(pk, [mid], forced="puiseux")[mid]
-            if alt.kind == "puiseux":
-                alt_res = solve(mid, alt)
-                if alt_res[1] < est:
-                    win, (p_orders, est, conv, mat) = alt, alt_res
-        if not consistent(win, p_orders[-1]):
-            # the root crossed k_cr: the sheet continued across the real axis on its own side
-            alt = _Window("puiseux", win.centre, win.scale, -win.side)
-            alt_res = solve(mid, alt)
-            if consistent(alt, alt_res[0][-1]) and np.isfinite(alt_res[1]):
-                win, (p_orders, est, conv, mat) = alt, alt_res
-        p = p_orders[-1]
-        if width == 1:
-            vec = np.ones(1, complex)
-        else:
-            vec = np.linalg.svd(mat)[2][-1].conj() if np.all(np.isfinite(mat)) else \
-                np.full(width, np.nan, complex)
-        g = mid[0]
-        modes.append(ContinuedMode(
-            p=complex(p), p_pk=complex(pk[mid][0]), k=complex(-1j * k_ref * p),
-            shape=_shape(period, n, g, vec), group=g,
-            group_phase_deg=None if period not in (1, 2) else float(phases[g]),
-            method=win.kind, orders=orders, p_orders=p_orders, estimate=est, converged=conv,
-            window=win.k_range, branch_point=win.centre if win.kind == "puiseux" else None))
-    return ContinuedRoots(k_ref, period, tuple(modes), len(sampler.cache),
-                          np.array(sorted(sampler.cache)))
+    problem = setup_problem(structure, aero, k_ref, period=period, branch_points=branch_points,
+                            aero_many=aero_many, method=method, n_nodes=n_nodes,
+                            half_width=half_width, puiseux_width=puiseux_width, orders=orders,
+                            converged_tol=converged_tol, tol=tol, max_iter=max_iter)
+    pk, assign = settle_windows(problem, pk_seeds(problem))
+    modes = [_mode(problem, mid, pk, settle_root(problem, mid, assign[mid], pk[mid][0]))
+             for mid in sorted(pk, key=lambda m: (m[0], pk[m][0].imag))]
+    return ContinuedRoots(k_ref, problem.period, tuple(modes), len(problem.sampler.cache),
+                          np.array(sorted(problem.sampler.cache)))

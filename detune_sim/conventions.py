@@ -23,7 +23,11 @@
 * Pressures: ``Cp = p / (1/2 rho U^2)`` per radian, ``dCp = Cp_lower - Cp_upper`` (pushes the blade up).
 * Damping: the paper's eq. (8), ``i omega / omega_0 = d +- i nu``; d > 0 is unstable.
 """
+from dataclasses import dataclass
+
 import numpy as np
+
+from .checks import positive
 
 TIME_FACTOR = "exp(+i omega t)"
 FORWARD_IF_POSITIVE_IBPA = True
@@ -53,3 +57,35 @@ SUMMARY = {
     "spacing": "odd blade 2m+1 at (2m+1-d) s: d > 0 makes the passage above even blades narrow",
     "damping": "i omega/omega_0 = d +- i nu, d > 0 unstable",
 }
+
+
+@dataclass(frozen=True)
+class Scales:
+    """Dimensional scales of a run: chord (m), relative speed (m/s), density (kg/m^3) or None.
+
+    Everything inside is nondimensional (tau = U t / c, rad, C_M); t = tau c / U s, rates times
+    U / c give rad/s, moments times 1/2 rho U^2 c^2 give N m per metre span (with a density).
+    The default (c = 1 m, U = 1 m/s) makes seconds equal tau units."""
+
+    chord_m: float = 1.0
+    speed_m_s: float = 1.0
+    density_kg_m3: float | None = None
+
+    def __post_init__(self):
+        optional = () if self.density_kg_m3 is None else ("density_kg_m3",)
+        for name in ("chord_m", "speed_m_s") + optional:
+            positive(name, getattr(self, name))
+
+    @property
+    def seconds_per_tau(self) -> float:
+        return self.chord_m / self.speed_m_s
+
+    @property
+    def moment_unit(self) -> str:
+        return "C_M" if self.density_kg_m3 is None else "N m/m"
+
+    @property
+    def moment_factor(self) -> float:
+        if self.density_kg_m3 is None:
+            return 1.0
+        return 0.5 * self.density_kg_m3 * self.speed_m_s ** 2 * self.chord_m ** 2

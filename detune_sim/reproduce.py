@@ -10,17 +10,15 @@ from dataclasses import dataclass, field, replace
 import os
 
 import numpy as np
-from scipy.optimize import brentq
 
+from . import analyses
 from .aero.cascade import CascadeSolver
-from .aero.resonance import resonance_crossings
 from .aero.tables import SWEEP_DISC, RotorAero
 from .cases import CASES, DESIGN_K, N_BLADES, ModelParameters, build
 from .conventions import wave_direction
 from .stability import k_method, k_sweep, root_locus
 
 K_RANGE = (0.5, 1.6)
-EDGE_XTOL = 1e-4
 WORKERS = min(2, os.cpu_count() or 1)   # processes for the sweep grid's aerodynamic solves
 
 PAPER = {
@@ -68,10 +66,6 @@ class CaseResult:
                 "min_damping": self.min_damping, "min_damping_k": self.min_damping_k}
 
 
-def _least(structure, aero, k_full):
-    return float(k_method(structure, aero, k_full).damping.max())
-
-
 def _design(structure, aero, k_full) -> DesignPoint:
     mode = k_method(structure, aero, k_full).least_stable()
     shape = np.asarray(mode.shape)
@@ -82,31 +76,8 @@ def _design(structure, aero, k_full) -> DesignPoint:
 
 
 def sweep_grid(cascade, k_range, dk, k_scale, n_blades=N_BLADES):
-    """Uniform grid of the paper's k plus every k where an allowed phase of the rotor sits on an
-    acoustic resonance (the aerodynamic damping has a narrow cusp there that a uniform grid would
-    step over)."""
-    base = np.arange(k_range[0], k_range[1] + 0.5 * dk, dk)
-    cross = [k / k_scale for k, _, _ in resonance_crossings(cascade, n_blades, k_scale * k_range[0],
-                                                             k_scale * k_range[1])]
-    return np.unique(np.round(np.concatenate([base, cross]), 10))
-
-
-def _segment_sign(k, d, a, b):
-    inside = np.flatnonzero((k >= a) & (k <= b))
-    return d[inside[len(inside) // 2]]
-
-
-MERGE_GAP = 2e-3   # stable gaps narrower than this (a resonance cusp dipping below zero) are merged
-
-
-def _merge(intervals):
-    out = []
-    for a, b in intervals:
-        if out and a - out[-1][1] < MERGE_GAP:
-            out[-1][1] = b
-        else:
-            out.append([a, b])
-    return out
+    """The paper's k grid: analyses.sweep_grid (dk plus every resonance crossing)."""
+    return analyses.sweep_grid(cascade, n_blades, k_range, dk, k_scale)
 
 
 def analyse_case(number, structure, aero, k_grid, k_scale) -> CaseResult:
@@ -114,12 +85,7 @@ def analyse_case(number, structure, aero, k_grid, k_scale) -> CaseResult:
     sweep = k_sweep(structure, aero, k_scale * k_grid)
     d = np.asarray(sweep.least_stable_damping)
     ibpa = np.array([m.ibpa_deg for m in sweep.least_stable_modes])
-    f = lambda kp: _least(structure, aero, k_scale * kp)
-    edges = [brentq(f, k_grid[i], k_grid[i + 1], xtol=EDGE_XTOL)
-             for i in range(k_grid.size - 1) if np.sign(d[i]) != np.sign(d[i + 1])]
-    pts = [float(k_grid[0])] + edges + [float(k_grid[-1])]
-    # between consecutive edges the sign is constant: read it from a grid point in the segment
-    unstable = _merge([[a, b] for a, b in zip(pts[:-1], pts[1:]) if _segment_sign(k_grid, d, a, b) > 0])
+    unstable = analyses.k_method_intervals(structure, aero, k_grid, d, k_scale)
     i = int(np.argmax(d))          # on the grid: it holds every resonance crossing, whose cusps
     worst, worst_k = d[i], k_grid[i]   # a local interpolant would overshoot
     return CaseResult(number, CASES[number].title, k_grid, d, ibpa, unstable,

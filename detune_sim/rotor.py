@@ -1,4 +1,6 @@
-"""Per-blade structure of an N-blade rotor in single-degree-of-freedom torsion (paper eqs. 6-8).
+"""The rotor: cascade geometry and flow (geometry.Cascade), per-blade structure in single-
+degree-of-freedom torsion (paper eqs. 6-8), dimensional scales and the operating reduced
+frequency; read from and written to a rotor file (rotorfile.py).
 
 Nondimensional per blade j: mass ratio mu_j = m_j/(pi rho b^2), radius of gyration r_alpha_j
 (about the elastic axis, on the semichord b), natural-frequency ratio omega_alpha_j / omega_0,
@@ -7,9 +9,14 @@ Alternate detuning convention: the frequency ratios are 1 + delta/2 on the high 
 1 - delta/2 on the low set (the mean blade frequency is the reference omega_0, on which k is
 based); ``high="odd"`` puts odd-numbered blades (1, 3, ...) on the high frequency.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
+
+from .conventions import Scales
+from .geometry import Cascade
 
 # Structural defaults, not given by the paper (provenance in cases.py): a 4 %-thick titanium plate
 # in sea-level air (mu ~ 190, rounded), a uniform plate about mid-chord (r_alpha^2 = 1/3), g = 0.
@@ -18,9 +25,13 @@ DEFAULT_R_ALPHA = float(1.0 / np.sqrt(3.0))
 DEFAULT_DAMPING = 0.0
 
 
-@dataclass(frozen=True)
+FIELDS = ("mass_ratio", "r_alpha", "freq_ratio", "damping")
+
+
+@dataclass(frozen=True, eq=False)
 class RotorStructure:
-    """Per-blade structural description; arrays of length n_blades."""
+    """Per-blade structural description; arrays of length n_blades.  Equal (and hashed) by
+    value: two structures are equal when every per-blade value is."""
 
     mass_ratio: np.ndarray
     r_alpha: np.ndarray
@@ -29,7 +40,7 @@ class RotorStructure:
 
     def __post_init__(self):
         arrays = {}
-        for name in ("mass_ratio", "r_alpha", "freq_ratio", "damping"):
+        for name in FIELDS:
             a = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
             if not np.all(np.isfinite(a)):
                 raise ValueError(f"{name} must be finite")
@@ -54,9 +65,21 @@ class RotorStructure:
     def n_blades(self) -> int:
         return self.freq_ratio.size
 
+    def __eq__(self, other):
+        if not isinstance(other, RotorStructure):
+            return NotImplemented
+        return all(np.array_equal(getattr(self, f), getattr(other, f)) for f in FIELDS)
+
+    def __hash__(self):
+        return hash(tuple(getattr(self, f).tobytes() for f in FIELDS))
+
+    def as_dict(self) -> dict:
+        """{mass_ratio, r_alpha, freq_ratio, damping: per-blade lists} (JSON, metadata)."""
+        return {f: getattr(self, f).tolist() for f in FIELDS}
+
     def repeats(self, period: int) -> bool:
         """Is the structure unchanged when renumbered by `period` blades?"""
-        props = np.stack([self.mass_ratio, self.r_alpha, self.freq_ratio, self.damping])
+        props = np.stack([getattr(self, f) for f in FIELDS])
         return bool(np.allclose(np.roll(props, period, axis=1), props, rtol=1e-12, atol=0))
 
     @property
@@ -115,3 +138,121 @@ def random_mistuning(n_blades, std, seed=None, mass_ratio=DEFAULT_MASS_RATIO,
 def _check_n(n):
     if int(n) != n or n < 1:
         raise ValueError(f"n_blades must be a positive integer, got {n}")
+
+
+@dataclass(frozen=True, eq=False)
+class Rotor:
+    """One rotor, as a rotor file describes it (rotorfile.py): what every command takes.
+
+    cascade: geometry and flow (Cascade; its spacing_detuning d > 0 narrows the passages above
+    the even blades); structure: per-blade mass ratio, r_alpha, frequency ratio, g; name;
+    scales: chord, speed, density for seconds and N m/m (default: nondimensional); k: the
+    operating reduced frequency omega_0 c / U the commands use when none is given (None: 1.0).
+    source: the file it was read from (not part of equality).
+    """
+
+    cascade: Cascade
+    structure: RotorStructure
+    name: str = "rotor"
+    scales: Scales = field(default_factory=Scales)
+    k: float | None = None
+    source: str | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.cascade, Cascade):
+            raise TypeError(f"cascade must be a Cascade, got {type(self.cascade).__name__}")
+        if not isinstance(self.structure, RotorStructure):
+            raise TypeError(f"structure must be a RotorStructure, got "
+                            f"{type(self.structure).__name__}")
+        if self.n_blades < 2:
+            raise ValueError(f"a rotor needs at least 2 blades, got {self.n_blades}")
+        if self.cascade.period == 2 and self.n_blades % 2:
+            raise ValueError(f"alternate spacing needs an even blade count, got "
+                             f"{self.n_blades}")
+
+    @property
+    def n_blades(self) -> int:
+        return self.structure.n_blades
+
+    @property
+    def k_operating(self) -> float:
+        """The reduced frequency to use when a command is given none."""
+        return 1.0 if self.k is None else float(self.k)
+
+    def _key(self):
+        return (self.cascade, self.structure, self.name, self.scales, self.k)
+
+    def __eq__(self, other):
+        if not isinstance(other, Rotor):
+            return NotImplemented
+        return self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
+
+    def same_machine(self, other: "Rotor") -> bool:
+        """Same geometry, flow and structure (whatever the name, scales and operating k)."""
+        return self.cascade == other.cascade and self.structure == other.structure
+
+    def replace(self, **changes) -> "Rotor":
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict:
+        """JSON description (run metadata, /rotor_config)."""
+        c = self.cascade
+        return {"name": self.name, "blades": self.n_blades, "mach": c.mach,
+                "stagger_deg": c.stagger_deg, "gap": c.gap, "elastic_axis": c.x0,
+                "spacing_detuning": c.spacing_detuning, "structure": self.structure.as_dict(),
+                "scales": {"chord_m": self.scales.chord_m, "speed_m_s": self.scales.speed_m_s,
+                           "density_kg_m3": self.scales.density_kg_m3},
+                "k": self.k, "source": self.source, "paper_case": self.paper_case()}
+
+    # ------------------------------------------------------------------ files
+
+    @classmethod
+    def from_toml(cls, path) -> "Rotor":
+        """The rotor of a rotor file (errors.BadInput naming the file, line and key)."""
+        from . import rotorfile
+        return rotorfile.read(path)
+
+    @classmethod
+    def from_text(cls, text: str, source: str = "<rotor>") -> "Rotor":
+        from . import rotorfile
+        return rotorfile.loads(text, source)
+
+    def to_toml(self) -> str:
+        """The rotor file's text; Rotor.from_text(r.to_toml()) == r."""
+        from . import rotorfile
+        return rotorfile.dumps(self)
+
+    @classmethod
+    def paper(cls, case: int) -> "Rotor":
+        """The paper's case 1-5 as shipped (detune_sim/rotors/caseN.toml, calibrated set)."""
+        return _paper(int(paper_case_file(case).stem[4:]))
+
+    def paper_case(self) -> int | None:
+        """The paper case (1-5) whose shipped rotor file describes the same machine, if any."""
+        for n in PAPER_CASES:
+            if self.same_machine(Rotor.paper(n)):
+                return n
+        return None
+
+
+@lru_cache(maxsize=None)
+def _paper(n: int) -> Rotor:
+    return Rotor.from_toml(ROTORS_DIR / f"case{n}.toml")
+
+
+ROTORS_DIR = Path(__file__).with_name("rotors")
+PAPER_CASES = (1, 2, 3, 4, 5)
+
+
+def paper_case_file(case) -> Path:
+    """detune_sim/rotors/caseN.toml; ValueError naming --case if N is not 1-5."""
+    try:
+        n = int(case)
+    except (TypeError, ValueError):
+        n = None
+    if n not in PAPER_CASES or float(case) != n:
+        raise ValueError(f"case must be one of 1, 2, 3, 4, 5, got {case!r}")
+    return ROTORS_DIR / f"case{n}.toml"

@@ -1,35 +1,47 @@
 """Rotor node parameters: one dataclass, validation with a reason, and what a change re-plans.
 
-``case`` (1-5, the paper's configurations) supplies the defaults of the detuning parameters and
-which blade set is stiffer; ``mach``, ``k`` (reduced frequency omega_0 c / U), the detunings and
-the structure override it.  Model fields re-plan the simulator (rebuild: new aerodynamic fit);
-timing fields only re-discretise it (the fit is kept).
+The rotor is ``rotor_file`` (a rotor file, README "Your rotor") or, without one, the paper's
+``case`` (1-5, detune_sim/rotors/caseN.toml).  The other model parameters override its fields:
+``mach``, ``spacing_detuning`` (signed: d > 0 narrows the passages above the even blades),
+``mass_ratio``, ``r_alpha``, ``damping_g`` (one value for every blade; NaN keeps the rotor's
+per-blade values) and ``freq_detuning`` (alternate frequency detuning, ratios 1 +- delta/2 with
+the rotor's stiffer set, odd by default; NaN keeps the rotor's frequencies).  Their defaults are
+the rotor's own, so an unset parameter changes nothing.  Model fields re-plan the simulator
+(rebuild: new aerodynamic fit); timing fields only re-discretise it (the fit is kept).
 """
 import math
+import os
 from dataclasses import asdict, dataclass, fields, replace
+from functools import lru_cache
 
-from detune_sim.cases import get_case
+import numpy as np
 
-from .model import BASE, case_spec
+from detune_sim.rotor import Rotor, RotorStructure
+
+from .model import model_spec
 
 EXCITATIONS = ("none", "pluck", "noise")
 AERO_MODELS = ("cascade", "synthetic")
 MAX_PUBLISH_RATE_HZ = 2000.0
 MAX_REAL_TIME_FACTOR = 1000.0
-MODEL_FIELDS = ("case", "mach", "k", "spacing_detuning", "freq_detuning", "mass_ratio",
-                "r_alpha", "damping_g", "aero_model")
+MODEL_FIELDS = ("rotor_file", "case", "mach", "k", "spacing_detuning", "freq_detuning",
+                "mass_ratio", "r_alpha", "damping_g", "aero_model")
 TIMING_FIELDS = ("publish_rate_hz", "real_time_factor")
+PER_BLADE = {"mass_ratio": "mass_ratio", "r_alpha": "r_alpha", "damping_g": "damping"}
 
 DESCRIPTIONS = {
-    "case": "paper configuration 1-5 (sets the detuning defaults and the stiffer blade set)",
+    "rotor_file": "rotor file (TOML, README 'Your rotor'); empty: the paper's case",
+    "case": "paper configuration 1-5 when no rotor_file (sets the detuning defaults and the "
+            "stiffer blade set)",
     "mach": "relative inlet Mach number (> 1, axial Mach < 1)",
     "k": "reduced frequency omega_0 c / U of the operating point (> 0)",
     "spacing_detuning": "alternate spacing d, |d| < 1: gaps s(1 - d) above even blades, "
                         "s(1 + d) above odd ones",
-    "freq_detuning": "alternate frequency detuning delta, ratios 1 +- delta/2, [0, 2)",
-    "mass_ratio": "mass ratio mu = m / (pi rho b^2) (> 0)",
-    "r_alpha": "radius of gyration on the semichord (> 0)",
-    "damping_g": "structural damping g (>= 0)",
+    "freq_detuning": "alternate frequency detuning delta, ratios 1 +- delta/2, [0, 2); NaN: the "
+                     "rotor's own frequencies",
+    "mass_ratio": "mass ratio mu = m / (pi rho b^2) (> 0; NaN: the rotor's per-blade values)",
+    "r_alpha": "radius of gyration on the semichord (> 0; NaN: the rotor's per-blade values)",
+    "damping_g": "structural damping g (>= 0; NaN: the rotor's per-blade values)",
     "publish_rate_hz": f"JointState messages per wall-clock second (0, {MAX_PUBLISH_RATE_HZ:g}]",
     "real_time_factor": f"simulated seconds per wall-clock second (0, {MAX_REAL_TIME_FACTOR:g}]",
     "excitation": "none | pluck (blade 0 released from PLUCK_RAD on start/reset) | noise",
@@ -39,16 +51,65 @@ DESCRIPTIONS = {
 }
 
 
+@lru_cache(maxsize=16)
+def _read_rotor(path: str, mtime_ns: int) -> Rotor:
+    return Rotor.from_toml(path)
+
+
+def base_rotor(rotor_file: str, case: int) -> Rotor:
+    """The rotor file's rotor (re-read when the file changes), else the paper case's."""
+    if rotor_file:
+        try:
+            mtime = os.stat(rotor_file).st_mtime_ns
+        except OSError:
+            mtime = -1                       # from_toml names the problem
+        return _read_rotor(rotor_file, mtime)
+    return Rotor.paper(case)
+
+
+def _alternate(freq: np.ndarray):
+    """(detuning, high) if freq is the alternate pattern (or tuned: 0), else None."""
+    n = freq.size
+    for high in ("odd", "even"):
+        hi = freq[1] if high == "odd" else freq[0]
+        if n % 2 == 0 and np.array_equal(RotorStructure.alternate(
+                n, 2.0 * (hi - 1.0), high).freq_ratio, freq):
+            return float(round(2.0 * (hi - 1.0), 12)), high
+    return None
+
+
+def rotor_defaults(rotor: Rotor) -> dict:
+    """The model parameters' values that leave `rotor` as it is."""
+    st, c = rotor.structure, rotor.cascade
+    alt = _alternate(st.freq_ratio)
+
+    def one(a):
+        return float(a[0]) if np.all(a == a[0]) else math.nan
+    return {"mach": c.mach, "k": rotor.k_operating, "spacing_detuning": c.spacing_detuning,
+            "freq_detuning": math.nan if alt is None else alt[0],
+            **{name: one(getattr(st, attr)) for name, attr in PER_BLADE.items()}}
+
+
+def case_defaults(case: int) -> dict:
+    """The detuning parameters of paper case `case` (what setting `case` sets with it)."""
+    d = rotor_defaults(Rotor.paper(case))
+    return {"freq_detuning": d["freq_detuning"], "spacing_detuning": d["spacing_detuning"]}
+
+
+_PAPER = rotor_defaults(Rotor.paper(1))
+
+
 @dataclass(frozen=True)
 class RotorParams:
+    rotor_file: str = ""
     case: int = 1
-    mach: float = BASE.mach
+    mach: float = _PAPER["mach"]
     k: float = 1.0
     spacing_detuning: float = 0.0
     freq_detuning: float = 0.0
-    mass_ratio: float = BASE.mass_ratio
-    r_alpha: float = BASE.r_alpha
-    damping_g: float = BASE.damping_g
+    mass_ratio: float = _PAPER["mass_ratio"]
+    r_alpha: float = _PAPER["r_alpha"]
+    damping_g: float = _PAPER["damping_g"]
     publish_rate_hz: float = 100.0
     real_time_factor: float = 10.0
     excitation: str = "pluck"
@@ -58,11 +119,16 @@ class RotorParams:
 
     def validate(self) -> "RotorParams":
         """Return self, or raise ValueError naming the bad value."""
-        get_case(self.case)
-        for name in ("mach", "k", "spacing_detuning", "freq_detuning", "mass_ratio", "r_alpha",
-                     "damping_g", "publish_rate_hz", "real_time_factor", "noise_intensity"):
+        if self.case not in (1, 2, 3, 4, 5):
+            raise ValueError(f"case must be one of 1, 2, 3, 4, 5, got {self.case!r}")
+        for name in ("mach", "k", "spacing_detuning", "publish_rate_hz", "real_time_factor",
+                     "noise_intensity"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)}")
+        for name in ("freq_detuning", *PER_BLADE):           # NaN: the rotor's own
+            if math.isinf(getattr(self, name)):
+                raise ValueError(f"{name} must be finite (or NaN: the rotor's own), got "
+                                 f"{getattr(self, name)}")
         if self.k <= 0:
             raise ValueError(f"k must be > 0, got {self.k}")
         if not 0 < self.publish_rate_hz <= MAX_PUBLISH_RATE_HZ:
@@ -79,9 +145,26 @@ class RotorParams:
         if self.aero_model not in AERO_MODELS:
             raise ValueError(f"aero_model must be one of {'|'.join(AERO_MODELS)}, "
                              f"got {self.aero_model!r}")
-        spec = case_spec(self)
-        spec.cascade(), spec.structure()                  # each raises naming the bad value
+        self.rotor()                                      # raises naming the bad value
         return self
+
+    def rotor(self) -> Rotor:
+        """The base rotor (rotor_file, else the paper case) with the parameters applied."""
+        base = base_rotor(self.rotor_file, self.case)
+        n = base.n_blades
+        cascade = replace(base.cascade, mach=self.mach, spacing_detuning=self.spacing_detuning)
+        if cascade.period == 2 and n % 2:
+            raise ValueError(f"spacing_detuning needs an even blade count, the rotor has {n}")
+        values = {attr: getattr(base.structure, attr) if math.isnan(getattr(self, name))
+                  else np.full(n, getattr(self, name)) for name, attr in PER_BLADE.items()}
+        freq = base.structure.freq_ratio
+        if not math.isnan(self.freq_detuning):
+            alt = _alternate(freq)
+            high = alt[1] if alt is not None and alt[0] > 0 else "odd"
+            freq = RotorStructure.alternate(n, self.freq_detuning, high).freq_ratio
+        structure = RotorStructure(values["mass_ratio"], values["r_alpha"], freq,
+                                   values["damping"])
+        return base.replace(cascade=cascade, structure=structure, k=self.k)
 
     def update(self, changes: dict) -> "RotorParams":
         """A validated copy with `changes` ({field: value}) applied."""

@@ -52,7 +52,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-from detune_sim.cases import CASES
 from detune_sim.telemetry.mcap_writer import (FRAME_ID, HARDWARE_ID, TOPIC_BLADES,
                                               TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS,
                                               assess_damping, blade_names)
@@ -61,8 +60,8 @@ from detune_sim.telemetry.ros2_schemas import (ERROR, OK, WARN, DiagnosticStatus
                                                encode_float64_multiarray, modal_layout)
 
 from .common import BLADE_QOS, BLADE_QOS_HELP, CLOCK_QOS, LATCHED, STREAM, run, startup_line
-from .model import LiveRotor, Planner, case_defaults, case_spec
-from .params import DESCRIPTIONS, RotorParams
+from .model import LiveRotor, Planner, model_spec
+from .params import DESCRIPTIONS, RotorParams, base_rotor, case_defaults, rotor_defaults
 
 NODE_NAME = "detune_rotor"
 TOPIC_CONFIG = "/rotor_config"
@@ -81,8 +80,8 @@ class RotorNode(Node):
             description=BLADE_QOS_HELP, read_only=True)).value
         if self.qos not in BLADE_QOS:
             raise ValueError(f"qos must be one of {' | '.join(BLADE_QOS)}, got {self.qos!r}")
-        spec = case_spec(params)
-        self.get_logger().info(f"planning case {params.case} ({params.aero_model} aerodynamics)")
+        spec = model_spec(params)
+        self.get_logger().info(f"planning {spec.rotor.name} ({params.aero_model} aerodynamics)")
         while (fit := planner.fit(spec, timeout=0.5)) is None:
             if not rclpy.ok():
                 raise ExternalShutdownException()
@@ -110,27 +109,33 @@ class RotorNode(Node):
         startup_line(self, [f"{TOPIC_BLADES} ({self.qos})", TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS,
                             TOPIC_CONFIG] + (["/clock"] if params.publish_clock else []),
                      f"publishing {params.publish_rate_hz:g} Hz at real-time factor "
-                     f"{params.real_time_factor:g} (case {params.case}, fit error "
+                     f"{params.real_time_factor:g} ({self.live.spec.rotor.name}, fit error "
                      f"{fit.max_error:.2g}, {self.live.sim.model.n_states} states)")
 
     # ------------------------------------------------------------------ parameters
 
     def _declare_parameters(self) -> RotorParams:
-        """Declare every field; the detunings default to the requested case's values."""
+        """Declare every field; the model fields default to the rotor's own values (rotor_file,
+        else the paper case), so what is not set leaves the rotor as it is."""
         def declare(name, default):
             return self.declare_parameter(
                 name, default, ParameterDescriptor(description=DESCRIPTIONS[name])).value
 
+        rotor_file = declare("rotor_file", RotorParams.rotor_file)
         case = declare("case", RotorParams.case)
-        base = replace(RotorParams(), **case_defaults(case)) if case in CASES else RotorParams()
+        try:
+            base = replace(RotorParams(), **rotor_defaults(base_rotor(rotor_file, case)))
+        except (ValueError, OSError) as exc:
+            raise ValueError(f"rotor_file: {exc}" if rotor_file else str(exc)) from None
         values = {f.name: declare(f.name, getattr(base, f.name))
-                  for f in fields(RotorParams) if f.name != "case"}
-        return RotorParams(case=case, **values).validate()
+                  for f in fields(RotorParams) if f.name not in ("case", "rotor_file")}
+        return RotorParams(rotor_file=rotor_file, case=case, **values).validate()
 
     def _with_case_defaults(self, parameters):
         names = {p.name for p in parameters}
         for p in list(parameters):
-            if p.name == "case" and p.type_ == Parameter.Type.INTEGER and p.value in CASES:
+            if p.name == "case" and p.type_ == Parameter.Type.INTEGER and p.value in range(1, 6) \
+                    and not self.target.rotor_file:
                 parameters += [Parameter(n, value=v) for n, v in case_defaults(p.value).items()
                                if n not in names]
         return parameters
@@ -143,7 +148,7 @@ class RotorNode(Node):
             self.get_logger().warn(f"rejected parameters: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
         if self.target.replan(new) == "model":
-            self.planner.request(case_spec(new))       # start sampling now
+            self.planner.request(model_spec(new))      # start sampling now
         if self.live.params.replan(new) is None:       # excitation, noise, clock: at once
             self.live.params = new
         self.target = new
@@ -155,7 +160,7 @@ class RotorNode(Node):
         if target == live.params or target in self.failed:
             return
         try:
-            spec = case_spec(target)
+            spec = model_spec(target)
             fit = live.fit if spec == live.spec else self.planner.fit(spec)
             if fit is None:
                 return                                   # still sampling: keep the old model
@@ -167,7 +172,7 @@ class RotorNode(Node):
         self.timer.timer_period_ns = int(round(1e9 / target.publish_rate_hz))
         self._restart_schedule()
         self._publish_model()
-        self.get_logger().info(f"re-planned: case {target.case}, mach {target.mach:g}, "
+        self.get_logger().info(f"re-planned: {self.live.spec.rotor.name}, mach {target.mach:g}, "
                                f"k {target.k:g}, dt_tau {self.live.sim.dt_tau:.4g}")
 
     # ------------------------------------------------------------------ services
@@ -287,7 +292,7 @@ class RotorNode(Node):
         elif self.target != p:
             level, message = OK, "re-planning (running on the previous model)"
         else:
-            level, message = OK, f"case {p.case}, {p.aero_model} aerodynamics"
+            level, message = OK, f"{self.live.spec.rotor.name}, {p.aero_model} aerodynamics"
         return DiagnosticStatus(level, f"{HARDWARE_ID}: model", message, HARDWARE_ID, values)
 
 def main(args=None) -> int:

@@ -7,14 +7,15 @@ from mcap.reader import make_reader
 
 from detune_sim import cli
 from detune_sim.aero.cascade import Discretisation
-from detune_sim.run import RunConfig, run, save, summary
+from detune_sim.rotor import Rotor
+from detune_sim.run import RunConfig, result_of, run, save
 
 COARSE = Discretisation(cells=20, periods=20)
 
 
 @pytest.fixture(scope="module")
 def case1(tmp_path_factory):
-    cfg = RunConfig(case=1, k=1.0, duration=300.0, dt=0.1, excitation="pluck", disc=COARSE)
+    cfg = RunConfig(Rotor.paper(1), k=1.0, duration=300.0, dt=0.1, excitation="pluck", disc=COARSE)
     rec = run(cfg)
     out = tmp_path_factory.mktemp("run") / "case1"
     return rec, save(rec, out), out
@@ -22,7 +23,7 @@ def case1(tmp_path_factory):
 
 def test_identified_damping_matches_model_eigenvalues(case1):
     rec, written, _ = case1
-    s = summary(rec, written)
+    s = result_of(rec, written).as_json()
     assert len(s["modes"]) == 12
     for m in s["modes"]:
         tol = max(0.02 * abs(m["damping_eig"]), 1e-4)

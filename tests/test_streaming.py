@@ -222,7 +222,7 @@ def test_parts_are_filled_in_place_and_read_back(tmp_path):
 
 @pytest.mark.parametrize("step", [1, 3, 7])
 def test_rerun_feed_sends_every_step_th_sample_and_the_last(step):
-    from detune_sim.run import _RerunFeed
+    from detune_sim.run.sinks import _RerunFeed
 
     class Logger:
         t = []

@@ -8,18 +8,18 @@ one (a reader never sees half a file) after merging what another process may hav
 The default directory is $DETUNE_SIM_CACHE, else $XDG_CACHE_HOME/detune_sim, else
 ~/.cache/detune_sim; ``cache_dir=None`` keeps the tables in memory only.
 """
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict, replace
 from functools import partial
 import hashlib
 import json
-from multiprocessing import get_context
 import os
 from pathlib import Path
 import tempfile
 
 import numpy as np
 
+from ..workers import kill_pool, process_pool, signals_blocked
 from .cascade import CascadeSolver, Discretisation
 from .influence import rotor_matrix_from_phases, rotor_phases
 from .resonance import resonance_crossings
@@ -143,24 +143,18 @@ class RotorAero:
     def _missing(self, key):
         return [x0 for x0, s in self.siblings.items() if key not in s.cache]
 
-    def prefetch(self, ks, workers):
-        """Fill the caches (every sibling x0) at ks with `workers` processes; the solves at
-        different k are independent."""
-        todo = sorted({round(float(k), 12) for k in ks}
+    def missing(self, ks) -> list:
+        """The k (rounded keys, sorted) at which some sibling x0 has no matrix yet."""
+        return sorted({round(float(k), 12) for k in ks}
                       - set.intersection(*(set(s.cache) for s in self.siblings.values())))
-        if not todo:
-            return
-        if workers < 2 or len(todo) < 4:
-            for k in todo:
-                for x0, a in _rotor_matrices(self.cascade, self.n_blades, self.disc, self._missing(k), k).items():
-                    self.siblings[x0].cache[k] = a
-        else:
-            job = partial(_rotor_matrices, self.cascade, self.n_blades, self.disc, list(self.siblings))
-            with ProcessPoolExecutor(workers, mp_context=get_context("fork")) as pool:
-                for k, mats in zip(todo, pool.map(job, todo, chunksize=max(1, len(todo) // (4 * workers)))):
-                    for x0, a in mats.items():
-                        self.siblings[x0].cache.setdefault(k, a)
-        self._save_all()
+
+    def prefetch(self, ks, workers=1, progress=None) -> int:
+        """Fill the caches (every sibling x0) at ks: ``prefetch(self, ...)``."""
+        return prefetch(self, ks, workers, progress)
+
+    def _keep(self, k, mats: dict) -> None:
+        for x0, a in mats.items():
+            self.siblings[x0].cache.setdefault(k, a)
 
     # ------------------------------------------------------------------ disk
     @property
@@ -201,6 +195,82 @@ class RotorAero:
     def _save_all(self):
         for s in self.siblings.values():
             s._save()
+
+
+class TableJob:
+    """The missing samples of `aero` at ks, computed in worker processes (workers.process_pool)
+    while the caller goes on: ``ready(timeout)`` collects what is done, ``kill()`` stops now.
+    What is collected goes into aero's caches and, on ``save()``, to disk."""
+
+    def __init__(self, aero: RotorAero, ks, workers: int = 2, method: str | None = None):
+        self.aero = aero
+        self.todo = aero.missing(ks)
+        self.done = 0
+        self.pool = None
+        self._pending = {}
+        if self.todo:
+            job = partial(_rotor_matrices, aero.cascade, aero.n_blades, aero.disc,
+                          list(aero.siblings))
+            with signals_blocked():
+                self.pool = process_pool(min(int(workers), len(self.todo)), method)
+                self._pending = {self.pool.submit(job, k): k for k in self.todo}
+
+    @property
+    def total(self) -> int:
+        return len(self.todo)
+
+    def ready(self, timeout: float | None = 0.0) -> bool:
+        """Collect the samples finished within timeout s (None: all); True when every one is
+        in (a failed sample raises its error here)."""
+        if self._pending:
+            finished, _ = wait(self._pending, timeout, return_when=FIRST_COMPLETED)
+            for f in finished:
+                self.aero._keep(self._pending.pop(f), f.result())
+                self.done += 1
+        if not self._pending and self.pool is not None:
+            self.pool.shutdown(wait=True)
+            self.pool = None
+        return not self._pending
+
+    def kill(self) -> None:
+        if self.pool is not None:
+            kill_pool(self.pool)
+            self.pool, self._pending = None, {}
+
+    def save(self) -> None:
+        self.aero._save_all()
+
+
+def prefetch(aero: RotorAero, ks, workers: int = 1, progress=None) -> int:
+    """Compute the missing samples of `aero` at ks (with `workers` processes from 4 samples on)
+    and cache them; returns how many.  Interruptible: Ctrl-C / SIGTERM (a KeyboardInterrupt
+    here) kills the workers at once and keeps, on disk too, the samples already computed.
+    progress(done, total) after each sample."""
+    todo = aero.missing(ks)
+    if not todo:
+        return 0
+    try:
+        if workers < 2 or len(todo) < 4:
+            for i, k in enumerate(todo):
+                aero._keep(k, _rotor_matrices(aero.cascade, aero.n_blades, aero.disc,
+                                              list(aero.siblings), k))
+                if progress:
+                    progress(i + 1, len(todo))
+            return len(todo)
+        job, shown = TableJob(aero, todo, workers), 0
+        try:
+            while not job.ready(timeout=0.1):
+                if progress and job.done > shown:
+                    shown = job.done
+                    progress(job.done, job.total)
+        except BaseException:
+            job.kill()
+            raise
+        if progress:
+            progress(job.total, job.total)
+        return len(todo)
+    finally:
+        aero._save_all()
 
 
 def _rotor_matrices(cascade, n_blades, disc, x0s, k):

@@ -102,8 +102,7 @@ def _fit_path(aero, structure, k_ref, band, tol, k, a) -> Path | None:
          "tables": tables.name,
          "k_ref": float(k_ref), "band": [float(b) for b in band],
          "tol": None if tol is None else float(tol),
-         "structure": {f: getattr(structure, f).tolist()
-                       for f in ("mass_ratio", "r_alpha", "freq_ratio", "damping")}},
+         "structure": structure.as_dict()},
         sort_keys=True).encode())
     h.update(np.ascontiguousarray(k, dtype=float).tobytes())
     h.update(np.ascontiguousarray(a, dtype=complex).tobytes())

@@ -10,6 +10,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..conventions import Scales
 from ..record import SimulationRecord
 from ..rotor import RotorStructure
 from ..checks import blade_index, finite, positive
@@ -45,34 +46,6 @@ class _DenseStepper:
 
     def run(self, x0, u, n_steps):
         return self.stepper.run(x0, u, n_steps)
-
-
-@dataclass(frozen=True)
-class Scales:
-    """Dimensional scales of a run: chord (m), relative speed (m/s), density (kg/m^3) or None."""
-
-    chord_m: float = 1.0
-    speed_m_s: float = 1.0
-    density_kg_m3: float | None = None
-
-    def __post_init__(self):
-        optional = () if self.density_kg_m3 is None else ("density_kg_m3",)
-        for name in ("chord_m", "speed_m_s") + optional:
-            positive(name, getattr(self, name))
-
-    @property
-    def seconds_per_tau(self) -> float:
-        return self.chord_m / self.speed_m_s
-
-    @property
-    def moment_unit(self) -> str:
-        return "C_M" if self.density_kg_m3 is None else "N m/m"
-
-    @property
-    def moment_factor(self) -> float:
-        if self.density_kg_m3 is None:
-            return 1.0
-        return 0.5 * self.density_kg_m3 * self.speed_m_s ** 2 * self.chord_m ** 2
 
 
 @dataclass(frozen=True)
@@ -231,8 +204,7 @@ def simulate(structure: RotorStructure, aero, k_ref: float, dt_tau: float, durat
         "k_ref": float(k_ref), "dt_tau": sim.dt_tau, "duration_tau": n_steps * sim.dt_tau,
         "omega_0_rad_s": float(k_ref) / to_s, "period": sim.model.period,
         "fit": {**sim.fit.as_json(), "n_states": sim.model.n_states},
-        "structure": {f: getattr(structure, f).tolist()
-                      for f in ("mass_ratio", "r_alpha", "freq_ratio", "damping")},
+        "structure": structure.as_dict(),
         "initial": None if initial is None else {"angle": initial.angle.tolist(),
                                                   "rate": initial.rate.tolist()},
         "kicks": [asdict(k) for k in kicks], "noise_intensity": float(noise_intensity),

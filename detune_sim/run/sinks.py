@@ -1,0 +1,289 @@
+"""Where a streaming run's samples go: PREFIX.parts/, PREFIX.mcap and PREFIX.rrd behind one
+interface, opened and closed together (``Sinks``, an ExitStack).
+
+Every sink takes ``start(RunStart)`` once (parameters, the model's modes), ``states(Block)`` per
+simulated block (dimensional: seconds, rad/s, the moment unit), ``identified(t, labels, d, f)``
+per damping track window, ``finish(RunEnd)`` when the run's result is known, and ``close()``
+always (also after an error or a signal: the file stays valid with what was written).  ``flush()`` makes
+what was sent so far readable (after each part of PREFIX.parts).
+"""
+from contextlib import ExitStack
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from ..telemetry.mcap_writer import TelemetryWriter, assess_damping
+from .parts import PartsWriter
+
+MCAP_ZSTD_LEVEL = 1         # zstd level 1: the ratio of level 3 (1.93) at ~1/5 of its time
+MCAP_CHUNK = 1 << 20        # 1 MB chunks (mcap's default): the open chunk is part of the peak memory
+RERUN_SAMPLES_PER_PERIOD = 16   # the dashboard's blade series: >= 16 samples per shortest period
+RERUN_BATCH = 5_000         # decimated samples per Rerun send (per entity): fewer, larger sends
+
+
+@dataclass(frozen=True)
+class Block:
+    """Consecutive samples: time (n,) tau and s; angle (n, N) rad; velocity rad/s; moment in
+    the run's moment unit."""
+
+    tau: np.ndarray
+    time_s: np.ndarray
+    angle: np.ndarray
+    velocity: np.ndarray
+    moment: np.ndarray
+
+
+@dataclass(frozen=True)
+class RunStart:
+    """What every sink records first: the parameters and the model's modes (labels, d, nu)."""
+
+    params: dict
+    n_blades: int
+    moment_unit: str
+    span_s: float
+    eig: tuple              # (labels, damping, frequency)
+    rrd_step: int
+
+
+@dataclass(frozen=True)
+class RunEnd:
+    """What every sink records last: the span simulated and why it ended (``final``), the
+    result (RunResult.as_json()), the model's and the identified modes, the root locus."""
+
+    final: dict             # span_tau, duration_tau, duration_tau_requested, interrupted, warnings
+    result: dict
+    end_s: float
+    locus: dict | None
+    modes_eig: list
+    modes_identified: list
+
+    @property
+    def summary(self) -> dict:
+        return {"modes": self.result["modes"], "verdict": self.result["verdict"]}
+
+
+class PartsSink:
+    def __init__(self, path, overwrite, part_samples):
+        self.path, self.overwrite, self.part_samples = path, overwrite, part_samples
+        self.writer = None
+
+    def start(self, run: RunStart):
+        self.writer = PartsWriter(self.path, run.params, self.overwrite, self.part_samples)
+
+    def states(self, b: Block) -> bool:
+        """True when a part was completed (the other sinks flush then)."""
+        return self.writer.append(b.tau, b.time_s, b.angle, b.velocity, b.moment)
+
+    def identified(self, *window):
+        pass
+
+    def flush(self):
+        pass
+
+    def finish(self, end: RunEnd):
+        self.writer.close(**end.final, summary=end.summary)
+
+    @property
+    def bytes(self) -> int:
+        return self.writer.bytes if self.writer else 0
+
+    def close(self):
+        w = self.writer
+        if w is not None and w.meta.get("status") == "running":
+            w.flush()
+            w.meta["status"] = "failed"
+            w._write_meta()
+
+
+class McapSink:
+    def __init__(self, path, overwrite):
+        self.path, self.overwrite, self.writer = path, overwrite, None
+
+    def start(self, run: RunStart):
+        self.writer = TelemetryWriter(self.path, run.n_blades, moment_unit=run.moment_unit,
+                                      params=run.params, overwrite=self.overwrite,
+                                      handle_signals=False, compression="zstd",
+                                      compression_level=MCAP_ZSTD_LEVEL, chunk_size=MCAP_CHUNK)
+        self.eig, self.eig_status = run.eig, assess_damping("eigen", *run.eig)
+        self.writer.write_damping(0.0, *run.eig, eig=True)
+        self.writer.write_diagnostics(0.0, [self.eig_status])
+
+    def states(self, b: Block):
+        self.writer.write_states(b.time_s, b.angle, b.velocity, b.moment)
+
+    def identified(self, t, labels, d, f):
+        self.writer.write_damping(t, labels, d, f)
+        self.writer.write_diagnostics(t, [assess_damping("identified", labels, d, f),
+                                          self.eig_status])
+
+    def flush(self):
+        pass
+
+    def finish(self, end: RunEnd):
+        self.writer.write_damping(end.end_s, *self.eig, eig=True)
+        self.writer.set_results(root_locus=end.locus,
+                                modes_eig=[asdict(m) for m in end.modes_eig],
+                                modes_identified=[asdict(m) for m in end.modes_identified],
+                                summary=end.summary, **end.final)
+
+    @property
+    def bytes(self) -> int:
+        try:
+            return self.path.stat().st_size
+        except OSError:
+            return 0
+
+    def close(self):
+        if self.writer is not None:
+            self.writer.close()
+
+
+class RerunSink:
+    """The Rerun dashboard: blade series decimated to RERUN_SAMPLES_PER_PERIOD samples per
+    period of the highest mode (and the last sample), flushed to the .rrd after each part."""
+
+    def __init__(self, path, overwrite):
+        self.path, self.overwrite = path, overwrite
+        self.rec = self.logger = self.feed = None
+
+    def start(self, run: RunStart):
+        from ..telemetry.rerun_log import RerunLogger, open_recording
+        self.rec = open_recording(self.path, overwrite=self.overwrite, name=self.path.stem)
+        self.logger = RerunLogger(self.rec, run.n_blades, moment_unit=run.moment_unit,
+                                  span_s=run.span_s)
+        self.feed = _RerunFeed(self.logger, run.rrd_step)
+        self.logger.log_params(run.params)
+        self.logger.log_eig(*run.eig)
+
+    def states(self, b: Block):
+        self.feed.add(b.time_s, b.angle, b.moment)
+
+    def identified(self, t, labels, d, f):
+        self.logger.log_identified([t], labels, [d], [f])
+
+    def flush(self):
+        self.feed.flush()
+        self.rec.flush(timeout_sec=10.0)
+
+    def finish(self, end: RunEnd):
+        if end.locus is not None:
+            self.logger.log_root_locus(end.locus)
+        self.logger.log_summary(end.result)         # the dashboard's verdict: every damping
+
+    @property
+    def bytes(self) -> int:
+        try:
+            return self.path.stat().st_size
+        except OSError:
+            return 0
+
+    def close(self):
+        if self.feed is not None:
+            try:
+                self.feed.flush(final=True)      # the last sample is always on the dashboard
+            except Exception:   # noqa: BLE001 - the record (MCAP, parts) is complete
+                pass
+        if self.logger is not None:
+            try:
+                self.logger.finish()
+            except Exception:   # noqa: BLE001 - the data is flushed below regardless
+                pass
+        if self.rec is not None:
+            self.rec.flush(timeout_sec=30.0)
+            self.rec.disconnect()
+
+
+class Sinks:
+    """The run's sinks, opened in order and closed in reverse by one ExitStack."""
+
+    def __init__(self, paths: dict, overwrite: bool, part_samples: int):
+        self.parts = PartsSink(paths["parts"], overwrite, part_samples)
+        self.mcap = McapSink(paths["mcap"], overwrite)
+        self.rerun = RerunSink(paths["rrd"], overwrite)
+        self.all = (self.parts, self.mcap, self.rerun)
+        self.files = []
+        self._stack = ExitStack()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+    def close(self):
+        """Close every sink opened, in reverse order (each leaves a valid file)."""
+        self._stack.close()
+
+    def start(self, run: RunStart):
+        self.parts.path.parent.mkdir(parents=True, exist_ok=True)
+        for sink in self.all:
+            self._stack.callback(sink.close)
+            sink.start(run)
+            self.files.append(sink.path)
+
+    def states(self, b: Block):
+        self.mcap.states(b)
+        self.rerun.states(b)
+        if self.parts.states(b):
+            for sink in self.all:
+                sink.flush()
+
+    def identified(self, windows):
+        for t, labels, d, f in windows:
+            for sink in self.all:
+                sink.identified(t, labels, d, f)
+
+    def finish(self, end: RunEnd):
+        for sink in self.all:
+            sink.finish(end)
+
+    @property
+    def bytes(self) -> int:
+        return sum(s.bytes for s in self.all)
+
+
+def rerun_decimation(dt: float, k_ref: float, frequencies=()) -> int:
+    """Every how many samples the blade series go to the Rerun dashboard: the largest factor
+    that keeps RERUN_SAMPLES_PER_PERIOD samples per period of the highest mode (the model's
+    eigenfrequencies omega/omega_0, at least 1.1), so a drawn peak is within 1 - cos(pi / 16)
+    = 2 % of the sampled one and the growth or decay envelope is drawn from exact samples.
+    The MCAP and the parts keep every sample (the record).  Rerun's SDK holds memory in
+    proportion to what it was sent (measured: +20 MB per 2e6 rows of the 24 series, flat
+    without them), so this also bounds the run's memory creep."""
+    f = [x for x in frequencies if np.isfinite(x)]
+    omega = k_ref * max([1.1] + [abs(x) for x in f])          # rad per tau
+    return max(1, int(2 * np.pi / omega / (RERUN_SAMPLES_PER_PERIOD * dt)))
+
+
+class _RerunFeed:
+    """The dashboard's blade series: every `step`-th sample of the run (by its index) and
+    the last one, sent to the logger in batches of about RERUN_BATCH samples."""
+
+    def __init__(self, logger, step: int):
+        self.logger, self.step = logger, step
+        self.count = 0                  # samples seen
+        self.buf, self.n_buf = [], 0
+        self.last = None                # the latest sample (t, angle, moment) not yet sent
+        self.sent_last = -1             # index of the latest sample sent
+
+    def add(self, t, angle, moment):
+        first = (-self.count) % self.step
+        if first < t.size:
+            sel = slice(first, None, self.step)
+            self.buf.append((t[sel], angle[sel], moment[sel]))
+            self.n_buf += self.buf[-1][0].size
+            self.sent_last = self.count + first + ((t.size - 1 - first) // self.step) * self.step
+        self.count += t.size
+        self.last = (t[-1:].copy(), angle[-1:].copy(), moment[-1:].copy())
+        if self.n_buf >= RERUN_BATCH:
+            self.flush()
+
+    def flush(self, final=False):
+        if final and self.last is not None and self.sent_last != self.count - 1:
+            self.buf.append(self.last)
+            self.sent_last = self.count - 1
+        if self.buf:
+            t, angle, moment = (np.concatenate(c) for c in zip(*self.buf))
+            self.buf, self.n_buf = [], 0
+            self.logger.log_states(t, angle, moment)
