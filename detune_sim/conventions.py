@@ -16,17 +16,45 @@
   s (1 - d), and the one above an odd blade is wide, s (1 + d); d < 0 swaps them.  Pair phase
   beta: pair m (blades 2m, 2m+1) moves as ``exp(i m beta)``; with d = 0 a wave sigma is the pair
   phase beta = 2 sigma with alpha_odd / alpha_even = exp(i sigma).
-* Torsion angle alpha: positive leading edge up, about the elastic axis x0 (chords from the LE).
-* C_M on ``1/2 rho U^2 c^2`` about x0, positive leading edge up, per radian; C_L on
-  ``1/2 rho U^2 c``, positive along +y.  ``Im(C_M) > 0``: the air does positive work on the blade
-  (destabilising); work per cycle = pi |alpha|^2 (1/2 rho U^2 c^2) Im(C_M).
-* Pressures: ``Cp = p / (1/2 rho U^2)`` per radian, ``dCp = Cp_lower - Cp_upper`` (pushes the blade up).
+* Torsion (pitch) angle alpha: positive leading edge up, about the elastic axis x0 (chords from
+  the LE).  Plunge (bending) h: displacement of the whole blade normal to its chord, in chords,
+  positive along +y (towards blade n+1).  Normal velocity of the surface on U, positive +y
+  (``normal_velocity``): pitch ``V = -alpha [1 + i k (x - x0)]`` (the paper's eq. 2), plunge
+  ``V = i k h``.  Two-degree-of-freedom order: ``MOTIONS = (plunge, pitch)``, i.e. the state
+  (h, alpha) and the load matrix [[C_L,h, C_L,alpha], [C_M,h, C_M,alpha]].
+* C_M on ``1/2 rho U^2 c^2`` about x0, positive leading edge up; C_L on ``1/2 rho U^2 c``,
+  positive along +y; both per radian of pitch, per unit h/c of plunge (``UNIT``).
+  ``Im(C_M) > 0`` for pitch: the air does positive work on the blade (destabilising); work per
+  cycle = pi |alpha|^2 (1/2 rho U^2 c^2) Im(C_M,alpha); for plunge, pi |h|^2 (1/2 rho U^2 c^2)
+  Im(C_L,h) with h on the chord (the force is along +y, as h).
+* Pressures: ``Cp = p / (1/2 rho U^2)`` per radian (per unit h/c), ``dCp = Cp_lower - Cp_upper``
+  (pushes the blade up).
 * Damping: the paper's eq. (8), ``i omega / omega_0 = d +- i nu``; d > 0 is unstable.
 """
 import numpy as np
 
 TIME_FACTOR = "exp(+i omega t)"
 FORWARD_IF_POSITIVE_IBPA = True
+PLUNGE, PITCH = "plunge", "pitch"
+MOTIONS = (PLUNGE, PITCH)            # order of the two-degree-of-freedom state (h, alpha)
+UNIT = {PLUNGE: "per unit h/c", PITCH: "per rad"}
+
+
+def check_motion(motion: str) -> str:
+    """The motion's name, or ValueError naming the valid ones."""
+    if motion not in MOTIONS:
+        raise ValueError(f"motion must be one of {', '.join(MOTIONS)}, got {motion!r}")
+    return motion
+
+
+def normal_velocity(motion: str, k: float, x0: float, x):
+    """Normal velocity V(x) of the surface (on U, positive +y) per unit motion at chord stations
+    x (chords from the LE): pitch about x0 per rad, ``-[1 + i k (x - x0)]`` (the paper's eq. 2);
+    plunge per unit h/c, ``i k`` (y = h exp(i k tau), V = dy/dtau, tau = U t / c)."""
+    x = np.asarray(x, dtype=float)
+    if check_motion(motion) == PITCH:
+        return -(1.0 + 1j * k * (x - x0))
+    return np.full(x.shape, 1j * k)
 
 
 def wave_direction(ibpa_rad: float) -> str:
@@ -48,8 +76,11 @@ SUMMARY = {
     "reduced_frequency": "k = omega c / U, full chord",
     "ibpa": "alpha_n = alpha exp(i n sigma); blade n+1 above and downstream of blade n; "
             "sigma > 0 forward travelling wave (with rotation)",
-    "cm": "C_M on 1/2 rho U^2 c^2 about x0, positive leading edge up, per rad; Im(C_M) > 0 destabilising",
-    "cl": "C_L on 1/2 rho U^2 c, positive +y, per rad",
+    "cm": "C_M on 1/2 rho U^2 c^2 about x0, positive leading edge up, per rad of pitch or per unit "
+          "h/c of plunge; Im(C_M) > 0 destabilising in pitch",
+    "cl": "C_L on 1/2 rho U^2 c, positive +y, per rad of pitch or per unit h/c of plunge",
+    "motion": "pitch alpha LE up about x0; plunge h normal to the chord, positive +y (towards "
+              "blade n+1), in chords",
     "spacing": "odd blade 2m+1 at (2m+1-d) s: d > 0 makes the passage above even blades narrow",
     "damping": "i omega/omega_0 = d +- i nu, d > 0 unstable",
 }

@@ -14,6 +14,9 @@ jumps (Mach waves from neighbours' edges and their reflections, up to
 ``Discretisation.reflections``), D is constant per cell and the equation is averaged over each
 cell (Galerkin).  The kernels of all sources are computed in one vectorised pass
 (kernels.velocity_antiderivatives) and all phases are assembled and solved as one batch.
+The motion enters through V only: pitch about x0 (V = -[1 + i k (x - x0)] per rad) or plunge
+(V = i k per unit h/c, conventions.normal_velocity); ``motions()`` solves both with one
+factorisation per phase (two right-hand sides) for the two-degree-of-freedom load matrix.
 Accuracy presets: ``Discretisation.preset('fast' | 'default' | 'fine')``.
 """
 from dataclasses import dataclass, replace
@@ -22,6 +25,7 @@ import warnings
 import numpy as np
 
 from ..checks import finite
+from ..conventions import MOTIONS, PITCH, check_motion, normal_velocity
 from ..geometry import Cascade, validate_k
 from .tail import WaveTail
 from .kernels import UGrid, Wavenumbers, pressure_antiderivatives, velocity_antiderivatives
@@ -120,21 +124,57 @@ class _Source:
 
 @dataclass
 class TunedResult:
-    """Uniform cascade: per interblade phase angle sigma (rad), C_M and C_L per radian."""
+    """Uniform cascade: per interblade phase angle sigma (rad), C_M (about x0) and C_L of one
+    motion, per rad of pitch or per unit h/c of plunge (conventions.py)."""
 
     sigma: np.ndarray
     cm: np.ndarray
     cl: np.ndarray
+    motion: str = PITCH
 
 
 @dataclass
 class PairResult:
-    """Alternate spacing: per pair phase beta (rad) the 2x2 moment and lift matrices,
-    rows = reference blade (odd, even), columns = moving set (odd, even)."""
+    """Alternate spacing: per pair phase beta (rad) the 2x2 moment and lift matrices of one
+    motion, rows = reference blade (odd, even), columns = moving set (odd, even)."""
 
     beta: np.ndarray
     cm_matrix: np.ndarray
     cl_matrix: np.ndarray
+    motion: str = PITCH
+
+
+@dataclass
+class MotionResult:
+    """Both motions from one solve (CascadeSolver.motions), per phase: interblade phase sigma
+    (period 1) or pair phase beta (period 2), rad.
+
+    cl, cm: (n_phase, P, P, 2): rows = reference blade, columns = moving set (odd, even for
+    P = 2), last axis the motion in conventions.MOTIONS order (plunge per unit h/c, pitch per
+    rad); C_L on 1/2 rho U^2 c, +y; C_M on 1/2 rho U^2 c^2 about x0, LE up."""
+
+    phase: np.ndarray
+    period: int
+    cl: np.ndarray
+    cm: np.ndarray
+
+    def of(self, motion: str):
+        """The TunedResult (period 1) or PairResult (period 2) of one motion."""
+        m = MOTIONS.index(check_motion(motion))
+        if self.period == 1:
+            return TunedResult(self.phase, self.cm[:, 0, 0, m], self.cl[:, 0, 0, m], motion)
+        return PairResult(self.phase, self.cm[..., m], self.cl[..., m], motion)
+
+    def matrix(self) -> np.ndarray:
+        """(n_phase, 2P, 2P) load matrix [[C_L,h, C_L,alpha], [C_M,h, C_M,alpha]]: rows the
+        lift then the moment on the reference blade(s), columns h then alpha of the moving
+        set(s); for P = 2 each block is the 2x2 (odd, even) pair matrix."""
+        n, p = self.phase.size, self.period
+        out = np.empty((n, 2 * p, 2 * p), complex)
+        for a, load in enumerate((self.cl, self.cm)):
+            for b in range(len(MOTIONS)):
+                out[:, a * p:(a + 1) * p, b * p:(b + 1) * p] = load[..., b]
+        return out
 
 
 @dataclass
@@ -238,14 +278,21 @@ class CascadeSolver:
         return _merge_close(np.concatenate([base, jumps])), jumps
 
     # ----------------------------------------------------------------- assembly and solve
-    def _motion_rhs(self, x0=None):
-        """Cell averages of (2/beta) V exp(i mu x) per unit alpha, V = -[1 + i k (x - x0)]."""
+    def _motion_rhs(self, x0=None, motion=PITCH):
+        """Cell averages of (2/beta) V exp(i mu x) per unit motion (conventions.normal_velocity:
+        pitch about x0 V = -[1 + i k (x - x0)] per rad, plunge V = i k per unit h/c)."""
         x0 = self.cascade.x0 if x0 is None else x0
         gx, gw = _GAUSS6
         a, b = self.edges[:-1, None], self.edges[1:, None]
         x = a + 0.5 * (b - a) * (gx + 1.0)
-        v = -(1.0 + 1j * self.k * (x - x0)) * np.exp(1j * self.waves.mu * x)
+        v = normal_velocity(motion, self.k, x0, x) * np.exp(1j * self.waves.mu * x)
         return (2.0 / self.waves.beta) * np.sum(0.5 * gw * v, axis=1)
+
+    def _rhs_for(self, x0, motion):
+        """The right-hand side of one motion (the cached pitch one at the cascade's x0)."""
+        if check_motion(motion) == PITCH and x0 is None:
+            return self._rhs
+        return self._motion_rhs(None if x0 is None else finite("x0", x0), motion)
 
     def _phases(self, phi):
         """c_n = exp(i m phi) exp(i mu dx) per source, for each phase (n_phi, n_src)."""
@@ -341,41 +388,65 @@ class CascadeSolver:
         # dCp = Cp_lower - Cp_upper = -2 D exp(-i mu x)
         return -2.0 * d @ wl, -2.0 * d @ wm
 
-    def tuned(self, sigma, x0=None) -> TunedResult:
-        """C_M, C_L of the uniform cascade for interblade phase angles sigma (rad).
+    def tuned(self, sigma, x0=None, motion=PITCH) -> TunedResult:
+        """C_M, C_L of the uniform cascade for interblade phase angles sigma (rad), per rad of
+        pitch about x0 or per unit h/c of plunge (motion 'pitch' or 'plunge').
 
-        x0: elastic axis override (chords); the kernels do not depend on it."""
+        x0: elastic axis and moment centre override (chords); the kernels do not depend on it."""
         if self.types != 1:
             raise ValueError("tuned() needs spacing_detuning = 0; use pair() for alternate spacing")
         sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
-        rhs = self._rhs if x0 is None else self._motion_rhs(finite("x0", x0))
+        rhs = self._rhs_for(x0, motion)
         d = self._solve(sigma, rhs[:, None])[:, :, 0]
         cl, cm = self._loads(d, x0)
-        return TunedResult(sigma, cm, cl)
+        return TunedResult(sigma, cm, cl, motion)
 
-    def pair(self, beta, x0=None) -> PairResult:
-        """2x2 moment/lift matrices per pair phase beta (rad); works for d = 0 too.
+    def pair(self, beta, x0=None, motion=PITCH) -> PairResult:
+        """2x2 moment/lift matrices per pair phase beta (rad) of one motion ('pitch' per rad,
+        'plunge' per unit h/c); works for d = 0 too.
 
-        x0: elastic axis override (chords)."""
+        x0: elastic axis and moment centre override (chords)."""
         beta = np.atleast_1d(np.asarray(beta, dtype=float))
         if self.types == 1:
-            return _pair_from_tuned(self, beta, x0)
+            return _pair_from_tuned(self, beta, x0, motion)
         nc = self.edges.size - 1
-        motion = self._rhs if x0 is None else self._motion_rhs(finite("x0", x0))
+        rhs_m = self._rhs_for(x0, motion)
         rhs = np.zeros((2 * nc, 2), complex)
-        rhs[ODD * nc:(ODD + 1) * nc, ODD] = motion
-        rhs[EVEN * nc:(EVEN + 1) * nc, EVEN] = motion
+        rhs[ODD * nc:(ODD + 1) * nc, ODD] = rhs_m
+        rhs[EVEN * nc:(EVEN + 1) * nc, EVEN] = rhs_m
         d = self._solve(beta, rhs)                     # (nb, 2nc, 2)
         cm = np.zeros((beta.size, 2, 2), complex)
         cl = np.zeros_like(cm)
         for t in (ODD, EVEN):
             dt = np.swapaxes(d[:, t * nc:(t + 1) * nc, :], 1, 2)   # (nb, set, nc)
             cl[:, t, :], cm[:, t, :] = self._loads(dt, x0)
-        return PairResult(beta, cm, cl)
+        return PairResult(beta, cm, cl, motion)
 
-    def finite_stack(self, moving: int, above: int = 12) -> dict:
-        """Uniform cascade, no periodicity: blade ``moving`` oscillates with unit amplitude, every
-        other blade is fixed.  Blades moving-1 .. max(moving, 0)+above are solved together (blades
+    def motions(self, phases, x0=None) -> MotionResult:
+        """Plunge and pitch together: one system matrix and factorisation per phase, solved for
+        both motions' right-hand sides (sigma for period 1, pair phase beta for period 2, rad).
+
+        x0: elastic axis and moment centre override (chords)."""
+        phases = np.atleast_1d(np.asarray(phases, dtype=float))
+        nc, p = self.edges.size - 1, self.types
+        rhs = np.zeros((p * nc, len(MOTIONS) * p), complex)     # column = motion * P + set
+        for m, motion in enumerate(MOTIONS):
+            col = self._rhs_for(x0, motion)
+            for t in range(p):
+                rhs[t * nc:(t + 1) * nc, m * p + t] = col
+        d = self._solve(phases, rhs)                            # (n, P nc, 2P)
+        shape = (phases.size, p, p, len(MOTIONS))
+        cl, cm = np.zeros(shape, complex), np.zeros(shape, complex)
+        for t in range(p):
+            dt = np.swapaxes(d[:, t * nc:(t + 1) * nc, :], 1, 2)  # (n, 2P, nc)
+            lift, moment = self._loads(dt, x0)                    # (n, 2P): motion-major
+            cl[:, t] = lift.reshape(-1, len(MOTIONS), p).transpose(0, 2, 1)
+            cm[:, t] = moment.reshape(-1, len(MOTIONS), p).transpose(0, 2, 1)
+        return MotionResult(phases, p, cl, cm)
+
+    def finite_stack(self, moving: int, above: int = 12, motion=PITCH) -> dict:
+        """Uniform cascade, no periodicity: blade ``moving`` oscillates with unit amplitude (of
+        ``motion``, pitch or plunge), every other blade is fixed.  Blades moving-1 .. max(moving, 0)+above are solved together (blades
         further below are not reached; the truncation above decays geometrically with ``above``).
         Returns {blade n: C_M on blade n}; C_M on blade 0 is the influence coefficient I_moving."""
         if self.types != 1:
@@ -398,14 +469,15 @@ class CascadeSolver:
                 a[ti * nc:(ti + 1) * nc, si * nc:(si + 1) * nc] = block
         rhs = np.zeros(len(blades) * nc, complex)
         j = blades.index(moving)
-        rhs[j * nc:(j + 1) * nc] = self._rhs
+        rhs[j * nc:(j + 1) * nc] = self._rhs_for(None, motion)
         d = np.linalg.solve(a, rhs).reshape(len(blades), nc)
         _, cm = self._loads(d)
         return dict(zip(blades, cm))
 
     # ----------------------------------------------------------------- surface pressures
-    def surface_pressure(self, phi: float, moving=None) -> list:
-        """Upper/lower Cp on each reference blade for phase phi (rad).
+    def surface_pressure(self, phi: float, moving=None, motion=PITCH) -> list:
+        """Upper/lower Cp on each reference blade for phase phi (rad), per rad of pitch or per
+        unit h/c of plunge (motion).
 
         moving: for alternate spacing, which set moves with unit amplitude ('odd', 'even') or a
         complex pair (a_odd, a_even); default: both sets with unit amplitude."""
@@ -418,7 +490,8 @@ class CascadeSolver:
             amp = np.array([moving == "odd", moving == "even"], dtype=complex)
         else:
             amp = np.asarray(moving, dtype=complex)
-        rhs = np.concatenate([a * self._rhs for a in amp])
+        one = self._rhs_for(None, motion)
+        rhs = np.concatenate([a * one for a in amp])
         d = self._solve(np.array([phi]), rhs[:, None])[0, :, 0]
         ph = self._phases(np.array([phi]))[0]
         pg1, pg2 = self._pressure_antiderivatives()
@@ -580,10 +653,10 @@ def _cell_avg_exp(edges, a):
     return (np.exp(1j * a * q) - np.exp(1j * a * p)) / (1j * a * (q - p))
 
 
-def _pair_from_tuned(solver: CascadeSolver, beta, x0=None):
+def _pair_from_tuned(solver: CascadeSolver, beta, x0=None, motion=PITCH):
     """For d = 0: the 2x2 matrices from C_M at sigma and sigma + pi, 2 sigma = beta."""
     sig = 0.5 * beta
-    r0, r1 = solver.tuned(sig, x0), solver.tuned(sig + np.pi, x0)
+    r0, r1 = solver.tuned(sig, x0, motion), solver.tuned(sig + np.pi, x0, motion)
     # eigenvectors: (a_odd, a_even) = (exp(i sigma), 1) with C_M(sigma), (-exp(i sigma), 1) with C_M(sigma+pi)
     cm = np.zeros((beta.size, 2, 2), complex)
     cl = np.zeros_like(cm)
@@ -592,4 +665,4 @@ def _pair_from_tuned(solver: CascadeSolver, beta, x0=None):
         out[:, ODD, ODD] = out[:, EVEN, EVEN] = 0.5 * (a + b)
         out[:, ODD, EVEN] = 0.5 * e * (a - b)
         out[:, EVEN, ODD] = 0.5 * (a - b) / e
-    return PairResult(beta, cm, cl)
+    return PairResult(beta, cm, cl, motion)

@@ -1,14 +1,23 @@
-"""Isolated flat plate in supersonic flow, pitching about x0: an analytic check, not a solver.
+"""Isolated flat plate in supersonic flow, pitching or plunging: an analytic check, not a solver.
 
 Garrick & Rubinow form of the upper-surface potential (time factor exp(+i omega t), k on the
 full chord): phi_u(x) = -(1/beta) int_0^x V(xi) exp(-i w (x - xi)) J0(w (x - xi) / M) d xi,
-w = k M^2 / beta^2, with tangency V = -alpha [1 + i k (x - x0)].  Lift and moment reduce to the
-Schwarz functions f_n = int_0^1 u^n exp(-i w u) J0(w u / M) du, computed by Gauss-Legendre
-quadrature (the integrands are entire, so 64 points give machine precision for w < 40).
+w = k M^2 / beta^2, for a normal velocity V = v0 + v1 x (conventions.normal_velocity: pitch
+about x0 ``-[1 + i k (x - x0)]`` per rad, plunge ``i k`` per unit h/c).  Lift and moment reduce
+to the Schwarz functions f_n = int_0^1 u^n exp(-i w u) J0(w u / M) du, computed by
+Gauss-Legendre quadrature (the integrands are entire, so 64 points give machine precision for
+w < 40).  With g(u) = exp(-i w u) J0(w u / M):
+    phi_u(1)          = -[(v0 + v1) f0 - v1 f1] / beta,
+    int_0^1 phi_u     = -[v0 (f0 - f1) + v1 (f0 - 2 f1 + f2) / 2] / beta,
+    int_0^1 x phi_u   = -[v0 (f0 - f2) / 2 + v1 (f0 / 3 - f1 / 2 + f3 / 6)] / beta,
+and dCp = Cp_lower - Cp_upper = 4 (i k + d/dx) phi_u.  Low-frequency limits (f_n -> 1/(n+1)):
+pitch C_L -> 4/beta per rad (Ackeret), plunge C_L,h -> -4 i k / beta per unit h/c (the plunge
+velocity i k h is an angle of attack -i k h).
 """
 import numpy as np
 
 from ..checks import finite
+from ..conventions import PITCH, normal_velocity
 from ..geometry import validate_k
 from .special import j0
 
@@ -24,8 +33,9 @@ def schwarz_functions(mach: float, k: float, n_max: int = 3) -> np.ndarray:
     return np.array([np.sum(u ** n * kern) for n in range(n_max + 1)])
 
 
-def isolated_coefficients(mach: float, k: float, x0: float):
-    """(C_L, C_M) per radian of pitch about x0 for a single flat plate (conventions.py)."""
+def isolated_coefficients(mach: float, k: float, x0: float, motion: str = PITCH):
+    """(C_L, C_M about x0) of a single flat plate, per rad of pitch about x0 or per unit h/c of
+    plunge (motion 'pitch' or 'plunge'; conventions.py)."""
     mach = finite("mach", mach)
     if mach <= 1.0:
         raise ValueError(f"mach must be > 1, got {mach}")
@@ -33,8 +43,9 @@ def isolated_coefficients(mach: float, k: float, x0: float):
     x0 = finite("x0", x0)
     beta = np.sqrt(mach * mach - 1.0)
     f0, f1, f2, f3 = schwarz_functions(mach, k)
-    v0 = -(1.0 - 1j * k * x0)          # V = v0 + v1 x per unit alpha
-    v1 = -1j * k
+    # V = v0 + v1 x per unit motion; V is linear in x and its slope does not depend on x0
+    v0 = complex(normal_velocity(motion, k, x0, 0.0))
+    v1 = complex(normal_velocity(motion, k, 0.0, 1.0) - normal_velocity(motion, k, 0.0, 0.0))
     phi1 = -((v0 + v1) * f0 - v1 * f1) / beta                       # phi_u(1)
     i0 = -(v0 * (f0 - f1) + v1 * (f0 - 2 * f1 + f2) / 2) / beta     # int phi_u dx
     i1 = -(v0 * (f0 - f2) / 2 + v1 * (f0 / 3 - f1 / 2 + f3 / 6)) / beta  # int x phi_u dx
