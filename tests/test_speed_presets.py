@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from detune_sim.aero.cascade import (HIGH_K_CELLS, PRESET_ERROR, PRESET_ERROR_K, PRESETS,
-                                     CascadeSolver, Discretisation)
+from detune_sim.aero.cascade import (HIGH_K_CELLS, LOW_K, LOW_K_MAX_SCALE, PRESET_ERROR,
+                                     PRESET_ERROR_K, PRESETS, CascadeSolver, Discretisation)
 from detune_sim.aero.influence import rotor_phases
-from detune_sim.aero.kernels import (UGrid, Wavenumbers, antiderivatives, pressure_antiderivatives,
+from detune_sim.aero.kernels import (UGrid, Wavenumbers, antiderivatives,
+                                     hydrodynamic_antiderivatives, pressure_antiderivatives,
                                      pressure_kernel, velocity_antiderivatives, velocity_kernel)
+from detune_sim.conventions import MOTIONS
 from detune_sim.aero.tail import WaveTail
 from detune_sim.geometry import Cascade
 
@@ -54,6 +56,102 @@ def test_preset_error_across_k(spacing, k):
         assert _err(cm(Discretisation.preset(name, k)), ref) < PRESET_ERROR_K[name], name
     if k > 1:           # the fixed 100 cells would not do: the growth is what holds the bound
         assert _err(cm(PRESETS["default"]), ref) > PRESET_ERROR_K["default"]
+
+
+# Below LOW_K the reference needs the periods too: 320 LOW_K / k of them (960 at k = 0.1, where
+# 640 and 1280 periods agree to 1.6e-8 of max |C_M| with the plain tail, so the tail does not
+# matter); 400 cells are within 6e-7 of 800 there (both geometries, both motions).
+LOW_K_REFERENCE = Discretisation(cells=400, periods=960, du=1.0 / 100.0, reflections=None)
+
+
+def _motions(cascade, k, disc):
+    """C_M of (plunge, pitch) per phase from one solve: (n_phase, P, P, 2)."""
+    return CascadeSolver(cascade, k, disc).motions(rotor_phases(12, cascade.period)).cm
+
+
+@pytest.mark.parametrize("spacing", [0.0, 0.133])
+def test_preset_error_at_low_k(spacing):
+    """Every preset within PRESET_ERROR_K at k = 0.1, pitch and plunge: below LOW_K the periods
+    and the tail window grow as LOW_K / k with the hydrodynamic tail (measured: default 2.7e-5
+    uniform, 1.6e-5 alternate; with 80 periods it was 3.0e-2 uniform, worst at sigma = -30 deg,
+    0.9 deg from a resonance, and 5.7e-4 alternate)."""
+    cascade = Cascade(spacing_detuning=spacing)
+    ref = _motions(cascade, 0.1, LOW_K_REFERENCE)
+    for name in PRESETS:
+        disc = Discretisation.preset(name, 0.1)
+        assert disc.periods == np.ceil(PRESETS[name].periods * LOW_K / 0.1) and disc.hydrodynamic
+        got = _motions(cascade, 0.1, disc)
+        for m, motion in enumerate(MOTIONS):
+            assert _err(got[..., m], ref[..., m]) < PRESET_ERROR_K[name], (name, motion)
+    if spacing == 0.0:      # the k >= LOW_K preset would not do: the growth holds the bound
+        assert _err(_motions(cascade, 0.1, PRESETS["default"])[..., 1], ref[..., 1]) > 1e-2
+
+
+@pytest.mark.parametrize("spacing, k", [(0.0, 0.3), (0.0, 1.4), (0.133, 2.0)])
+def test_preset_error_in_plunge(spacing, k):
+    """Plunge (C_M,h, C_L,h per unit h/c) is within the same bounds as pitch (measured default:
+    1.3e-4, 8.4e-5, 7.3e-5 of max |C_M,h|)."""
+    cascade = Cascade(spacing_detuning=spacing)
+    ref = CascadeSolver(cascade, k, REFERENCE).motions(rotor_phases(12, cascade.period))
+    for name in PRESETS:
+        got = CascadeSolver(cascade, k, Discretisation.preset(name, k)).motions(
+            rotor_phases(12, cascade.period))
+        assert _err(got.cm[..., 0], ref.cm[..., 0]) < PRESET_ERROR_K[name], name
+        assert _err(got.cl[..., 0], ref.cl[..., 0]) < PRESET_ERROR_K[name], name
+
+
+def test_low_k_presets_keep_the_cost_at_and_above_low_k():
+    for name in PRESETS:
+        for k in (LOW_K, 0.6, 1.0):
+            assert Discretisation.preset(name, k).periods == PRESETS[name].periods
+            assert not Discretisation.preset(name, k).hydrodynamic
+        assert Discretisation.preset(name, 0.0) == PRESETS[name]      # steady: no far field
+        tiny = Discretisation.preset(name, 1e-6)
+        assert tiny.periods == np.ceil(PRESETS[name].periods * LOW_K_MAX_SCALE)
+
+
+@pytest.mark.parametrize("k", [0.1, 0.32])
+def test_hydrodynamic_tail_converges_in_periods(k):
+    """The kernels' hydrodynamic part exp(-i k x - k |y|), summed exactly, instead of leaking into
+    the cylindrical-wave fit: at 80 periods, against 800 periods (the explicit sum, whose tail is
+    e^-32 there), the plain tail is 3.0e-2 (k = 0.1) and 1.1e-3 (k = 0.32, sigma = -90 deg, 3 deg
+    from a resonance) off, the hydrodynamic one 3.5e-3 and 7.1e-5 (50 cells)."""
+    ref = _cm(Cascade(), k, Discretisation(cells=50, periods=800))
+    plain = _err(_cm(Cascade(), k, Discretisation(cells=50, periods=80)), ref)
+    hydro = _err(_cm(Cascade(), k, Discretisation(cells=50, periods=80, hydrodynamic=True)), ref)
+    assert hydro < plain / 8, (hydro, plain)
+    assert hydro < (5e-3 if k < 0.2 else 1e-4)
+
+
+def test_hydrodynamic_part_of_the_kernel():
+    """g_hyd = q exp(i kappa X - q |Y|), q = k / beta, from int_|Y|^inf exp(-i kappa X') J0(nu
+    sqrt(X'^2 - Y^2)) dX' = exp(-q |Y|) / q (Gradshteyn & Ryzhik 6.616.1 continued to
+    p = i kappa): checked with a convergence factor exp(-eps X') against scipy's quad (where the
+    closed form has p = eps + i kappa), and its antiderivatives against the trapezoidal rule."""
+    from scipy.integrate import quad
+    from scipy.special import j0
+    w = Wavenumbers.of(1.15, 0.1)
+    assert_allclose(np.sqrt(w.nu ** 2 - w.kappa ** 2), 0.1 / w.beta, rtol=1e-14)
+    y = 8.0
+    for eps in (0.05, 0.02):
+        f = lambda x, part: part(np.exp(-(1j * w.kappa + eps) * x)
+                                 * j0(w.nu * np.sqrt(max(x * x - y * y, 0.0))))
+        num = sum(sg * quad(f, y, 40.0 / eps, args=(part,), limit=5000)[0]
+                  for sg, part in ((1, np.real), (1j, np.imag)))
+        p = eps + 1j * w.kappa
+        r = np.sqrt(p * p + w.nu ** 2)
+        assert_allclose(num, np.exp(-y * r) / r, rtol=1e-7)
+    grid = UGrid.build(1.0 / 4000.0, [])
+    dx, yy = np.array([-40.0, -3.0]), np.array([9.0, 1.2])
+    g1, g2 = hydrodynamic_antiderivatives(grid, dx, yy, w)
+    q = 0.1 / w.beta
+    g = q * np.exp(1j * w.kappa * (grid.nodes[None, :] - dx[:, None]) - q * yy[:, None])
+    trap = lambda v: np.concatenate([np.zeros((2, 1)), np.cumsum(
+        0.5 * (v[:, 1:] + v[:, :-1]) * np.diff(grid.nodes), axis=1)], axis=1)
+    assert_allclose(g1, trap(g), atol=1e-9 * np.abs(g1).max())
+    assert_allclose(g2, trap(g1), atol=1e-9 * np.abs(g2).max())
+    zero = hydrodynamic_antiderivatives(grid, dx, yy, Wavenumbers.of(1.15, 0.0))
+    assert not np.any(zero[0]) and not np.any(zero[1])
 
 
 def test_preset_lookup():

@@ -27,8 +27,9 @@ import numpy as np
 from ..checks import finite
 from ..conventions import MOTIONS, PITCH, check_motion, normal_velocity
 from ..geometry import Cascade, validate_k
-from .tail import WaveTail
-from .kernels import UGrid, Wavenumbers, pressure_antiderivatives, velocity_antiderivatives
+from .tail import GeometricTail, WaveTail
+from .kernels import (UGrid, Wavenumbers, hydrodynamic_antiderivatives, pressure_antiderivatives,
+                      velocity_antiderivatives)
 
 ODD, EVEN = 0, 1   # index order of the 2x2 matrices: rows = reference blade, columns = set
 
@@ -39,7 +40,9 @@ class Discretisation:
     periods: geometric periods summed explicitly below the reference blade; tail: add the
     geometric estimate of the remainder; max_jumps: cap on tracked jump points; reflections:
     Mach-wave jump points are tracked up to this many reflections from the blade edges (None:
-    the whole closure under the shifts, up to max_jumps).
+    the whole closure under the shifts, up to max_jumps); hydrodynamic: the kernels' hydrodynamic
+    part exp(-i k x - k |y|) is summed exactly in the tail and the cylindrical waves are fitted
+    to the rest (tail.py; False: the cylindrical-wave fit of the whole kernel, as before).
 
     Jump points are chosen by reflection order: the first reflections are the jumps that
     matter.  The whole closure of the default geometry (nearly commensurate) has 179 points,
@@ -57,6 +60,7 @@ class Discretisation:
     tail_window: int = 30
     max_jumps: int = 400
     reflections: int | None = 3
+    hydrodynamic: bool = False
 
     def __post_init__(self):
         if self.cells < 4:
@@ -72,7 +76,9 @@ class Discretisation:
     def preset(cls, name: str, k: float | None = None) -> "Discretisation":
         """'fast', 'default' or 'fine' (PRESETS; error bounds in PRESET_ERROR) for reduced
         frequency k: above k = 1 the cells grow as HIGH_K_CELLS k, since the error is set by
-        the cells per wavelength."""
+        the cells per wavelength; below LOW_K the periods and the tail window grow as LOW_K / k
+        (up to LOW_K_MAX_SCALE) with the hydrodynamic tail, since the far field's scales in
+        periods (its decay exp(-k j dy), its phase per period nu sqrt(da^2 - db^2)) grow as 1/k."""
         try:
             disc = PRESETS[name]
         except KeyError:
@@ -80,6 +86,10 @@ class Discretisation:
                 from None
         if k is not None and k > 1.0:
             disc = replace(disc, cells=int(np.ceil(disc.cells * HIGH_K_CELLS * k)))
+        if k is not None and 0.0 < k < LOW_K:
+            scale = min(LOW_K / k, LOW_K_MAX_SCALE)
+            disc = replace(disc, periods=int(np.ceil(disc.periods * scale)),
+                           tail_window=int(np.ceil(disc.tail_window * scale)), hydrodynamic=True)
         return disc
 
 
@@ -102,6 +112,20 @@ PRESET_ERROR = {"fast": 4e-3, "default": 3e-4, "fine": 6e-5}
 # <= 4.1e-5; fast, whose jump points sit on few cells, 2e-3-7e-3).
 HIGH_K_CELLS = 1.2
 PRESET_ERROR_K = {"fast": 1e-2, "default": 3e-4, "fine": 6e-5}
+# Below LOW_K the presets' periods and tail window grow as LOW_K / k (at most LOW_K_MAX_SCALE
+# times, reached at k = 0.01) and the hydrodynamic part of the kernels is summed apart
+# (Discretisation.hydrodynamic).  The far field's scales in periods grow as 1/k: the
+# hydrodynamic part decays as exp(-k j dy) (dy = 0.40 chords per period at the default
+# geometry) and the cylindrical waves advance nu sqrt(da^2 - db^2) = 2.3 k rad per period, so
+# with periods and window ~ 1/k the truncated sum looks the same at every k.  With 80 periods
+# the default was 3.0e-2 of max |C_M| at k = 0.1 (sigma = -30 deg, 0.9 deg from a resonance;
+# 8e-4 at sigma = 0) and 3.1e-4 at k = 0.22 with the periods grown but the plain tail; now
+# <= 9.1e-5 at k = 0.01-0.26 (uniform; alternate <= 4.0e-5 at 0.05-0.2), fine <= 2.2e-5,
+# against 400 cells and 320 LOW_K / k periods (tests/test_speed_presets.py, bench/results/
+# aero.json).  The cost at and above LOW_K is unchanged; below, it grows with the periods
+# (default at k = 0.1: 240 periods).
+LOW_K = 0.3
+LOW_K_MAX_SCALE = 30.0
 
 
 _LAYOUTS = {}          # geometry-only parts of recent solvers (CascadeSolver._layout)
@@ -308,11 +332,16 @@ class CascadeSolver:
         return {key: sorted(v, key=lambda i: self.sources[i].pair) for key, v in out.items()}
 
     def _fit_tails(self, g1, g2):
-        """WaveTail per (target, kind) from the last periods of the explicit sum."""
+        """WaveTail per (target, kind) from the last periods of the explicit sum (with the
+        hydrodynamic part summed apart if disc.hydrodynamic)."""
         c, w = self.cascade, self.waves
         da, dy = c.offset(self.types)
         theta = w.nu * np.sqrt(da ** 2 - (w.beta * dy) ** 2)
         window = min(self.disc.tail_window, self.disc.periods // 2)
+        hydro = self.disc.hydrodynamic and self.k > 0.0
+        # exp(i mu dx_j) G_hyd,j per period further down: exp(-i (mu - kappa) da - q beta dy)
+        ratio = np.exp(-1j * (w.mu - w.kappa) * da - np.sqrt(max(w.nu ** 2 - w.kappa ** 2, 0.0))
+                       * w.beta * dy)
         tails = {}
         for key, sel in self._groups.items():
             below = [i for i in sel if self.sources[i].pair < 0][:window]
@@ -321,8 +350,17 @@ class CascadeSolver:
             js = -np.array([self.sources[i].pair for i in below], dtype=float)
             vals = np.concatenate([g1[below], g2[below]], axis=1)
             dx_ref = self.sources[below[0]].dx + js[0] * da
+            geometric = None
+            if hydro and np.all(self._src.shift[below] <= -1.0):   # active on the whole chord
+                h1, h2 = hydrodynamic_antiderivatives(self.grid, self._src.dx[below],
+                                                      self._src.y[below], w)
+                vals = vals - np.concatenate([h1, h2], axis=1)
+                far = int(np.argmax(js))                        # the last explicit period
+                values = np.exp(1j * w.mu * self._src.dx[below[far]]) * np.concatenate(
+                    [h1[far], h2[far]])
+                geometric = GeometricTail(int(js[far]), values, complex(ratio))
             tail = WaveTail.fit(js, vals, theta, float(da), float(dx_ref))
-            tails[key] = _SplitTail(tail, g1.shape[1])
+            tails[key] = _SplitTail(tail, g1.shape[1], geometric)
         return tails
 
     def _kernel_sums(self, phi, g1, g2, tails):
@@ -559,13 +597,17 @@ class _SourceArrays:
 
 @dataclass
 class _SplitTail:
-    """A WaveTail fitted on [G1, G2] side by side; sum() returns them apart."""
+    """A WaveTail fitted on [G1, G2] side by side, and the geometric (hydrodynamic) part if it
+    was summed apart; sum() returns G1 and G2 apart."""
 
     tail: WaveTail
     n: int
+    geometric: GeometricTail | None = None
 
     def sum(self, phi, mu):
         v = self.tail.sum(phi, mu)
+        if self.geometric is not None:
+            v = v + self.geometric.sum(phi)
         return v[..., :self.n], v[..., self.n:]
 
 

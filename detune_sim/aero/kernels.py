@@ -11,6 +11,15 @@ Because all blades are parallel plates of unit chord, the kernel between a targe
 source point xi depends on u = x - xi only; the solver needs its first and second antiderivatives
 G1, G2 in u on [-1, 1], computed here by Gauss-Legendre quadrature on a node grid that contains
 the kernel's jump (the Mach line u = s).
+
+Far field.  h = exp(i kappa X) [int_|Y|^inf - int_X^inf] exp(-i kappa X') J0(nu sqrt(X'^2 - Y^2))
+dX', and the first integral is exp(-q |Y|) / q, q = sqrt(nu^2 - kappa^2) = k / beta (Gradshteyn
+& Ryzhik 6.616.1, int_a^inf exp(-p x) J0(b sqrt(x^2 - a^2)) dx = exp(-a sqrt(p^2 + b^2)) /
+sqrt(p^2 + b^2), continued to p = i kappa; nu > kappa).  So g has a hydrodynamic part
+    g_hyd = (nu^2 - kappa^2) exp(i kappa X) exp(-q |Y|) / q = q exp(i kappa X - q |Y|),
+in physical variables exp(-i k x - k |y|): the convected near field, which decays exponentially
+across the blades but only over 1/k chords; the rest (the second integral and the Bessel terms)
+is the cylindrical waves of tail.py.  hydrodynamic_antiderivatives gives G1, G2 of g_hyd.
 """
 from dataclasses import dataclass
 
@@ -121,6 +130,35 @@ def antiderivatives(grid: UGrid, shift: float, dx: float, kernel):
     g2 = np.zeros_like(g1)
     g2[1:] = np.cumsum(np.diff(u) * g1[:-1] + i2)
     return g1, g2
+
+
+def hydrodynamic_antiderivatives(grid: UGrid, dx, y, w: Wavenumbers):
+    """G1, G2 (n_sources, n_nodes) of g_hyd = q exp(i kappa (u - dx) - q y), q = k / beta (module
+    docstring), from u = -1, for sources whose Mach line lies behind the chord (shift <= -1, so
+    the kernel is active on all of [-1, 1]): the far blades below, where the tail starts."""
+    dx, y = (np.atleast_1d(np.asarray(v, dtype=float)) for v in (dx, y))
+    u = grid.nodes[None, :] + 1.0                               # from u = -1
+    q = np.sqrt(max(w.nu ** 2 - w.kappa ** 2, 0.0))
+    if q == 0.0:                                                # k = 0: no hydrodynamic part
+        zero = np.zeros((dx.size, u.size), complex)
+        return zero, zero.copy()
+    ik = 1j * w.kappa
+    amp = (q * np.exp(-ik * (dx + 1.0) - q * y))[:, None]      # g_hyd = amp exp(i kappa (u + 1))
+    z = ik * u
+    return amp * (u * _phi1(z)), amp * (u * u * _phi2(z))
+
+
+def _phi1(z):
+    """(exp(z) - 1) / z, exact at z -> 0."""
+    safe = np.where(z == 0, 1.0, z)
+    return np.where(np.abs(z) < 1e-3, 1 + z / 2 + z * z / 6 + z ** 3 / 24, np.expm1(z) / safe)
+
+
+def _phi2(z):
+    """(exp(z) - 1 - z) / z^2 without cancellation at small z."""
+    safe = np.where(z == 0, 1.0, z)
+    series = 0.5 + z / 6 + z * z / 24 + z ** 3 / 120 + z ** 4 / 720
+    return np.where(np.abs(z) < 1e-2, series, (np.expm1(z) - z) / (safe * safe))
 
 
 # ------------------------------------------------------------------ all sources at once

@@ -8,6 +8,13 @@ sum_{j>J} z^j j^-s is the polylogarithm Li_s(z) less the first J terms.  Li_1/2 
 acoustic resonance (z -> 1), where the cascade coefficients have their cusps; |psi| is floored
 at ``_PSI_FLOOR`` there, which reaches the limit to solver precision (tests/test_cascade.py
 checks continuity across the resonance).
+
+The velocity kernel has, besides the cylindrical waves, a hydrodynamic part that is geometric
+in j, exp(i kappa X - q |Y|) (kernels.hydrodynamic_antiderivatives): it decays like
+exp(-k j dy) over the periods (dy: the period's normal offset in chords), slowly at low k, and
+the cylindrical-wave fit cannot represent it: it leaks into the fitted amplitudes.
+``GeometricTail`` sums it exactly and the cylindrical waves are fitted to what is left, when
+``Discretisation.hydrodynamic`` is set (errors with and without: cascade.py, PRESETS).
 """
 from dataclasses import dataclass
 import math
@@ -73,3 +80,21 @@ class WaveTail:
         weights = np.concatenate([w[:n], w[n:]], axis=1)                   # (n_phi, 6): (+, -) x p
         out = np.exp(1j * mu * self.dx_ref) * (weights @ self.coef)
         return out[0] if scalar else out
+
+
+@dataclass
+class GeometricTail:
+    """sum_{j > last} c_j G_j of a kernel part that is geometric in j, for the phase weights
+    c_j = exp(-i j phi) exp(i mu dx_j) of WaveTail.sum: exp(i mu dx_j) G_j = values
+    ratio^(j - last) for j >= last (values: that of the last explicit period, |ratio| < 1)."""
+
+    last: int
+    values: np.ndarray   # (n_values,)
+    ratio: complex
+
+    def sum(self, phi):
+        """(n_phi, n_values) for an array of phases phi (rad):
+        values exp(-i last phi) z / (1 - z), z = ratio exp(-i phi)."""
+        phi = np.atleast_1d(np.asarray(phi, dtype=float))
+        z = self.ratio * np.exp(-1j * phi)
+        return (np.exp(-1j * self.last * phi) * z / (1.0 - z))[:, None] * self.values[None, :]
