@@ -125,6 +125,25 @@ def test_surface_pressures_integrate_to_loads(default_solver):
     assert np.all(np.isfinite(sp.cp_upper))
 
 
+@pytest.mark.parametrize("spacing", [0.0, 0.133])
+def test_surface_pressure_with_the_incident_tail_converges(spacing):
+    """Each surface's Cp sums the blades' incident pressure: truncated after the periods it errs
+    as periods^-1/2 (3.2e-2 of max |Cp_upper| at 80 periods, 7.9e-3 at 1280, k = 1, sigma = 0);
+    with the far-field tail of the pressure kernels 80 periods are within 6.3e-8 of 1280 (alternate
+    2.0e-9; at sigma = -30 deg, 1.2 deg from a resonance, 1.3e-6).  The jump is the same."""
+    cascade = Cascade(spacing_detuning=spacing)
+    sp = lambda p, tail: CascadeSolver(cascade, 1.0, Discretisation(cells=50, periods=p)) \
+        .surface_pressure(0.0, incident_tail=tail)
+    ref = sp(1280, True)
+    plain, tailed = sp(80, False), sp(80, True)
+    for r, a, b in zip(ref, plain, tailed):
+        scale = np.abs(r.cp_upper).max()
+        assert np.abs(a.cp_upper - r.cp_upper).max() > 1e-2 * scale
+        assert_allclose(b.cp_upper, r.cp_upper, atol=1e-6 * scale)
+        assert_allclose(b.cp_lower, r.cp_lower, atol=1e-6 * scale)
+        assert_allclose(b.dcp, a.dcp, atol=1e-13 * np.abs(a.dcp).max())
+
+
 def test_resonance_angles_formula_and_behaviour():
     c = Cascade()
     res = resonance_phases(c, 1.0)
@@ -172,3 +191,22 @@ def test_jump_points_are_closed_under_the_shifts():
     with pytest.warns(RuntimeWarning, match="max_jumps"):
         CascadeSolver(Cascade(), 1.0, Discretisation(cells=20, periods=10, max_jumps=20,
                                                      reflections=None))
+
+
+def test_resolution_criteria():
+    """Cells per wavelength 2 pi / mu of the pressure jump and the kernel node step du k/(M - 1)
+    (aero.cascade: MIN_CELLS_PER_WAVELENGTH, MAX_KERNEL_STEP_RAD): the presets are resolved from
+    k = 0.1 to 3.5 (fast's du = 1/20 reaches 1.2 rad at k = 3.6, default's 1/25 at 4.5); at
+    k = 6 the default preset's du is 1.6 rad of the kernels' wave (its error 2.5e-3 of max
+    |C_M|, 2.5e-4 with du / 2); 20 cells at k = 2 are 15 per wavelength (error 9.9e-3)."""
+    for name in ("fast", "default", "fine"):
+        for k in (0.1, 1.0, 2.0, 3.5):
+            assert not Discretisation.preset(name, k).resolution(1.15, k).warnings(), (name, k)
+    assert not Discretisation.preset("default", 4.0).resolution(1.15, 4.0).warnings()
+    r = Discretisation.preset("default", 6.0).resolution(1.15, 6.0)
+    assert_allclose(r.kernel_step_rad, 6.0 / 25.0 / 0.15, rtol=1e-12)
+    assert len(r.warnings()) == 1 and "kernels are under-resolved" in r.warnings()[0]
+    r = Discretisation(cells=20).resolution(1.15, 2.0)
+    assert_allclose(r.cells_per_wavelength, 20 * 2 * np.pi * 0.3225 / (2.0 * 1.3225), rtol=1e-12)
+    assert "chord is under-resolved" in r.warnings()[0]
+    assert not Discretisation(cells=20).resolution(1.15, 0.0).warnings()      # steady

@@ -54,3 +54,16 @@ def test_bad_input(bad):
     args = dict(mach=1.2, k=0.5, x0=0.5) | bad
     with pytest.raises(ValueError):
         isolated_coefficients(**args)
+
+
+@pytest.mark.parametrize("mach,k", [(1.15, 30.0), (1.5, 60.0)])
+def test_schwarz_functions_at_high_frequency(mach, k):
+    """Above w = 40 the quadrature uses panels of 64 points (a single 64-point rule loses the
+    oscillation exp(-i w u)): against scipy's quad at w = 123 and 108."""
+    w = k * mach ** 2 / (mach ** 2 - 1)
+    f = schwarz_functions(mach, k)
+    for n in range(4):
+        g = lambda u, part: part(u ** n * np.exp(-1j * w * u) * j0(w * u / mach))
+        ref = (quad(g, 0, 1, args=(np.real,), limit=500)[0]
+               + 1j * quad(g, 0, 1, args=(np.imag,), limit=500)[0])
+        assert_allclose(f[n], ref, rtol=1e-11, atol=1e-13)

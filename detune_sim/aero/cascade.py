@@ -92,6 +92,55 @@ class Discretisation:
                            tail_window=int(np.ceil(disc.tail_window * scale)), hydrodynamic=True)
         return disc
 
+    def resolution(self, mach: float, k: float) -> "Resolution":
+        """How finely this discretisation resolves the waves of a flow at (mach, k)."""
+        w = Wavenumbers.of(mach, validate_k(k))
+        cells = np.inf if w.mu == 0 else self.cells * 2.0 * np.pi / w.mu
+        return Resolution(float(cells), float(self.du * (w.nu + w.kappa)), k, mach, self.du)
+
+
+# Resolution.  The pressure jump D (transformed variables) carries the wave exp(i mu x) of the
+# right-hand side, mu = k M^2 / beta^2, the fastest on the chord (its other waves are the
+# kernels' nu < mu); D is constant per cell, so the error grows as (cells per 2 pi / mu)^-2:
+# measured 4 / n^2 of max |C_M| (20 cells at k = 2 and 4: n = 15 and 7.7, 9.9e-3 and 9.5e-2;
+# 25 cells at k = 1: n = 38, 2.7e-3).  Below MIN_CELLS_PER_WAVELENGTH (error above ~1.5e-2, the
+# fast preset's level) the chord is under-resolved.  The kernels' shortest wave in u is
+# exp(i (nu + kappa) u), nu + kappa = k / (M - 1); their antiderivatives are interpolated on the
+# du grid (cubic Hermite) and integrated per node interval: at du (nu + kappa) = 1.07 rad
+# (default preset, k = 4) du adds 6e-5, at 1.6 rad (k = 6) 2.2e-3 of max |C_M| (du / 2: 2.5e-4).
+MIN_CELLS_PER_WAVELENGTH = 16.0
+MAX_KERNEL_STEP_RAD = 1.2
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """cells_per_wavelength: uniform cells per 2 pi / mu (mu = k M^2 / beta^2); kernel_step_rad:
+    phase of the kernels' shortest wave per kernel node interval, du k / (M - 1)."""
+
+    cells_per_wavelength: float
+    kernel_step_rad: float
+    k: float
+    mach: float
+    du: float
+
+    def warnings(self) -> list:
+        """One message per criterion that fails (empty when resolved)."""
+        out = []
+        if self.cells_per_wavelength < MIN_CELLS_PER_WAVELENGTH:
+            need = int(np.ceil(MIN_CELLS_PER_WAVELENGTH * self.k * self.mach ** 2
+                               / (self.mach ** 2 - 1.0) / (2.0 * np.pi)))
+            out.append(f"the chord is under-resolved at k = {self.k:g}: "
+                       f"{self.cells_per_wavelength:.3g} cells per wavelength 2 pi beta^2/(k M^2) "
+                       f"of the pressure jump (need >= {MIN_CELLS_PER_WAVELENGTH:g}, i.e. "
+                       f">= {need} cells; errors grow as 4/n^2 of max |C_M|)")
+        if self.kernel_step_rad > MAX_KERNEL_STEP_RAD:
+            need = self.du * MAX_KERNEL_STEP_RAD / self.kernel_step_rad
+            out.append(f"the kernels are under-resolved at k = {self.k:g}: node spacing du = "
+                       f"{self.du:.3g} is {self.kernel_step_rad:.3g} rad of their shortest wave "
+                       f"2 pi (M - 1)/k (need <= {MAX_KERNEL_STEP_RAD:g} rad, du <= {need:.2g}; "
+                       f"errors above 1e-3 of max |C_M|; --accuracy fine has du = 0.02)")
+        return out
+
 
 # Accuracy presets.  PRESET_ERROR: the bound on max |C_M - C_M(reference)| / max |C_M| that
 # tests/test_speed_presets.py checks at M = 1.15, default geometry, k = 1, the 12 phases of a
@@ -243,6 +292,7 @@ class CascadeSolver:
         self._g1, self._g2 = self._src.unique_call(velocity_antiderivatives, self.grid,
                                                    self._src.y, self.waves)
         self._pressure = None
+        self._pressure_tails = None
         self._rhs = self._motion_rhs()
         self._groups = self._group_sources()
         self._tails = self._fit_tails(self._g1, self._g2) if disc.tail else {}
@@ -331,14 +381,15 @@ class CascadeSolver:
             out.setdefault((s.target, s.kind), []).append(i)
         return {key: sorted(v, key=lambda i: self.sources[i].pair) for key, v in out.items()}
 
-    def _fit_tails(self, g1, g2):
+    def _fit_tails(self, g1, g2, velocity=True):
         """WaveTail per (target, kind) from the last periods of the explicit sum (with the
-        hydrodynamic part summed apart if disc.hydrodynamic)."""
+        hydrodynamic part of the velocity kernels summed apart if disc.hydrodynamic; the
+        pressure kernels, velocity=False, have none)."""
         c, w = self.cascade, self.waves
         da, dy = c.offset(self.types)
         theta = w.nu * np.sqrt(da ** 2 - (w.beta * dy) ** 2)
         window = min(self.disc.tail_window, self.disc.periods // 2)
-        hydro = self.disc.hydrodynamic and self.k > 0.0
+        hydro = velocity and self.disc.hydrodynamic and self.k > 0.0
         # exp(i mu dx_j) G_hyd,j per period further down: exp(-i (mu - kappa) da - q beta dy)
         ratio = np.exp(-1j * (w.mu - w.kappa) * da - np.sqrt(max(w.nu ** 2 - w.kappa ** 2, 0.0))
                        * w.beta * dy)
@@ -513,12 +564,18 @@ class CascadeSolver:
         return dict(zip(blades, cm))
 
     # ----------------------------------------------------------------- surface pressures
-    def surface_pressure(self, phi: float, moving=None, motion=PITCH) -> list:
+    def surface_pressure(self, phi: float, moving=None, motion=PITCH,
+                         incident_tail: bool = False) -> list:
         """Upper/lower Cp on each reference blade for phase phi (rad), per rad of pitch or per
         unit h/c of plunge (motion).
 
         moving: for alternate spacing, which set moves with unit amplitude ('odd', 'even') or a
-        complex pair (a_odd, a_even); default: both sets with unit amplitude."""
+        complex pair (a_odd, a_even); default: both sets with unit amplitude.
+        incident_tail: add the far-field tail (tail.WaveTail, fitted to the pressure kernels) to
+        the incident pressure of the blades below; without it (the default, as before) the
+        pressure on each surface is the sum over ``periods`` periods only, whose truncation
+        error falls as periods^-1/2 (2.5e-2 of max |Cp_upper| at 80 periods, k = 1, sigma = 0;
+        the jump dCp, hence the loads, is not affected)."""
         nc = self.edges.size - 1
         if self.types == 1:
             amp = np.array([1.0])
@@ -534,6 +591,11 @@ class CascadeSolver:
         ph = self._phases(np.array([phi]))[0]
         pg1, pg2 = self._pressure_antiderivatives()
         shift_p = self._pressure_shifts()
+        tails = {}
+        if incident_tail and self.disc.tail:
+            if self._pressure_tails is None:
+                self._pressure_tails = self._fit_tails(pg1, pg2, velocity=False)
+            tails = self._pressure_tails
         out = []
         emu = _cell_avg_exp(self.edges, -self.waves.mu)
         for t in range(self.types):
@@ -546,7 +608,11 @@ class CascadeSolver:
                     continue
                 c = ph[sel]
                 dk = d[kind * nc:(kind + 1) * nc]
-                pinc += self._galerkin.apply(c @ pg2[sel], c @ pg1[sel]) @ dk
+                s1, s2 = c @ pg1[sel], c @ pg2[sel]
+                if (t, kind) in tails:
+                    t1, t2 = tails[(t, kind)].sum(np.array([phi]), self.waves.mu)
+                    s1, s2 = s1 + t1[0], s2 + t2[0]
+                pinc += self._galerkin.apply(s2, s1) @ dk
                 for i in sel:
                     if i in shift_p:
                         pinc += ph[i] * shift_p[i] @ dk

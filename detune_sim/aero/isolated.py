@@ -6,7 +6,7 @@ w = k M^2 / beta^2, for a normal velocity V = v0 + v1 x (conventions.normal_velo
 about x0 ``-[1 + i k (x - x0)]`` per rad, plunge ``i k`` per unit h/c).  Lift and moment reduce
 to the Schwarz functions f_n = int_0^1 u^n exp(-i w u) J0(w u / M) du, computed by
 Gauss-Legendre quadrature (the integrands are entire, so 64 points give machine precision for
-w < 40).  With g(u) = exp(-i w u) J0(w u / M):
+w <= 40; above, ceil(w / 40) panels of 64 points).  With g(u) = exp(-i w u) J0(w u / M):
     phi_u(1)          = -[(v0 + v1) f0 - v1 f1] / beta,
     int_0^1 phi_u     = -[v0 (f0 - f1) + v1 (f0 - 2 f1 + f2) / 2] / beta,
     int_0^1 x phi_u   = -[v0 (f0 - f2) / 2 + v1 (f0 / 3 - f1 / 2 + f3 / 6)] / beta,
@@ -22,14 +22,19 @@ from ..geometry import validate_k
 from .special import j0
 
 _NODES, _WEIGHTS = np.polynomial.legendre.leggauss(64)
+_PANEL_W = 40.0      # largest w per 64-point panel
 
 
 def schwarz_functions(mach: float, k: float, n_max: int = 3) -> np.ndarray:
     """f_0..f_n_max for the given Mach number and reduced frequency."""
     beta2 = mach * mach - 1.0
     w = k * mach * mach / beta2
-    u = 0.5 * (_NODES + 1.0)
-    kern = np.exp(-1j * w * u) * j0(w * u / mach) * 0.5 * _WEIGHTS
+    panels = max(1, int(np.ceil(w / _PANEL_W)))
+    u, weights = 0.5 * (_NODES + 1.0), _WEIGHTS
+    if panels > 1:
+        u = (np.arange(panels)[:, None] / panels + u / panels).ravel()
+        weights = np.tile(_WEIGHTS / panels, panels)
+    kern = np.exp(-1j * w * u) * j0(w * u / mach) * 0.5 * weights
     return np.array([np.sum(u ** n * kern) for n in range(n_max + 1)])
 
 
