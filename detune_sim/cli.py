@@ -40,8 +40,12 @@ def _aero_parser(sub):
     p.add_argument("--mach", type=float, default=DEFAULT_MACH, help="relative inlet Mach number (> 1)")
     p.add_argument("--stagger", type=float, default=DEFAULT_STAGGER_DEG, help="stagger angle, deg")
     p.add_argument("--gap", type=float, default=DEFAULT_GAP, help="gap / chord along the locus")
-    p.add_argument("--x0", type=float, default=DEFAULT_X0, help="elastic axis, chords from the LE")
+    p.add_argument("--x0", type=float, default=DEFAULT_X0,
+                   help="elastic axis (pitch) and moment centre, chords from the LE")
     p.add_argument("--k", type=float, default=1.0, help="reduced frequency omega c / U (full chord)")
+    p.add_argument("--motion", choices=conventions.MOTIONS[::-1], default=conventions.PITCH,
+                   help="pitch about x0 (coefficients per rad) or plunge normal to the chord, "
+                        "positive +y towards blade n+1 (per unit h/c)")
     p.add_argument("--ibpa", default="-180:180:30", help="interblade phase angles, deg")
     p.add_argument("--spacing-detuning", type=float, default=0.0,
                    help="alternate spacing level d; gaps s(1-d) above even blades, s(1+d) above odd")
@@ -51,15 +55,17 @@ def _aero_parser(sub):
                    help="pair phase angles beta, deg: the 2x2 pair matrices (alternate spacing; "
                         "at d = 0 by the two-blade formulation); default 0:300:60 with "
                         "--spacing-detuning")
-    p.add_argument("--isolated", action="store_true", help="single flat plate, analytic")
+    p.add_argument("--isolated", action="store_true",
+                   help="single flat plate, analytic (independent of the interblade phase)")
     p.add_argument("--accuracy", choices=("fast", "default", "fine"), default="default",
-                   help="discretisation preset (max |C_M| error at k = 0.3-2: fast <= 1e-2, "
+                   help="discretisation preset (max |C_M| error at k = 0.1-2: fast <= 1e-2, "
                         "default <= 3e-4, fine <= 6e-5; docs/verification.md)")
     p.add_argument("--cells", type=int, default=None,
                    help="cells on the chord (overrides the preset; default preset: 100, and "
                         "120 k above k = 1)")
     p.add_argument("--periods", type=int, default=None,
-                   help="periods summed before the far-field tail (overrides the preset; 80)")
+                   help="periods summed before the far-field tail (overrides the preset; 80, "
+                        "and 24 / k below k = 0.3)")
     p.add_argument("--influence", type=int, metavar="N",
                    help="also give the influence coefficients of an N-blade rotor (eq. 4)")
     p.add_argument("--pressure", action="store_true",
@@ -69,117 +75,175 @@ def _aero_parser(sub):
 
 
 def cmd_aero(args):
-    from .aero.cascade import CascadeSolver, Discretisation
-    from .aero.isolated import isolated_coefficients
+    """Coefficients per phase on stdout (table or JSON); warnings on stderr (and in the JSON)."""
+    from .aero.cascade import CascadeSolver
     from .aero.resonance import resonance_phases, resonance_warnings
-
-    from .checks import finite
 
     d = abs(args.spacing_detuning) * (1 if args.narrow == "above-even" else -1)
     k = validate_k(args.k)
-    warnings = []
+    motion = args.motion
     if args.isolated:            # a single plate: no gap, stagger or axial Mach number limit
-        cascade = None
-        base = {"mach": finite("mach", args.mach), "x0": finite("x0", args.x0), "k": k}
-        ibpa = parse_values(args.ibpa, "--ibpa")
-        cl, cm = isolated_coefficients(args.mach, k, args.x0)
-        results = [dict(base, ibpa_deg=float(a), cm=_pair(cm), cl=_pair(cl)) for a in ibpa]
-        res_deg = []
-        _print = lambda: _print_isolated(args, k, results)
-        if args.json:
-            print(json.dumps({"conventions": conventions.SUMMARY, "resonance_deg": res_deg,
-                              "warnings": warnings, "results": results}, indent=1))
-        else:
-            _print()
-        return 0
+        return _aero_isolated(args, k, motion)
     cascade = Cascade(args.mach, args.stagger, args.gap, args.x0, d)
     base = {"mach": cascade.mach, "stagger_deg": cascade.stagger_deg, "gap": cascade.gap,
             "x0": cascade.x0, "k": k}
     pair = cascade.period == 2 or args.pair_phase is not None
+    if args.influence is not None:
+        _check_influence(args.influence, 2 if pair else 1)
+    phases = parse_values(args.pair_phase or "0:300:60", "--pair-phase") if pair else \
+        parse_values(args.ibpa, "--ibpa")
+    disc = _aero_disc(args, k)
+    warnings = disc.resolution(cascade.mach, k).warnings()
+    _print_warnings(warnings)               # before the solve, which can be long at high k
     if not pair:
-        ibpa = parse_values(args.ibpa, "--ibpa")
-        solver = CascadeSolver(cascade, k, _aero_disc(args, k))
-        r = solver.tuned(np.radians(ibpa))
+        solver = CascadeSolver(cascade, k, disc)
+        r = solver.tuned(np.radians(phases), motion=motion)
         results = [dict(base, ibpa_deg=float(a), cm=_pair(m), cl=_pair(l),
                         wave=conventions.wave_direction(np.radians(a)))
-                   for a, m, l in zip(ibpa, r.cm, r.cl)]
-        warnings = resonance_warnings(cascade, k, np.radians(ibpa))
-        res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
+                   for a, m, l in zip(phases, r.cm, r.cl)]
     else:
-        beta = parse_values(args.pair_phase or "0:300:60", "--pair-phase")
-        solver = CascadeSolver(cascade, k, _aero_disc(args, k),
-                               period=2)
-        r = solver.pair(np.radians(beta))
+        solver = CascadeSolver(cascade, k, disc, period=2)
+        r = solver.pair(np.radians(phases), motion=motion)
         base["spacing_detuning"] = cascade.spacing_detuning
         results = [dict(base, pair_phase_deg=float(b),
                         cm_matrix=[[_pair(x) for x in row] for row in m],
                         cl_matrix=[[_pair(x) for x in row] for row in l])
-                   for b, m, l in zip(beta, r.cm_matrix, r.cl_matrix)]
-        warnings = resonance_warnings(cascade, k, np.radians(beta))
-        res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
+                   for b, m, l in zip(phases, r.cm_matrix, r.cl_matrix)]
+    resonance = resonance_warnings(cascade, k, np.radians(phases))
+    warnings += resonance
+    res_deg = np.degrees(resonance_phases(cascade, k).as_array()).tolist()
     extra = {}
-    if not args.isolated and args.influence is not None:
-        extra["influence"] = _influence(solver, args.influence)
-    if not args.isolated and args.pressure:
-        phases = ibpa if cascade.period == 1 else beta
-        extra["pressure"] = [_pressure_json(solver, float(a)) for a in phases]
+    if args.influence is not None:
+        extra["influence"] = _influence(solver, args.influence, motion)
+    if args.pressure:
+        extra["pressure"] = [_pressure_json(solver, float(a), motion) for a in phases]
     if args.json:
-        print(json.dumps({"conventions": conventions.SUMMARY, "resonance_deg": res_deg,
-                          "warnings": warnings, "results": results, **extra}, indent=1))
-        return 0
-    _print_aero_table(cascade, k, results, res_deg, warnings, args.isolated)
-    if "influence" in extra:
-        inf = extra["influence"]
-        print(f"# influence coefficients of the {inf['n_blades']}-blade rotor "
-              f"(moment on the reference blade due to unit motion of blade/pair m alone)")
-        for m, c in zip(inf["offsets"], inf["cm"]):
-            print(f"m = {m:+3d}  {c}")
-    if "pressure" in extra:
-        print("# surface pressures: use --json (chordwise cell averages per phase and blade)")
+        print(json.dumps({"conventions": conventions.SUMMARY, "motion": motion,
+                          "resonance_deg": res_deg, "warnings": warnings, "results": results,
+                          **extra}, indent=1))
+    else:
+        _print_aero_table(cascade, k, results, res_deg, motion)
+        if "influence" in extra:
+            _print_influence(extra["influence"], motion)
+        if "pressure" in extra:
+            _print_pressure(extra["pressure"], motion)
+    _print_warnings(resonance, after_output=True)
     return 0
 
 
-def _print_isolated(args, k, results):
-    print(f"# isolated flat plate (analytic): M = {args.mach}, x0 = {args.x0}, k = {k}")
-    print("# C_M on 1/2 rho U^2 c^2 about x0, LE up, per rad; time factor exp(+i omega t); "
-          "Im C_M > 0 destabilising")
-    print(f"{'ibpa_deg':>9} {'Re C_M':>10} {'Im C_M':>10} {'Re C_L':>10} {'Im C_L':>10}")
-    for r in results:
-        print(f"{r['ibpa_deg']:9.2f} {r['cm'][0]:10.5f} {r['cm'][1]:10.5f} "
-              f"{r['cl'][0]:10.5f} {r['cl'][1]:10.5f}")
+def _print_warnings(warnings, after_output=False):
+    """Warnings on stderr; after the output, once stdout is flushed (into a closed pipe the
+    command stops there, quietly, main())."""
+    if warnings and after_output:
+        sys.stdout.flush()
+    for w in warnings:
+        print(f"warning: {w}", file=sys.stderr)
 
 
-def _influence(solver, n_blades):
-    from .aero.influence import influence_coefficients
-    if n_blades < 2 or n_blades % solver.types:
+def _units_line(motion):
+    """The table's conventions line for one motion (conventions.py)."""
+    unit = conventions.UNIT[motion]
+    what = ("pitch alpha LE up about x0" if motion == conventions.PITCH
+            else "plunge h normal to the chord, +y")
+    sign = ("Im C_M > 0 destabilising" if motion == conventions.PITCH
+            else "Im C_L > 0 destabilising")
+    return (f"# {what}; C_M on 1/2 rho U^2 c^2 about x0, LE up; C_L on 1/2 rho U^2 c, +y; "
+            f"{unit}; time factor exp(+i omega t); {sign}")
+
+
+def _aero_isolated(args, k, motion):
+    """The analytic plate: one row (it does not depend on the interblade phase)."""
+    from .aero.isolated import isolated_coefficients
+    from .checks import finite
+    mach, x0 = finite("mach", args.mach), finite("x0", args.x0)
+    cl, cm = isolated_coefficients(mach, k, x0, motion)
+    result = {"mach": mach, "x0": x0, "k": k, "cm": _pair(cm), "cl": _pair(cl)}
+    if args.json:
+        print(json.dumps({"conventions": conventions.SUMMARY, "motion": motion,
+                          "resonance_deg": [], "warnings": [], "results": [result]}, indent=1))
+        return 0
+    print(f"# isolated flat plate (analytic, independent of the interblade phase): M = {mach}, "
+          f"x0 = {x0}, k = {k}")
+    print(_units_line(motion))
+    print(f"{'Re C_M':>10} {'Im C_M':>10} {'Re C_L':>10} {'Im C_L':>10}")
+    print(f"{cm.real:10.5f} {cm.imag:10.5f} {cl.real:10.5f} {cl.imag:10.5f}")
+    return 0
+
+
+def _check_influence(n_blades, period):
+    if n_blades < 2 or n_blades % period:
         raise ValueError(f"--influence: N must be >= 2 (even for alternate spacing), got {n_blades}")
-    ic = influence_coefficients(solver, n_blades // solver.types)
-    cm = ic.cm.tolist() if solver.types == 1 else ic.cm.tolist()
+
+
+def _influence(solver, n_blades, motion=conventions.PITCH):
+    from .aero.influence import influence_coefficients
+    _check_influence(n_blades, solver.types)
+    ic = influence_coefficients(solver, n_blades // solver.types, motion)
     to_pairs = lambda v: _pair(v) if np.isscalar(v) or isinstance(v, complex) else [to_pairs(x) for x in v]
-    return {"n_blades": n_blades, "offsets": ic.offsets.tolist(), "cm": [to_pairs(c) for c in cm],
+    return {"n_blades": n_blades, "offsets": ic.offsets.tolist(),
+            "cm": [to_pairs(c) for c in ic.cm.tolist()],
             "note": "offset m: blade m (uniform) or pair m (alternate, 2x2 rows odd/even blade, "
                     "columns odd/even set); C_M(phase) = sum_m cm[m] exp(i m phase) at the rotor's phases"}
 
 
-def _pressure_json(solver, phase_deg):
+def _print_influence(inf, motion):
+    uniform = np.ndim(inf["cm"][0]) == 1                        # one value per offset m
+    print()
+    print(f"# influence coefficients of the {inf['n_blades']}-blade rotor (eq. 4): C_M on the "
+          f"reference blade due to unit {motion} of {'blade' if uniform else 'pair'} m alone, "
+          f"{conventions.UNIT[motion]}")
+    if uniform:
+        print(f"{'m':>4} {'Re C_M':>12} {'Im C_M':>12}")
+        for m, (re, im) in zip(inf["offsets"], inf["cm"]):
+            print(f"{m:+4d} {re:12.4e} {im:12.4e}")
+        return
+    print("# rows: odd, even reference blade; columns: odd, even moving set")
+    print(f"{'m':>4} {'blade':>5} {'Re C_M odd':>12} {'Im C_M odd':>12} {'Re C_M even':>12} "
+          f"{'Im C_M even':>12}")
+    for m, mat in zip(inf["offsets"], inf["cm"]):
+        for name, row in zip(("odd", "even"), mat):
+            print(f"{m:+4d} {name:>5} {row[0][0]:12.4e} {row[0][1]:12.4e} {row[1][0]:12.4e} "
+                  f"{row[1][1]:12.4e}")
+
+
+def _pressure_json(solver, phase_deg, motion=conventions.PITCH):
     names = ["reference"] if solver.types == 1 else ["odd", "even"]
     out = {"phase_deg": phase_deg, "blades": []}
-    for name, sp in zip(names, solver.surface_pressure(np.radians(phase_deg))):
+    # with the incident pressure's far-field tail: without it each surface's Cp is a sum over
+    # the periods only, off by 3e-2 of max |Cp| at 80 periods (CascadeSolver.surface_pressure)
+    cp = solver.surface_pressure(np.radians(phase_deg), motion=motion, incident_tail=True)
+    for name, sp in zip(names, cp):
         out["blades"].append({"blade": name, "x_edges": sp.x.round(6).tolist(),
                               "cp_upper": [_pair(v) for v in sp.cp_upper],
                               "cp_lower": [_pair(v) for v in sp.cp_lower]})
     return out
 
 
-def _print_aero_table(cascade, k, results, res_deg, warnings, isolated):
-    kind = "isolated flat plate (analytic)" if isolated else (
-        f"alternate spacing d = {cascade.spacing_detuning:+.3f}" if cascade.period == 2 else
-        "uniform cascade" if "cm" in results[0] else
-        "uniform cascade as pairs (two-blade formulation, d = 0)")
+def _print_pressure(pressure, motion):
+    """Cp per cell (cell averages, x at the cell centre) for each phase and reference blade."""
+    print()
+    print(f"# surface pressures Cp = p / (1/2 rho U^2), {conventions.UNIT[motion]}: cell averages "
+          f"over the solver's cells, x at the cell centre (chords from the LE); upper = +y side")
+    for block in pressure:
+        for blade in block["blades"]:
+            x = np.array(blade["x_edges"])
+            print(f"# phase {block['phase_deg']:.2f} deg, {blade['blade']} blade")
+            print(f"{'x':>8} {'Re Cp_up':>10} {'Im Cp_up':>10} {'Re Cp_lo':>10} {'Im Cp_lo':>10}")
+            for xc, up, lo in zip(0.5 * (x[1:] + x[:-1]), blade["cp_upper"], blade["cp_lower"]):
+                print(f"{xc:8.5f} {up[0]:10.5f} {up[1]:10.5f} {lo[0]:10.5f} {lo[1]:10.5f}")
+
+
+def _print_aero_table(cascade, k, results, res_deg, motion=conventions.PITCH):
+    kind = (f"alternate spacing d = {cascade.spacing_detuning:+.3f}" if cascade.period == 2 else
+            "uniform cascade" if "cm" in results[0] else
+            "uniform cascade as pairs (two-blade formulation, d = 0)")
     print(f"# {kind}: M = {cascade.mach}, stagger = {cascade.stagger_deg} deg, gap = {cascade.gap}, "
           f"x0 = {cascade.x0}, k = {k}")
-    print("# C_M on 1/2 rho U^2 c^2 about x0, LE up, per rad; time factor exp(+i omega t); "
-          "Im C_M > 0 destabilising")
+    if motion == conventions.PITCH:     # the pitch table as it always was
+        print("# C_M on 1/2 rho U^2 c^2 about x0, LE up, per rad; time factor exp(+i omega t); "
+              "Im C_M > 0 destabilising")
+    else:
+        print(_units_line(motion))
     if res_deg:
         print("# acoustic resonance phases: " + ", ".join(f"{r:.2f}" for r in res_deg) + " deg")
     if "cm" in results[0]:
@@ -194,8 +258,6 @@ def _print_aero_table(cascade, k, results, res_deg, warnings, isolated):
             print(f"beta = {r['pair_phase_deg']:7.2f} deg  "
                   f"[{m[0][0][0]:+.5f}{m[0][0][1]:+.5f}i  {m[0][1][0]:+.5f}{m[0][1][1]:+.5f}i]")
             print(f"{'':19}[{m[1][0][0]:+.5f}{m[1][0][1]:+.5f}i  {m[1][1][0]:+.5f}{m[1][1][1]:+.5f}i]")
-    for w in warnings:
-        print(f"warning: {w}")
 
 
 def _progress(label):
