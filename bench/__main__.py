@@ -1,7 +1,8 @@
 """Run every benchmark, each in a fresh process, then render the README's tables:
 .venv/bin/python -m bench [--ros] [--verify]
 
---ros adds the ROS 2 benchmark; --verify adds the time-domain verification run."""
+--ros adds the ROS 2 benchmark; --verify adds the time-domain verification run.  The plunge
+verification (verify_plunge.py, ~20 s) always runs."""
 from pathlib import Path
 import subprocess
 import sys
@@ -14,6 +15,8 @@ for script in sorted(here.glob("bench_*.py")):
         continue
     print(f"== {script.name}", flush=True)
     subprocess.run([sys.executable, "-m", f"bench.{script.stem}"], cwd=root, check=True)
+print("== verify_plunge.py", flush=True)
+subprocess.run([sys.executable, "-m", "bench.verify_plunge"], cwd=root, check=True)
 if "--verify" in sys.argv:
     print("== verify_timedomain.py", flush=True)
     subprocess.run([sys.executable, "-m", "bench.verify_timedomain"], cwd=root, check=True)

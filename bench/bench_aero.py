@@ -7,15 +7,17 @@ sweep); the figures are medians over the samples, wall clock and process CPU tim
 shared machine's load disturbs less).  Errors are max |C_M - C_M(ref)| /
 max |C_M| over the 12 interblade phase angles (uniform cascade) or the 6 pair-phase 2x2
 matrices (alternate spacing 13.3 %), the reference being 800 cells / 160 periods with the whole
-Mach-wave jump closure.  ``--baseline REV`` also runs the package as of git revision REV
+Mach-wave jump closure (below k = 0.3, 320 * 0.3 / k periods).  The "pitch + plunge" rows solve
+both motions with one factorisation per phase (CascadeSolver.motions); their ratio to the
+pitch rows of the same run is the cost of adding plunge.  ``--baseline REV`` also runs the package as of git revision REV
 (extracted to a temporary directory with ``git archive``) in the same run, so before/after
 ratios come from one run.  ``--blas-check`` adds the cause of the slow long-lived benchmark
 process (issue 11): the same warm solve with two OpenBLAS threads, and 200 solves in one
 process (time and memory of the first and last ones).  ``--errors-k`` adds the accuracy of
-every preset at further k (no timing).
+every preset at further k, pitch and plunge (no timing).
 
     .venv/bin/python bench/bench_aero.py [--samples 5] [--baseline REV] [--blas-check]
-                                         [--errors-k 0.3,0.6,1.0,1.4,2.0]
+                                         [--errors-k 0.1,0.2,0.3,0.6,1.0,1.4,2.0]
                                          [--json bench/results/aero.json]
 """
 import argparse
@@ -30,20 +32,29 @@ import time
 from pathlib import Path
 
 import detune_sim  # noqa: F401  (before numpy, here too: one BLAS thread, see --blas-check)
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMAND = ".venv/bin/python bench/bench_aero.py"
 REFERENCE = {"cells": 800, "periods": 160, "du": 0.01, "reflections": None}
-# what the rows measure: (label, case, discretisation or preset name, code: 'current'/'baseline')
+# what the rows measure: (label, case, discretisation or preset name, code: 'current'/'baseline',
+# motion: 'pitch' or 'both' = pitch + plunge from one solve)
 ROWS = [
-    ("CLI default (100 cells, 80 periods)", "uniform", {"cells": 100, "periods": 80}, "baseline"),
-    ("25 cells, 30 periods (~3e-3)", "uniform", {"cells": 25, "periods": 30}, "baseline"),
-    ("preset fast", "uniform", "fast", "current"),
-    ("preset default (= CLI default)", "uniform", "default", "current"),
-    ("preset fine", "uniform", "fine", "current"),
-    ("CLI default, alternate spacing", "pair", {"cells": 100, "periods": 80}, "baseline"),
-    ("preset default, alternate spacing", "pair", "default", "current"),
+    ("CLI default (100 cells, 80 periods)", "uniform", {"cells": 100, "periods": 80}, "baseline",
+     "pitch"),
+    ("25 cells, 30 periods (~3e-3)", "uniform", {"cells": 25, "periods": 30}, "baseline", "pitch"),
+    ("preset fast", "uniform", "fast", "current", "pitch"),
+    ("preset default (= CLI default)", "uniform", "default", "current", "pitch"),
+    ("preset default, pitch + plunge (one solve)", "uniform", "default", "current", "both"),
+    ("preset fine", "uniform", "fine", "current", "pitch"),
+    ("CLI default, alternate spacing", "pair", {"cells": 100, "periods": 80}, "baseline", "pitch"),
+    ("preset default, alternate spacing", "pair", "default", "current", "pitch"),
+    ("preset default, alternate spacing, pitch + plunge", "pair", "default", "current", "both"),
 ]
+# pitch + plunge row -> its pitch-only row (cost ratio of the same run)
+MOTION_RATIOS = {"preset default, pitch + plunge (one solve)": "preset default (= CLI default)",
+                 "preset default, alternate spacing, pitch + plunge":
+                     "preset default, alternate spacing"}
 WARM_REPEATS = 7
 
 
@@ -69,6 +80,9 @@ def _worker(spec: dict) -> dict:
 
     def solve():
         s = CascadeSolver(cascade, 1.0, disc)
+        if spec.get("motion", "pitch") == "both":          # value: the pitch part
+            r = s.motions(phases)
+            return r.cm[:, 0, 0, 1] if cascade.period == 1 else r.cm[..., 1]
         return s.tuned(phases).cm if cascade.period == 1 else s.pair(phases).cm_matrix
 
     t, c = time.perf_counter(), time.process_time()
@@ -168,7 +182,7 @@ def main(argv=None):
     parser.add_argument("--baseline", metavar="REV", help="also measure detune_sim at REV")
     parser.add_argument("--blas-check", action="store_true",
                         help="two BLAS threads and a 200-solve process (issue 11)")
-    parser.add_argument("--errors-k", metavar="K,K,...", default="0.3,0.6,1.0,1.4,2.0",
+    parser.add_argument("--errors-k", metavar="K,K,...", default="0.1,0.2,0.3,0.6,1.0,1.4,2.0",
                         help="also the error of every preset (and the old CLI default) at these "
                              "k ('' for none; default %(default)s)")
     parser.add_argument("--json", type=Path, default=ROOT / "bench" / "results" / "aero.json")
@@ -185,20 +199,20 @@ def main(argv=None):
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         old = _extract(args.baseline, Path(tmp)) if args.baseline else None
-        jobs = [(label, case, disc, code) for label, case, disc, code in ROWS
+        jobs = [(label, case, disc, code, motion) for label, case, disc, code, motion in ROWS
                 if code == "current" or old is not None]
         samples = {i: [] for i in range(len(jobs))}
         for _ in range(args.samples):               # interleaved: load changes hit every row
-            for i, (label, case, disc, code) in enumerate(jobs):
-                samples[i].append(_run_worker({"case": case, "disc": disc},
+            for i, (label, case, disc, code, motion) in enumerate(jobs):
+                samples[i].append(_run_worker({"case": case, "disc": disc, "motion": motion},
                                               old if code == "baseline" else None))
-        for i, (label, case, disc, code) in enumerate(jobs):
+        for i, (label, case, disc, code, motion) in enumerate(jobs):
             s = samples[i]
             if code == "baseline":        # the old package, not the installed one, was timed
                 assert all(x["module"].startswith(str(old)) for x in s), s[0]["module"]
             rows.append({
                 "label": label, "case": case, "code": args.baseline if code == "baseline"
-                else "current", "discretisation": disc,
+                else "current", "discretisation": disc, "motion": motion,
                 "cold_ms": 1e3 * statistics.median(x["cold_s"] for x in s),
                 "warm_ms": 1e3 * statistics.median(x["warm_s"] for x in s),
                 "cold_cpu_ms": 1e3 * statistics.median(x["cold_cpu_s"] for x in s),
@@ -214,15 +228,25 @@ def main(argv=None):
     if args.errors_k:
         result["errors_by_k"] = _errors_by_k([float(k) for k in args.errors_k.split(",")])
         for e in result["errors_by_k"]:
-            print(f"error at k = {e['k']:.2f}, {e['case']:8s}: " + ", ".join(
-                f"{name} {value:.1e}" for name, value in e["errors"].items()))
+            for motion, key in (("pitch", "errors"), ("plunge", "errors_plunge")):
+                print(f"error at k = {e['k']:.2f}, {e['case']:8s} {motion:6s}: " + ", ".join(
+                    f"{name} {value:.1e}" for name, value in e[key].items()))
     result["machine"]["loadavg_end"] = os.getloadavg()
-    print(f"{'row':38s} {'code':>9s} {'cold ms':>8s} {'warm ms':>8s} {'error':>8s}"
+    print(f"{'row':50s} {'code':>9s} {'cold ms':>8s} {'warm ms':>8s} {'error':>8s}"
           f"   (CPU ms cold / warm)")
     for r in rows:
-        print(f"{r['label']:38s} {r['code']:>9s} {r['cold_ms']:8.1f} {r['warm_ms']:8.1f} "
+        print(f"{r['label']:50s} {r['code']:>9s} {r['cold_ms']:8.1f} {r['warm_ms']:8.1f} "
               f"{r['error']:8.1e}   ({r['cold_cpu_ms']:.1f} / {r['warm_cpu_ms']:.1f})")
     by = {(r["label"], r["code"]): r for r in rows}
+    result["motion_cost_ratios"] = []
+    for both, pitch in MOTION_RATIOS.items():
+        b, p = by[(both, "current")], by[(pitch, "current")]
+        ratio = {"label": both, "warm": b["warm_ms"] / p["warm_ms"],
+                 "cold": b["cold_ms"] / p["cold_ms"],
+                 "warm_cpu": b["warm_cpu_ms"] / p["warm_cpu_ms"]}
+        result["motion_cost_ratios"].append(ratio)
+        print(f"{both}: {ratio['warm']:.2f}x the pitch solve warm, {ratio['cold']:.2f}x cold "
+              f"(CPU warm {ratio['warm_cpu']:.2f}x; same run)")
     if args.baseline:
         old_row = by[("CLI default (100 cells, 80 periods)", args.baseline)]
         new_row = by[("preset default (= CLI default)", "current")]
@@ -244,11 +268,22 @@ def main(argv=None):
     print(f"reproduce: {command}")
 
 
+def _reference(k):
+    """The reference discretisation at k: REFERENCE, with 320 LOW_K / k periods below LOW_K
+    (the far field's scales in periods grow as 1/k; 640 and 1280 periods agree to 1.6e-8 at
+    k = 0.1)."""
+    from detune_sim.aero.cascade import LOW_K, Discretisation
+    ref = dict(REFERENCE)
+    if 0.0 < k < LOW_K:
+        ref["periods"] = max(ref["periods"], int(np.ceil(2 * ref["periods"] * LOW_K / k)))
+    return Discretisation(**ref)
+
+
 def _errors_by_k(ks) -> list:
-    """Accuracy only (no timing): every preset at k (cells growing above k = 1), the default's
-    fixed 100 cells, and the old CLI discretisation (100 cells, 80 periods, du 1/100, the whole
-    jump closure) against the reference, per k and case."""
-    import numpy as np
+    """Accuracy only (no timing): every preset at k (cells growing above k = 1, periods below
+    k = 0.3), the default's fixed 100 cells and 80 periods, and the old CLI discretisation (100
+    cells, 80 periods, du 1/100, the whole jump closure) against the reference, per k and case,
+    for pitch (C_M,alpha) and plunge (C_M,h), both from one solve (CascadeSolver.motions)."""
     from detune_sim.aero.cascade import PRESETS, CascadeSolver, Discretisation
     from detune_sim.aero.influence import rotor_phases
     from detune_sim.geometry import Cascade
@@ -258,15 +293,16 @@ def _errors_by_k(ks) -> list:
         phases = rotor_phases(12, cascade.period)
 
         def cm(disc, k):
-            s = CascadeSolver(cascade, k, disc)
-            return s.tuned(phases).cm if cascade.period == 1 else s.pair(phases).cm_matrix
+            return CascadeSolver(cascade, k, disc).motions(phases).cm     # (n, P, P, 2)
         for k in ks:
             discs = {name: Discretisation.preset(name, k) for name in PRESETS}
             discs.update(default_fixed_100_cells=PRESETS["default"], old_cli_default=old)
-            ref = cm(Discretisation(**REFERENCE), k)
-            out.append({"case": case, "k": k, "errors": {
-                name: float(np.abs(cm(d, k) - ref).max() / np.abs(ref).max())
-                for name, d in discs.items()}})
+            ref = cm(_reference(k), k)
+            got = {name: cm(d, k) for name, d in discs.items()}
+            err = lambda m: {name: float(np.abs(v[..., m] - ref[..., m]).max()
+                                         / np.abs(ref[..., m]).max()) for name, v in got.items()}
+            out.append({"case": case, "k": k, "reference_periods": _reference(k).periods,
+                        "errors": err(1), "errors_plunge": err(0)})
     return out
 
 

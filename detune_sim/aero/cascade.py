@@ -535,8 +535,9 @@ class CascadeSolver:
 
     def finite_stack(self, moving: int, above: int = 12, motion=PITCH) -> dict:
         """Uniform cascade, no periodicity: blade ``moving`` oscillates with unit amplitude (of
-        ``motion``, pitch or plunge), every other blade is fixed.  Blades moving-1 .. max(moving, 0)+above are solved together (blades
-        further below are not reached; the truncation above decays geometrically with ``above``).
+        ``motion``, pitch or plunge), every other blade is fixed.  Blades moving-1 ..
+        max(moving, 0)+above are solved together (blades further below are not reached; the
+        truncation above decays geometrically with ``above``).
         Returns {blade n: C_M on blade n}; C_M on blade 0 is the influence coefficient I_moving."""
         if self.types != 1:
             raise ValueError("finite_stack() is for the uniform cascade")
@@ -574,7 +575,7 @@ class CascadeSolver:
         incident_tail: add the far-field tail (tail.WaveTail, fitted to the pressure kernels) to
         the incident pressure of the blades below; without it (the default, as before) the
         pressure on each surface is the sum over ``periods`` periods only, whose truncation
-        error falls as periods^-1/2 (2.5e-2 of max |Cp_upper| at 80 periods, k = 1, sigma = 0;
+        error falls as periods^-1/2 (3.2e-2 of max |Cp_upper| at 80 periods, k = 1, sigma = 0;
         the jump dCp, hence the loads, is not affected)."""
         nc = self.edges.size - 1
         if self.types == 1:
