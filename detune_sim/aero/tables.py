@@ -78,9 +78,10 @@ def source_fingerprint(paths) -> str:
     return h.hexdigest()[:16]
 
 
-_FINGERPRINT = source_fingerprint(Path(__file__).parent / name for name in
-                                  ("cascade.py", "kernels.py", "special.py", "tail.py",
-                                   "influence.py"))
+_FINGERPRINT = source_fingerprint([*(Path(__file__).parent / name for name in
+                                    ("cascade.py", "kernels.py", "special.py", "tail.py",
+                                     "influence.py")),
+                                   Path(__file__).parent.parent / "conventions.py"])  # V(x)
 
 
 def _key(cascade, n_blades, disc) -> dict:
