@@ -224,6 +224,8 @@ def _print_pressure(pressure, motion):
     print()
     print(f"# surface pressures Cp = p / (1/2 rho U^2), {conventions.UNIT[motion]}: cell averages "
           f"over the solver's cells, x at the cell centre (chords from the LE); upper = +y side")
+    if len(pressure[0]["blades"]) == 2:
+        print("# alternate spacing: both sets move with unit amplitude, pair m as exp(i m beta)")
     for block in pressure:
         for blade in block["blades"]:
             x = np.array(blade["x_edges"])
