@@ -14,6 +14,9 @@ jumps (Mach waves from neighbours' edges and their reflections, up to
 ``Discretisation.reflections``), D is constant per cell and the equation is averaged over each
 cell (Galerkin).  The kernels of all sources are computed in one vectorised pass
 (kernels.velocity_antiderivatives) and all phases are assembled and solved as one batch.
+The motion enters through V only: pitch about x0 (V = -[1 + i k (x - x0)] per rad) or plunge
+(V = i k per unit h/c, conventions.normal_velocity); ``motions()`` solves both with one
+factorisation per phase (two right-hand sides) for the two-degree-of-freedom load matrix.
 Accuracy presets: ``Discretisation.preset('fast' | 'default' | 'fine')``.
 """
 from dataclasses import dataclass, replace
@@ -22,9 +25,11 @@ import warnings
 import numpy as np
 
 from ..checks import finite
+from ..conventions import MOTIONS, PITCH, check_motion, normal_velocity
 from ..geometry import Cascade, validate_k
-from .tail import WaveTail
-from .kernels import UGrid, Wavenumbers, pressure_antiderivatives, velocity_antiderivatives
+from .tail import GeometricTail, WaveTail
+from .kernels import (UGrid, Wavenumbers, hydrodynamic_antiderivatives, pressure_antiderivatives,
+                      velocity_antiderivatives)
 
 ODD, EVEN = 0, 1   # index order of the 2x2 matrices: rows = reference blade, columns = set
 
@@ -35,7 +40,9 @@ class Discretisation:
     periods: geometric periods summed explicitly below the reference blade; tail: add the
     geometric estimate of the remainder; max_jumps: cap on tracked jump points; reflections:
     Mach-wave jump points are tracked up to this many reflections from the blade edges (None:
-    the whole closure under the shifts, up to max_jumps).
+    the whole closure under the shifts, up to max_jumps); hydrodynamic: the kernels' hydrodynamic
+    part exp(-i k x - k |y|) is summed exactly in the tail and the cylindrical waves are fitted
+    to the rest (tail.py; False: the cylindrical-wave fit of the whole kernel, as before).
 
     Jump points are chosen by reflection order: the first reflections are the jumps that
     matter.  The whole closure of the default geometry (nearly commensurate) has 179 points,
@@ -53,6 +60,7 @@ class Discretisation:
     tail_window: int = 30
     max_jumps: int = 400
     reflections: int | None = 3
+    hydrodynamic: bool = False
 
     def __post_init__(self):
         if self.cells < 4:
@@ -68,7 +76,9 @@ class Discretisation:
     def preset(cls, name: str, k: float | None = None) -> "Discretisation":
         """'fast', 'default' or 'fine' (PRESETS; error bounds in PRESET_ERROR) for reduced
         frequency k: above k = 1 the cells grow as HIGH_K_CELLS k, since the error is set by
-        the cells per wavelength."""
+        the cells per wavelength; below LOW_K the periods and the tail window grow as LOW_K / k
+        (up to LOW_K_MAX_SCALE) with the hydrodynamic tail, since the far field's scales in
+        periods (its decay exp(-k j dy), its phase per period nu sqrt(da^2 - db^2)) grow as 1/k."""
         try:
             disc = PRESETS[name]
         except KeyError:
@@ -76,7 +86,60 @@ class Discretisation:
                 from None
         if k is not None and k > 1.0:
             disc = replace(disc, cells=int(np.ceil(disc.cells * HIGH_K_CELLS * k)))
+        if k is not None and 0.0 < k < LOW_K:
+            scale = min(LOW_K / k, LOW_K_MAX_SCALE)
+            disc = replace(disc, periods=int(np.ceil(disc.periods * scale)),
+                           tail_window=int(np.ceil(disc.tail_window * scale)), hydrodynamic=True)
         return disc
+
+    def resolution(self, mach: float, k: float) -> "Resolution":
+        """How finely this discretisation resolves the waves of a flow at (mach, k)."""
+        w = Wavenumbers.of(mach, validate_k(k))
+        cells = np.inf if w.mu == 0 else self.cells * 2.0 * np.pi / w.mu
+        return Resolution(float(cells), float(self.du * (w.nu + w.kappa)), k, mach, self.du)
+
+
+# Resolution.  The pressure jump D (transformed variables) carries the wave exp(i mu x) of the
+# right-hand side, mu = k M^2 / beta^2, the fastest on the chord (its other waves are the
+# kernels' nu < mu); D is constant per cell, so the error grows as (cells per 2 pi / mu)^-2:
+# measured 4 / n^2 of max |C_M| (20 cells at k = 2 and 4: n = 15 and 7.7, 9.9e-3 and 9.5e-2;
+# 25 cells at k = 1: n = 38, 2.7e-3).  Below MIN_CELLS_PER_WAVELENGTH (error above ~1.5e-2, the
+# fast preset's level) the chord is under-resolved.  The kernels' shortest wave in u is
+# exp(i (nu + kappa) u), nu + kappa = k / (M - 1); their antiderivatives are interpolated on the
+# du grid (cubic Hermite) and integrated per node interval: at du (nu + kappa) = 1.07 rad
+# (default preset, k = 4) du adds 6e-5, at 1.6 rad (k = 6) 2.2e-3 of max |C_M| (du / 2: 2.5e-4).
+MIN_CELLS_PER_WAVELENGTH = 16.0
+MAX_KERNEL_STEP_RAD = 1.2
+
+
+@dataclass(frozen=True)
+class Resolution:
+    """cells_per_wavelength: uniform cells per 2 pi / mu (mu = k M^2 / beta^2); kernel_step_rad:
+    phase of the kernels' shortest wave per kernel node interval, du k / (M - 1)."""
+
+    cells_per_wavelength: float
+    kernel_step_rad: float
+    k: float
+    mach: float
+    du: float
+
+    def warnings(self) -> list:
+        """One message per criterion that fails (empty when resolved)."""
+        out = []
+        if self.cells_per_wavelength < MIN_CELLS_PER_WAVELENGTH:
+            need = int(np.ceil(MIN_CELLS_PER_WAVELENGTH * self.k * self.mach ** 2
+                               / (self.mach ** 2 - 1.0) / (2.0 * np.pi)))
+            out.append(f"the chord is under-resolved at k = {self.k:g}: "
+                       f"{self.cells_per_wavelength:.3g} cells per wavelength 2 pi beta^2/(k M^2) "
+                       f"of the pressure jump (need >= {MIN_CELLS_PER_WAVELENGTH:g}, i.e. "
+                       f">= {need} cells; errors grow as 4/n^2 of max |C_M|)")
+        if self.kernel_step_rad > MAX_KERNEL_STEP_RAD:
+            need = self.du * MAX_KERNEL_STEP_RAD / self.kernel_step_rad
+            out.append(f"the kernels are under-resolved at k = {self.k:g}: node spacing du = "
+                       f"{self.du:.3g} is {self.kernel_step_rad:.3g} rad of their shortest wave "
+                       f"2 pi (M - 1)/k (need <= {MAX_KERNEL_STEP_RAD:g} rad, du <= {need:.2g}; "
+                       f"errors above 1e-3 of max |C_M|; --accuracy fine has du = 0.02)")
+        return out
 
 
 # Accuracy presets.  PRESET_ERROR: the bound on max |C_M - C_M(reference)| / max |C_M| that
@@ -98,6 +161,20 @@ PRESET_ERROR = {"fast": 4e-3, "default": 3e-4, "fine": 6e-5}
 # <= 4.1e-5; fast, whose jump points sit on few cells, 2e-3-7e-3).
 HIGH_K_CELLS = 1.2
 PRESET_ERROR_K = {"fast": 1e-2, "default": 3e-4, "fine": 6e-5}
+# Below LOW_K the presets' periods and tail window grow as LOW_K / k (at most LOW_K_MAX_SCALE
+# times, reached at k = 0.01) and the hydrodynamic part of the kernels is summed apart
+# (Discretisation.hydrodynamic).  The far field's scales in periods grow as 1/k: the
+# hydrodynamic part decays as exp(-k j dy) (dy = 0.40 chords per period at the default
+# geometry) and the cylindrical waves advance nu sqrt(da^2 - db^2) = 2.3 k rad per period, so
+# with periods and window ~ 1/k the truncated sum looks the same at every k.  With 80 periods
+# the default was 3.0e-2 of max |C_M| at k = 0.1 (sigma = -30 deg, 0.9 deg from a resonance;
+# 8e-4 at sigma = 0) and 3.1e-4 at k = 0.22 with the periods grown but the plain tail; now
+# <= 9.1e-5 at k = 0.01-0.26 (uniform; alternate <= 4.0e-5 at 0.05-0.2), fine <= 2.2e-5,
+# against 400 cells and 320 LOW_K / k periods (tests/test_speed_presets.py, bench/results/
+# aero.json).  The cost at and above LOW_K is unchanged; below, it grows with the periods
+# (default at k = 0.1: 240 periods).
+LOW_K = 0.3
+LOW_K_MAX_SCALE = 30.0
 
 
 _LAYOUTS = {}          # geometry-only parts of recent solvers (CascadeSolver._layout)
@@ -120,21 +197,57 @@ class _Source:
 
 @dataclass
 class TunedResult:
-    """Uniform cascade: per interblade phase angle sigma (rad), C_M and C_L per radian."""
+    """Uniform cascade: per interblade phase angle sigma (rad), C_M (about x0) and C_L of one
+    motion, per rad of pitch or per unit h/c of plunge (conventions.py)."""
 
     sigma: np.ndarray
     cm: np.ndarray
     cl: np.ndarray
+    motion: str = PITCH
 
 
 @dataclass
 class PairResult:
-    """Alternate spacing: per pair phase beta (rad) the 2x2 moment and lift matrices,
-    rows = reference blade (odd, even), columns = moving set (odd, even)."""
+    """Alternate spacing: per pair phase beta (rad) the 2x2 moment and lift matrices of one
+    motion, rows = reference blade (odd, even), columns = moving set (odd, even)."""
 
     beta: np.ndarray
     cm_matrix: np.ndarray
     cl_matrix: np.ndarray
+    motion: str = PITCH
+
+
+@dataclass
+class MotionResult:
+    """Both motions from one solve (CascadeSolver.motions), per phase: interblade phase sigma
+    (period 1) or pair phase beta (period 2), rad.
+
+    cl, cm: (n_phase, P, P, 2): rows = reference blade, columns = moving set (odd, even for
+    P = 2), last axis the motion in conventions.MOTIONS order (plunge per unit h/c, pitch per
+    rad); C_L on 1/2 rho U^2 c, +y; C_M on 1/2 rho U^2 c^2 about x0, LE up."""
+
+    phase: np.ndarray
+    period: int
+    cl: np.ndarray
+    cm: np.ndarray
+
+    def of(self, motion: str):
+        """The TunedResult (period 1) or PairResult (period 2) of one motion."""
+        m = MOTIONS.index(check_motion(motion))
+        if self.period == 1:
+            return TunedResult(self.phase, self.cm[:, 0, 0, m], self.cl[:, 0, 0, m], motion)
+        return PairResult(self.phase, self.cm[..., m], self.cl[..., m], motion)
+
+    def matrix(self) -> np.ndarray:
+        """(n_phase, 2P, 2P) load matrix [[C_L,h, C_L,alpha], [C_M,h, C_M,alpha]]: rows the
+        lift then the moment on the reference blade(s), columns h then alpha of the moving
+        set(s); for P = 2 each block is the 2x2 (odd, even) pair matrix."""
+        n, p = self.phase.size, self.period
+        out = np.empty((n, 2 * p, 2 * p), complex)
+        for a, load in enumerate((self.cl, self.cm)):
+            for b in range(len(MOTIONS)):
+                out[:, a * p:(a + 1) * p, b * p:(b + 1) * p] = load[..., b]
+        return out
 
 
 @dataclass
@@ -179,6 +292,7 @@ class CascadeSolver:
         self._g1, self._g2 = self._src.unique_call(velocity_antiderivatives, self.grid,
                                                    self._src.y, self.waves)
         self._pressure = None
+        self._pressure_tails = None
         self._rhs = self._motion_rhs()
         self._groups = self._group_sources()
         self._tails = self._fit_tails(self._g1, self._g2) if disc.tail else {}
@@ -238,14 +352,21 @@ class CascadeSolver:
         return _merge_close(np.concatenate([base, jumps])), jumps
 
     # ----------------------------------------------------------------- assembly and solve
-    def _motion_rhs(self, x0=None):
-        """Cell averages of (2/beta) V exp(i mu x) per unit alpha, V = -[1 + i k (x - x0)]."""
+    def _motion_rhs(self, x0=None, motion=PITCH):
+        """Cell averages of (2/beta) V exp(i mu x) per unit motion (conventions.normal_velocity:
+        pitch about x0 V = -[1 + i k (x - x0)] per rad, plunge V = i k per unit h/c)."""
         x0 = self.cascade.x0 if x0 is None else x0
         gx, gw = _GAUSS6
         a, b = self.edges[:-1, None], self.edges[1:, None]
         x = a + 0.5 * (b - a) * (gx + 1.0)
-        v = -(1.0 + 1j * self.k * (x - x0)) * np.exp(1j * self.waves.mu * x)
+        v = normal_velocity(motion, self.k, x0, x) * np.exp(1j * self.waves.mu * x)
         return (2.0 / self.waves.beta) * np.sum(0.5 * gw * v, axis=1)
+
+    def _rhs_for(self, x0, motion):
+        """The right-hand side of one motion (the cached pitch one at the cascade's x0)."""
+        if check_motion(motion) == PITCH and x0 is None:
+            return self._rhs
+        return self._motion_rhs(None if x0 is None else finite("x0", x0), motion)
 
     def _phases(self, phi):
         """c_n = exp(i m phi) exp(i mu dx) per source, for each phase (n_phi, n_src)."""
@@ -260,12 +381,18 @@ class CascadeSolver:
             out.setdefault((s.target, s.kind), []).append(i)
         return {key: sorted(v, key=lambda i: self.sources[i].pair) for key, v in out.items()}
 
-    def _fit_tails(self, g1, g2):
-        """WaveTail per (target, kind) from the last periods of the explicit sum."""
+    def _fit_tails(self, g1, g2, velocity=True):
+        """WaveTail per (target, kind) from the last periods of the explicit sum (with the
+        hydrodynamic part of the velocity kernels summed apart if disc.hydrodynamic; the
+        pressure kernels, velocity=False, have none)."""
         c, w = self.cascade, self.waves
         da, dy = c.offset(self.types)
         theta = w.nu * np.sqrt(da ** 2 - (w.beta * dy) ** 2)
         window = min(self.disc.tail_window, self.disc.periods // 2)
+        hydro = velocity and self.disc.hydrodynamic and self.k > 0.0
+        # exp(i mu dx_j) G_hyd,j per period further down: exp(-i (mu - kappa) da - q beta dy)
+        ratio = np.exp(-1j * (w.mu - w.kappa) * da - np.sqrt(max(w.nu ** 2 - w.kappa ** 2, 0.0))
+                       * w.beta * dy)
         tails = {}
         for key, sel in self._groups.items():
             below = [i for i in sel if self.sources[i].pair < 0][:window]
@@ -274,8 +401,17 @@ class CascadeSolver:
             js = -np.array([self.sources[i].pair for i in below], dtype=float)
             vals = np.concatenate([g1[below], g2[below]], axis=1)
             dx_ref = self.sources[below[0]].dx + js[0] * da
+            geometric = None
+            if hydro and np.all(self._src.shift[below] <= -1.0):   # active on the whole chord
+                h1, h2 = hydrodynamic_antiderivatives(self.grid, self._src.dx[below],
+                                                      self._src.y[below], w)
+                vals = vals - np.concatenate([h1, h2], axis=1)
+                far = int(np.argmax(js))                        # the last explicit period
+                values = np.exp(1j * w.mu * self._src.dx[below[far]]) * np.concatenate(
+                    [h1[far], h2[far]])
+                geometric = GeometricTail(int(js[far]), values, complex(ratio))
             tail = WaveTail.fit(js, vals, theta, float(da), float(dx_ref))
-            tails[key] = _SplitTail(tail, g1.shape[1])
+            tails[key] = _SplitTail(tail, g1.shape[1], geometric)
         return tails
 
     def _kernel_sums(self, phi, g1, g2, tails):
@@ -341,42 +477,67 @@ class CascadeSolver:
         # dCp = Cp_lower - Cp_upper = -2 D exp(-i mu x)
         return -2.0 * d @ wl, -2.0 * d @ wm
 
-    def tuned(self, sigma, x0=None) -> TunedResult:
-        """C_M, C_L of the uniform cascade for interblade phase angles sigma (rad).
+    def tuned(self, sigma, x0=None, motion=PITCH) -> TunedResult:
+        """C_M, C_L of the uniform cascade for interblade phase angles sigma (rad), per rad of
+        pitch about x0 or per unit h/c of plunge (motion 'pitch' or 'plunge').
 
-        x0: elastic axis override (chords); the kernels do not depend on it."""
+        x0: elastic axis and moment centre override (chords); the kernels do not depend on it."""
         if self.types != 1:
             raise ValueError("tuned() needs spacing_detuning = 0; use pair() for alternate spacing")
         sigma = np.atleast_1d(np.asarray(sigma, dtype=float))
-        rhs = self._rhs if x0 is None else self._motion_rhs(finite("x0", x0))
+        rhs = self._rhs_for(x0, motion)
         d = self._solve(sigma, rhs[:, None])[:, :, 0]
         cl, cm = self._loads(d, x0)
-        return TunedResult(sigma, cm, cl)
+        return TunedResult(sigma, cm, cl, motion)
 
-    def pair(self, beta, x0=None) -> PairResult:
-        """2x2 moment/lift matrices per pair phase beta (rad); works for d = 0 too.
+    def pair(self, beta, x0=None, motion=PITCH) -> PairResult:
+        """2x2 moment/lift matrices per pair phase beta (rad) of one motion ('pitch' per rad,
+        'plunge' per unit h/c); works for d = 0 too.
 
-        x0: elastic axis override (chords)."""
+        x0: elastic axis and moment centre override (chords)."""
         beta = np.atleast_1d(np.asarray(beta, dtype=float))
         if self.types == 1:
-            return _pair_from_tuned(self, beta, x0)
+            return _pair_from_tuned(self, beta, x0, motion)
         nc = self.edges.size - 1
-        motion = self._rhs if x0 is None else self._motion_rhs(finite("x0", x0))
+        rhs_m = self._rhs_for(x0, motion)
         rhs = np.zeros((2 * nc, 2), complex)
-        rhs[ODD * nc:(ODD + 1) * nc, ODD] = motion
-        rhs[EVEN * nc:(EVEN + 1) * nc, EVEN] = motion
+        rhs[ODD * nc:(ODD + 1) * nc, ODD] = rhs_m
+        rhs[EVEN * nc:(EVEN + 1) * nc, EVEN] = rhs_m
         d = self._solve(beta, rhs)                     # (nb, 2nc, 2)
         cm = np.zeros((beta.size, 2, 2), complex)
         cl = np.zeros_like(cm)
         for t in (ODD, EVEN):
             dt = np.swapaxes(d[:, t * nc:(t + 1) * nc, :], 1, 2)   # (nb, set, nc)
             cl[:, t, :], cm[:, t, :] = self._loads(dt, x0)
-        return PairResult(beta, cm, cl)
+        return PairResult(beta, cm, cl, motion)
 
-    def finite_stack(self, moving: int, above: int = 12) -> dict:
-        """Uniform cascade, no periodicity: blade ``moving`` oscillates with unit amplitude, every
-        other blade is fixed.  Blades moving-1 .. max(moving, 0)+above are solved together (blades
-        further below are not reached; the truncation above decays geometrically with ``above``).
+    def motions(self, phases, x0=None) -> MotionResult:
+        """Plunge and pitch together: one system matrix and factorisation per phase, solved for
+        both motions' right-hand sides (sigma for period 1, pair phase beta for period 2, rad).
+
+        x0: elastic axis and moment centre override (chords)."""
+        phases = np.atleast_1d(np.asarray(phases, dtype=float))
+        nc, p = self.edges.size - 1, self.types
+        rhs = np.zeros((p * nc, len(MOTIONS) * p), complex)     # column = motion * P + set
+        for m, motion in enumerate(MOTIONS):
+            col = self._rhs_for(x0, motion)
+            for t in range(p):
+                rhs[t * nc:(t + 1) * nc, m * p + t] = col
+        d = self._solve(phases, rhs)                            # (n, P nc, 2P)
+        shape = (phases.size, p, p, len(MOTIONS))
+        cl, cm = np.zeros(shape, complex), np.zeros(shape, complex)
+        for t in range(p):
+            dt = np.swapaxes(d[:, t * nc:(t + 1) * nc, :], 1, 2)  # (n, 2P, nc)
+            lift, moment = self._loads(dt, x0)                    # (n, 2P): motion-major
+            cl[:, t] = lift.reshape(-1, len(MOTIONS), p).transpose(0, 2, 1)
+            cm[:, t] = moment.reshape(-1, len(MOTIONS), p).transpose(0, 2, 1)
+        return MotionResult(phases, p, cl, cm)
+
+    def finite_stack(self, moving: int, above: int = 12, motion=PITCH) -> dict:
+        """Uniform cascade, no periodicity: blade ``moving`` oscillates with unit amplitude (of
+        ``motion``, pitch or plunge), every other blade is fixed.  Blades moving-1 ..
+        max(moving, 0)+above are solved together (blades further below are not reached; the
+        truncation above decays geometrically with ``above``).
         Returns {blade n: C_M on blade n}; C_M on blade 0 is the influence coefficient I_moving."""
         if self.types != 1:
             raise ValueError("finite_stack() is for the uniform cascade")
@@ -398,17 +559,24 @@ class CascadeSolver:
                 a[ti * nc:(ti + 1) * nc, si * nc:(si + 1) * nc] = block
         rhs = np.zeros(len(blades) * nc, complex)
         j = blades.index(moving)
-        rhs[j * nc:(j + 1) * nc] = self._rhs
+        rhs[j * nc:(j + 1) * nc] = self._rhs_for(None, motion)
         d = np.linalg.solve(a, rhs).reshape(len(blades), nc)
         _, cm = self._loads(d)
         return dict(zip(blades, cm))
 
     # ----------------------------------------------------------------- surface pressures
-    def surface_pressure(self, phi: float, moving=None) -> list:
-        """Upper/lower Cp on each reference blade for phase phi (rad).
+    def surface_pressure(self, phi: float, moving=None, motion=PITCH,
+                         incident_tail: bool = False) -> list:
+        """Upper/lower Cp on each reference blade for phase phi (rad), per rad of pitch or per
+        unit h/c of plunge (motion).
 
         moving: for alternate spacing, which set moves with unit amplitude ('odd', 'even') or a
-        complex pair (a_odd, a_even); default: both sets with unit amplitude."""
+        complex pair (a_odd, a_even); default: both sets with unit amplitude.
+        incident_tail: add the far-field tail (tail.WaveTail, fitted to the pressure kernels) to
+        the incident pressure of the blades below; without it (the default, as before) the
+        pressure on each surface is the sum over ``periods`` periods only, whose truncation
+        error falls as periods^-1/2 (3.2e-2 of max |Cp_upper| at 80 periods, k = 1, sigma = 0;
+        the jump dCp, hence the loads, is not affected)."""
         nc = self.edges.size - 1
         if self.types == 1:
             amp = np.array([1.0])
@@ -418,11 +586,17 @@ class CascadeSolver:
             amp = np.array([moving == "odd", moving == "even"], dtype=complex)
         else:
             amp = np.asarray(moving, dtype=complex)
-        rhs = np.concatenate([a * self._rhs for a in amp])
+        one = self._rhs_for(None, motion)
+        rhs = np.concatenate([a * one for a in amp])
         d = self._solve(np.array([phi]), rhs[:, None])[0, :, 0]
         ph = self._phases(np.array([phi]))[0]
         pg1, pg2 = self._pressure_antiderivatives()
         shift_p = self._pressure_shifts()
+        tails = {}
+        if incident_tail and self.disc.tail:
+            if self._pressure_tails is None:
+                self._pressure_tails = self._fit_tails(pg1, pg2, velocity=False)
+            tails = self._pressure_tails
         out = []
         emu = _cell_avg_exp(self.edges, -self.waves.mu)
         for t in range(self.types):
@@ -435,7 +609,11 @@ class CascadeSolver:
                     continue
                 c = ph[sel]
                 dk = d[kind * nc:(kind + 1) * nc]
-                pinc += self._galerkin.apply(c @ pg2[sel], c @ pg1[sel]) @ dk
+                s1, s2 = c @ pg1[sel], c @ pg2[sel]
+                if (t, kind) in tails:
+                    t1, t2 = tails[(t, kind)].sum(np.array([phi]), self.waves.mu)
+                    s1, s2 = s1 + t1[0], s2 + t2[0]
+                pinc += self._galerkin.apply(s2, s1) @ dk
                 for i in sel:
                     if i in shift_p:
                         pinc += ph[i] * shift_p[i] @ dk
@@ -486,13 +664,17 @@ class _SourceArrays:
 
 @dataclass
 class _SplitTail:
-    """A WaveTail fitted on [G1, G2] side by side; sum() returns them apart."""
+    """A WaveTail fitted on [G1, G2] side by side, and the geometric (hydrodynamic) part if it
+    was summed apart; sum() returns G1 and G2 apart."""
 
     tail: WaveTail
     n: int
+    geometric: GeometricTail | None = None
 
     def sum(self, phi, mu):
         v = self.tail.sum(phi, mu)
+        if self.geometric is not None:
+            v = v + self.geometric.sum(phi)
         return v[..., :self.n], v[..., self.n:]
 
 
@@ -580,10 +762,10 @@ def _cell_avg_exp(edges, a):
     return (np.exp(1j * a * q) - np.exp(1j * a * p)) / (1j * a * (q - p))
 
 
-def _pair_from_tuned(solver: CascadeSolver, beta, x0=None):
+def _pair_from_tuned(solver: CascadeSolver, beta, x0=None, motion=PITCH):
     """For d = 0: the 2x2 matrices from C_M at sigma and sigma + pi, 2 sigma = beta."""
     sig = 0.5 * beta
-    r0, r1 = solver.tuned(sig, x0), solver.tuned(sig + np.pi, x0)
+    r0, r1 = solver.tuned(sig, x0, motion), solver.tuned(sig + np.pi, x0, motion)
     # eigenvectors: (a_odd, a_even) = (exp(i sigma), 1) with C_M(sigma), (-exp(i sigma), 1) with C_M(sigma+pi)
     cm = np.zeros((beta.size, 2, 2), complex)
     cl = np.zeros_like(cm)
@@ -592,4 +774,4 @@ def _pair_from_tuned(solver: CascadeSolver, beta, x0=None):
         out[:, ODD, ODD] = out[:, EVEN, EVEN] = 0.5 * (a + b)
         out[:, ODD, EVEN] = 0.5 * e * (a - b)
         out[:, EVEN, ODD] = 0.5 * (a - b) / e
-    return PairResult(beta, cm, cl)
+    return PairResult(beta, cm, cl, motion)
