@@ -7,7 +7,8 @@ import importlib
 _MODULES = {
     "mcap_writer": ["TOPICS", "DampingThresholds", "TelemetryWriter", "assess_damping",
                     "write_mcap"],
-    "replay": ["ReplayMessage", "ReplaySummary", "TelemetryFileError", "TelemetryFormatError",
+    "replay": ["NoTipTiming", "ReplayMessage", "ReplaySummary", "TelemetryFileError",
+               "TelemetryFormatError", "read_tip_timing",
                "TelemetryRecoveryWarning", "iter_replay", "mcap_to_rerun", "replay_summary"],
     "rerun_log": ["RerunLogger", "RerunOptions", "dashboard", "log_record", "open_recording",
                   "write_rrd"],

@@ -21,6 +21,20 @@ carry the verdict on /diagnostics, not the time series.  MCAP log and publish ti
 simulated time.  Run parameters go to the metadata record ``detune_sim`` (string values, JSON
 for non-strings); what a full replay needs (root locus, modes, unit, thresholds) to
 ``detune_sim.results``.
+
+Tip timing (channels registered only when the writer is given ``tip_timing``; the other
+channels and their bytes are unchanged), one message per revolution n on each, all three stamped
+at the end of the revolution (its next once-per-revolution pulse, when its data is complete),
+std_msgs/msg/Float64MultiArray, reliable/volatile/keep_last 10:
+
+* /tip_timing/once_per_rev: [start_s, end_s, n]: the revolution's pulse times (s) and index.
+* /tip_timing/toa: time of arrival (s, simulated time) of each blade at each probe,
+  ``data[p * N + j]``; dims labelled ``probe_deg:<angles>`` and ``blade:<names>``
+  (``ros2_schemas.tip_timing_layout``); NaN for a missing pulse.
+* /tip_timing/deflection: the tip deflection the arrival implies (um, positive along the
+  rotation), same layout.
+Channel metadata: ``unit``, ``quantity``, ``layout``; the rig (probes, station, radius, speed,
+noise, the blades' reference frequency) in the metadata record ``detune_sim.tip_timing``.
 """
 import json
 import math
@@ -44,12 +58,16 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 from .ros2_schemas import (DIAGNOSTIC_ARRAY, ERROR, FLOAT64_MULTI_ARRAY, JOINT_STATE, OK, STALE,
                            WARN, DiagnosticStatus, JointStateEncoder, QosProfile, Ros2Schema,
                            encode_diagnostic_array, encode_float64_multiarray, modal_layout,
-                           qos_yaml)
+                           once_per_rev_layout, qos_yaml, tip_timing_layout)
 
 TOPIC_BLADES = "/blade_states"
 TOPIC_DAMPING = "/modal_damping"
 TOPIC_DAMPING_EIG = "/modal_damping_eig"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+TOPIC_TT_ONCE_PER_REV = "/tip_timing/once_per_rev"
+TOPIC_TT_TOA = "/tip_timing/toa"
+TOPIC_TT_DEFLECTION = "/tip_timing/deflection"
+METADATA_TIP_TIMING = "detune_sim.tip_timing"
 FRAME_ID = "rotor"
 HARDWARE_ID = "detune_sim/rotor"
 METADATA_PARAMS = "detune_sim"
@@ -72,6 +90,17 @@ TOPICS = {
     TOPIC_DAMPING: Topic(TOPIC_DAMPING, FLOAT64_MULTI_ARRAY, STREAM_QOS),
     TOPIC_DAMPING_EIG: Topic(TOPIC_DAMPING_EIG, FLOAT64_MULTI_ARRAY, LATCHED_QOS),
     TOPIC_DIAGNOSTICS: Topic(TOPIC_DIAGNOSTICS, DIAGNOSTIC_ARRAY, STREAM_QOS),
+}
+TIP_TIMING_TOPICS = {
+    name: Topic(name, FLOAT64_MULTI_ARRAY, STREAM_QOS)
+    for name in (TOPIC_TT_ONCE_PER_REV, TOPIC_TT_TOA, TOPIC_TT_DEFLECTION)}
+TIP_TIMING_CHANNEL_METADATA = {
+    TOPIC_TT_ONCE_PER_REV: {"unit": "s,s,1", "quantity": "once-per-revolution pulses",
+                            "layout": "[start_s, end_s, revolution]"},
+    TOPIC_TT_TOA: {"unit": "s", "quantity": "time of arrival (simulated time)",
+                   "layout": "data[p * n_blades + j]: probe p, blade j; NaN: missing pulse"},
+    TOPIC_TT_DEFLECTION: {"unit": "um", "quantity": "tip deflection, positive along the rotation",
+                          "layout": "data[p * n_blades + j]: probe p, blade j; NaN: missing pulse"},
 }
 COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}
@@ -478,7 +507,7 @@ class TelemetryWriter:
                  overwrite: bool = False, compression: str = "zstd",
                  compression_level: int = ZSTD_LEVEL, chunk_size: int = 1 << 20,
                  thresholds: DampingThresholds = DampingThresholds(),
-                 handle_signals: bool = True):
+                 handle_signals: bool = True, tip_timing: dict | None = None):
         if compression not in COMPRESSION:
             raise ValueError(f"compression must be one of {sorted(COMPRESSION)}")
         if compression == "zstd" and not -7 <= compression_level <= 22:
@@ -496,24 +525,48 @@ class TelemetryWriter:
         self._writer.start(profile="ros2", library=LIBRARY)
         self._results = {"moment_unit": moment_unit, "n_blades": n_blades,
                          "thresholds": asdict(thresholds)}
+        self._schema_ids = {}
         self._channels = {name: self._register(topic, moment_unit)
                           for name, topic in TOPICS.items()}
         self._sequence = dict.fromkeys(TOPICS, 0)
+        self._tip_timing = None
+        if tip_timing is not None:
+            self._start_tip_timing(tip_timing)
         self._last_state_ns = -1
         self._records = None                 # reused Message-record buffer (_state_records)
         self.message_count = 0
         self.closed = False
         self._writer.add_metadata(METADATA_PARAMS, metadata_strings(params or {}))
+        if tip_timing is not None:
+            self._writer.add_metadata(METADATA_TIP_TIMING, metadata_strings(tip_timing))
         self._signals = _SignalFinisher(self.close) if handle_signals else None
 
-    def _register(self, topic: Topic, moment_unit: str) -> int:
-        schema_id = self._writer.register_schema(topic.schema.name, "ros2msg",
-                                                 topic.schema.definition.encode())
+    def _register(self, topic: Topic, moment_unit: str, extra: dict | None = None) -> int:
+        schema_id = self._schema_ids.get(topic.schema.name) if extra is not None else None
+        if schema_id is None:
+            schema_id = self._writer.register_schema(topic.schema.name, "ros2msg",
+                                                     topic.schema.definition.encode())
+            self._schema_ids.setdefault(topic.schema.name, schema_id)
         metadata = {"offered_qos_profiles": qos_yaml([topic.qos]),
                     "topic_type_hash": topic.schema.type_hash}
         if topic.name == TOPIC_BLADES:
             metadata["effort_unit"] = moment_unit
+        metadata.update(extra or {})
         return self._writer.register_channel(topic.name, "cdr", schema_id, metadata)
+
+    def _start_tip_timing(self, tip_timing: dict):
+        """Register the tip-timing channels (after the others: their ids are unchanged)."""
+        try:
+            probes = [float(a) for a in tip_timing["probes_deg"]]
+            n_blades = int(tip_timing["n_blades"])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError("tip_timing needs probes_deg (deg) and n_blades") from None
+        if n_blades != len(self.names):
+            raise ValueError(f"tip_timing has {n_blades} blades, the run {len(self.names)}")
+        self._tip_timing = tip_timing_layout(probes, self.names)
+        for name, topic in TIP_TIMING_TOPICS.items():
+            self._channels[name] = self._register(topic, "", TIP_TIMING_CHANNEL_METADATA[name])
+            self._sequence[name] = 0
 
     @contextmanager
     def _writing(self):
@@ -588,6 +641,31 @@ class TelemetryWriter:
         with self._writing():
             self._add(TOPIC_DIAGNOSTICS, t_ns, encode_diagnostic_array(t_ns, FRAME_ID, statuses))
 
+    def write_tip_timing(self, once_per_rev_s, toa_s, deflection_um, first_revolution: int = 0):
+        """Revolutions of tip-timing data: pulses (R + 1,) s, arrival times and deflections
+        (R, P, N); one message per revolution on each tip-timing topic, stamped at its end."""
+        if self._tip_timing is None:
+            raise RuntimeError("tip timing is off for this file (TelemetryWriter(tip_timing=...))")
+        pulses = np.asarray(once_per_rev_s, dtype=float)
+        toa = np.asarray(toa_s, dtype=float)
+        defl = np.asarray(deflection_um, dtype=float)
+        (_, p, _), (_, n, _) = self._tip_timing
+        shape = (pulses.size - 1, p, n)
+        if toa.shape != shape or defl.shape != shape:
+            raise ValueError(f"once_per_rev_s (R + 1,), toa_s and deflection_um (R, {p}, {n}) "
+                             f"expected; got {pulses.shape}, {toa.shape}, {defl.shape}")
+        stamps = to_ns(pulses[1:])
+        opr = once_per_rev_layout()
+        with self._writing():
+            for i, t_ns in enumerate(stamps):
+                rev = first_revolution + i
+                self._add(TOPIC_TT_ONCE_PER_REV, int(t_ns), encode_float64_multiarray(
+                    opr, [pulses[i], pulses[i + 1], float(rev)]))
+                self._add(TOPIC_TT_TOA, int(t_ns),
+                          encode_float64_multiarray(self._tip_timing, toa[i].ravel()))
+                self._add(TOPIC_TT_DEFLECTION, int(t_ns),
+                          encode_float64_multiarray(self._tip_timing, defl[i].ravel()))
+
     def set_results(self, **results):
         """Results stored at close in metadata ``detune_sim.results`` (JSON values)."""
         self._results.update(results)
@@ -613,7 +691,15 @@ class TelemetryWriter:
 
 # ---------------------------------------------------------------- whole record
 
-def _events(record, writer: TelemetryWriter, thresholds: DampingThresholds) -> list:
+def tip_timing_metadata(data) -> dict:
+    """What TelemetryWriter(tip_timing=...) records of a tiptiming.TipTimingData."""
+    return {**data.config, "probes_deg": [float(a) for a in data.probes_deg],
+            "n_blades": data.n_blades, "omega_0_rad_s": data.omega_0_rad_s,
+            "radius_m": data.radius_m, "reference_rad": data.reference_rad}
+
+
+def _events(record, writer: TelemetryWriter, thresholds: DampingThresholds,
+            tip_timing=None) -> list:
     """Low-rate messages of a record as (time_s, order, write call), sorted by time."""
     t0, t1 = float(record.time_s[0]), float(record.time_s[-1])
     eig = record.modes_eig
@@ -637,26 +723,34 @@ def _events(record, writer: TelemetryWriter, thresholds: DampingThresholds) -> l
         status = assess_damping("identified", labels, d, f, thresholds)
         events.append((t, 2, partial(writer.write_damping, t, labels, d, f)))
         events.append((t, 3, partial(writer.write_diagnostics, t, [status, *eig_status])))
+    if tip_timing is not None:
+        tt = tip_timing
+        events += [(float(tt.once_per_rev_s[i + 1]), 4, partial(
+            writer.write_tip_timing, tt.once_per_rev_s[i:i + 2], tt.toa_s[i:i + 1],
+            tt.deflection_um[i:i + 1], first_revolution=i)) for i in range(tt.revolutions)]
     return sorted(events, key=lambda e: e[:2])
 
 
 def write_mcap(record, path, *, overwrite: bool = False, block: int = 10_000,
-               thresholds: DampingThresholds = DampingThresholds(), **writer_options) -> Path:
+               thresholds: DampingThresholds = DampingThresholds(), tip_timing=None,
+               **writer_options) -> Path:
     """Write a SimulationRecord to ``path``, all topics merged in time order.
 
     /modal_damping gets the track windows, or without a track the whole-run identified modes
     at the last time; /diagnostics an eigen status at t0 and [identified, eigen] per window.
+    tip_timing: a tiptiming.TipTimingData of the record (adds the /tip_timing topics).
     """
     t = np.asarray(record.time_s, dtype=float)
     if t.size == 0:
         raise ValueError("the record has no time steps")
     with TelemetryWriter(path, record.n_blades, moment_unit=record.moment_unit,
                          params=record.params, overwrite=overwrite, thresholds=thresholds,
+                         tip_timing=None if tip_timing is None else tip_timing_metadata(tip_timing),
                          **writer_options) as writer:
         writer.set_results(root_locus=record.root_locus,
                            modes_eig=[asdict(m) for m in record.modes_eig],
                            modes_identified=[asdict(m) for m in record.modes_identified])
-        events = _events(record, writer, thresholds)
+        events = _events(record, writer, thresholds, tip_timing)
         positions = [int(np.searchsorted(t, e[0], "right")) for e in events]
         k = start = 0
         for stop in sorted(set(range(block, t.size, block)) | set(positions) | {t.size}):

@@ -17,9 +17,11 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
-from .mcap_writer import (METADATA_PARAMS, METADATA_RESULTS, TOPIC_BLADES, TOPIC_DAMPING,
-                          TOPIC_DAMPING_EIG, TOPICS, DampingThresholds)
-from .ros2_schemas import decode_joint_states, modal_labels, parse_qos_yaml
+from .mcap_writer import (METADATA_PARAMS, METADATA_RESULTS, METADATA_TIP_TIMING, TIP_TIMING_TOPICS,
+                          TOPIC_BLADES, TOPIC_DAMPING, TOPIC_DAMPING_EIG, TOPIC_TT_DEFLECTION,
+                          TOPIC_TT_ONCE_PER_REV, TOPIC_TT_TOA, TOPICS, DampingThresholds)
+from .ros2_schemas import (decode_float64_multiarrays, decode_joint_states, modal_labels,
+                           parse_qos_yaml, tip_timing_labels)
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -441,3 +443,92 @@ class _Converter:
             self.logger.log_identified(np.array(t), list(labels), np.array(d), np.array(f))
         self.logger.log_summary(_json(self.summary.results, "summary"))
         self.logger.finish()
+
+
+# ---------------------------------------------------------------- tip timing
+
+class NoTipTiming(TelemetryFormatError):
+    """A readable log without (complete) tip-timing data."""
+
+
+def read_tip_timing(path):
+    """The /tip_timing topics of an MCAP as a tiptiming.TipTimingData (exact_um None).
+
+    Revolutions are ordered by index; a revolution missing from any of the three topics is
+    dropped, and the data end at the first gap (analyses need consecutive revolutions).
+    ``NoTipTiming`` (one line) for a log without them."""
+    from ..tiptiming.probes import TipTimingData
+    summary = replay_summary(path)
+    missing = [t for t in TIP_TIMING_TOPICS if summary.topics.get(t) is None
+               or summary.topics[t].message_count == 0]
+    if missing:
+        raise NoTipTiming(f"{summary.path}: no tip-timing data (no {missing[0]} messages; "
+                          "the run was written without tip timing)")
+    for name, topic in TIP_TIMING_TOPICS.items():
+        info = summary.topics[name]
+        if (info.schema_name, info.message_encoding) != (topic.schema.name, "cdr"):
+            raise TelemetryFormatError(f"{summary.path}: {name} is {info.schema_name} "
+                                       f"({info.message_encoding}), expected "
+                                       f"{topic.schema.name} (cdr)")
+    meta = _tip_timing_meta(summary, path)
+    source, factory = _Source(path), DecoderFactory()
+    datas, decoders = {t: {} for t in TIP_TIMING_TOPICS}, {}
+    for channel, schema, message in source.messages(list(TIP_TIMING_TOPICS)):
+        if channel.topic not in decoders:
+            decoders[channel.topic] = _decoder(factory, schema)
+        datas[channel.topic][message.log_time] = message.data
+    if source.problem:
+        warnings.warn(f"{summary.path}: {source.problem}", TelemetryRecoveryWarning, stacklevel=2)
+    stamps = sorted(set.intersection(*(set(d) for d in datas.values())))
+    if not stamps:
+        raise NoTipTiming(f"{summary.path}: no revolution with all three tip-timing messages")
+    try:
+        arrays = {t: decode_float64_multiarrays([datas[t][s] for s in stamps], decoders[t])
+                  for t in TIP_TIMING_TOPICS}
+        probes, names = tip_timing_labels(arrays[TOPIC_TT_TOA][0])
+    except (ValueError, KeyError, IndexError, AttributeError) as exc:
+        raise TelemetryFormatError(f"{summary.path}: tip-timing messages unreadable "
+                                   f"({_describe(exc)})") from None
+    opr, toa, defl = (arrays[t][1] for t in (TOPIC_TT_ONCE_PER_REV, TOPIC_TT_TOA,
+                                             TOPIC_TT_DEFLECTION))
+    p, n = len(probes), len(names)
+    if (arrays[TOPIC_TT_DEFLECTION][0] != arrays[TOPIC_TT_TOA][0] or opr.shape[1] != 3
+            or toa.shape[1] != p * n):
+        raise TelemetryFormatError(f"{summary.path}: tip-timing topics of different layouts")
+    revs = {int(o[2]): (o, t.reshape(p, n), d.reshape(p, n)) for o, t, d in zip(opr, toa, defl)}
+    order = sorted(revs)
+    run = [order[0]]
+    for r in order[1:]:
+        if r != run[-1] + 1:
+            warnings.warn(f"{summary.path}: tip-timing revolutions {run[0]}..{run[-1]} used, "
+                          f"the data have a gap after them", TelemetryRecoveryWarning,
+                          stacklevel=2)
+            break
+        run.append(r)
+    pulses = np.array([revs[r][0][0] for r in run] + [revs[run[-1]][0][1]])
+    return TipTimingData(
+        np.asarray(probes), n, pulses, np.stack([revs[r][1] for r in run]),
+        np.stack([revs[r][2] for r in run]), meta["omega_0_rad_s"], meta["radius_m"],
+        meta["reference_rad"], meta)
+
+
+def _tip_timing_meta(summary, path) -> dict:
+    source = _Source(path)
+    meta = source.indexed_metadata() if source.summary is not None else None
+    if meta is None:
+        meta = {r.name: dict(r.metadata) for r in source.records() if isinstance(r, Metadata)}
+    raw = meta.get(METADATA_TIP_TIMING)
+    if raw is None:
+        raise TelemetryFormatError(f"{summary.path}: tip-timing topics without the "
+                                   f"'{METADATA_TIP_TIMING}' metadata (the rig's description)")
+    out = {}
+    for key, value in raw.items():
+        try:
+            out[key] = json.loads(value)
+        except ValueError:
+            out[key] = value
+    for key in ("omega_0_rad_s", "radius_m", "reference_rad"):
+        if not isinstance(out.get(key), (int, float)):
+            raise TelemetryFormatError(f"{summary.path}: '{METADATA_TIP_TIMING}' metadata lacks "
+                                       f"{key}")
+    return out

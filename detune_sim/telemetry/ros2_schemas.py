@@ -475,3 +475,51 @@ def modal_labels(dim_labels) -> list:
         raise ValueError(f"not a detune_sim modal damping layout: {list(dim_labels)}")
     names = dim_labels[1][len(MODE_PREFIX):]
     return names.split(",") if names else []
+
+
+# ---------------------------------------------------------------- tip-timing layouts
+
+PROBE_PREFIX = "probe_deg:"
+BLADE_PREFIX = "blade:"
+ONCE_PER_REV_QUANTITIES = "quantity:start_s,end_s,revolution"
+
+
+def tip_timing_layout(probes_deg, blade_names) -> list:
+    """MultiArrayLayout dims of a P x N (probe, blade) array: ``data[p * N + j]`` is probe p,
+    blade j; the probe angles (deg) ride in ``dim[0].label`` as ``probe_deg:<a0>,<a1>,...``,
+    the blade names in ``dim[1].label`` as ``blade:<name0>,...``."""
+    p, n = len(probes_deg), len(blade_names)
+    angles = ",".join(f"{float(a):.12g}" for a in probes_deg)
+    return [(PROBE_PREFIX + angles, p, p * n), (BLADE_PREFIX + ",".join(blade_names), n, n)]
+
+
+def tip_timing_labels(dim_labels) -> tuple:
+    """(probe angles in deg, blade names) from the dim labels of a tip-timing message."""
+    if (len(dim_labels) != 2 or not dim_labels[0].startswith(PROBE_PREFIX)
+            or not dim_labels[1].startswith(BLADE_PREFIX)):
+        raise ValueError(f"not a detune_sim tip-timing layout: {list(dim_labels)}")
+    angles = [float(a) for a in dim_labels[0][len(PROBE_PREFIX):].split(",")]
+    return angles, dim_labels[1][len(BLADE_PREFIX):].split(",")
+
+
+def once_per_rev_layout() -> list:
+    """Dims of a once-per-revolution message: [start time s, end time s, revolution index]."""
+    return [(ONCE_PER_REV_QUANTITIES, 3, 3)]
+
+
+def decode_float64_multiarrays(datas, decode) -> tuple:
+    """Float64MultiArray CDR messages of one layout -> (dim labels, data (n_messages, size)).
+
+    Messages of identical length and layout bytes (what TelemetryWriter writes) are read with
+    numpy at a fixed offset; anything else through ``decode`` (a generic decoder)."""
+    first = decode(datas[0])
+    labels = [d.label for d in first.layout.dim]
+    size = len(first.data)
+    head = len(datas[0]) - 8 * size
+    if size and all(len(d) == len(datas[0]) and d[:head] == datas[0][:head] for d in datas):
+        buf = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(len(datas), -1)
+        return labels, buf[:, head:].copy().view("<f8")
+    rows = [np.asarray(decode(d).data, dtype=float) for d in datas]
+    if any(r.size != size for r in rows):
+        raise ValueError("tip-timing messages of different sizes in one topic")
+    return labels, np.array(rows).reshape(len(datas), size)

@@ -1,0 +1,169 @@
+"""The virtual tip-timing rig's configuration: probes, rotor speed, noise, validated.
+
+``TipTimingConfig.from_dict`` is what a rotor file's ``[tip_timing]`` table goes through: every
+key is checked (unknown keys, types, ranges) and a bad one raises ``errors.BadInput`` with one
+line naming the key and its valid range.  ``parse_probes`` reads the command-line form
+``--tip-timing 0,37,95,162`` (probe angles, everything else at its default).
+
+Angles are casing angles in degrees, measured in the direction of rotation from the
+once-per-revolution sensor's reference; see ``probes`` for the geometry.
+"""
+from dataclasses import asdict, dataclass, fields
+
+import numpy as np
+
+from ..errors import BadInput
+
+DEFAULT_STATION = 0.9        # chords from the leading edge
+DEFAULT_RADIUS_M = 0.3
+DEFAULT_PER_REV = 7.3        # omega_0 in cycles per revolution (asynchronous: not an integer)
+MAX_PROBES = 16
+MAX_RAMP_PER_REV = 0.01      # |fractional speed change per revolution|
+MAX_MISSING = 0.5
+
+
+@dataclass(frozen=True)
+class TipTimingConfig:
+    """A tip-timing rig.
+
+    probes_deg: casing angles of the probes (deg, [0, 360), distinct, 1..16 of them).
+    station: chord station the probes look at (chords from the leading edge, [0, 1]).
+    radius_m: tip radius (m, > 0): deflection = radius x angle.
+    per_rev: rotor speed as omega_0 / Omega, the reference blade frequency in cycles per
+        revolution (> 0); or rev_per_s: the rotor speed in revolutions per second of the run's
+        seconds (> 0; then per_rev is None).
+    ramp_per_rev: linear speed ramp, fractional change of the speed per revolution
+        (Omega(t) = Omega_0 (1 + ramp f_0 t), f_0 = Omega_0 / 2 pi; |ramp| <= 0.01).
+    noise_um: probe noise as a tip deflection (micrometres, standard deviation, >= 0).
+    noise_us: arrival-time jitter (microseconds, standard deviation, >= 0); both add.
+    missing: probability that a pulse is missing ([0, 0.5]).
+    once_per_rev_deg: casing angle of blade 0 at the once-per-revolution pulse (deg); None:
+        half a blade pitch, so that no blade passes a probe at 0 deg at a revolution boundary.
+    seed: seed of the noise and the missing pulses (None: fresh entropy).
+    """
+
+    probes_deg: tuple = (0.0, 37.0, 95.0, 162.0)
+    station: float = DEFAULT_STATION
+    radius_m: float = DEFAULT_RADIUS_M
+    per_rev: float | None = DEFAULT_PER_REV
+    rev_per_s: float | None = None
+    ramp_per_rev: float = 0.0
+    noise_um: float = 0.0
+    noise_us: float = 0.0
+    missing: float = 0.0
+    once_per_rev_deg: float | None = None
+    seed: int | None = None
+
+    def __post_init__(self):
+        _check(self, "tip_timing")
+
+    @property
+    def n_probes(self) -> int:
+        return len(self.probes_deg)
+
+    def rotor_speed_rad_s(self, omega_0_rad_s: float) -> float:
+        """Omega_0 (rad/s) at the start of the run, for the blades' reference frequency."""
+        if self.rev_per_s is not None:
+            return 2.0 * np.pi * self.rev_per_s
+        return float(omega_0_rad_s) / self.per_rev
+
+    def reference_rad(self, n_blades: int) -> float:
+        """Casing angle (rad) of blade 0 at the once-per-revolution pulse."""
+        if self.once_per_rev_deg is None:
+            return np.pi / n_blades
+        return float(np.radians(self.once_per_rev_deg))
+
+    def as_dict(self) -> dict:
+        """JSON-ready fields (what ``from_dict`` reads back)."""
+        d = asdict(self)
+        d["probes_deg"] = list(self.probes_deg)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict, source: str = "tip_timing") -> "TipTimingConfig":
+        """A config from a mapping (a rotor file's ``[tip_timing]`` table); ``source`` prefixes
+        the messages, e.g. ``"rotor.toml [tip_timing]"``.  BadInput on any bad key."""
+        if not isinstance(d, dict):
+            raise BadInput(f"{source}: must be a table of keys, got {type(d).__name__}")
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise BadInput(f"{source}: unknown key {unknown[0]!r} (valid: {', '.join(sorted(known))})")
+        if "per_rev" in d and "rev_per_s" in d and d["per_rev"] is not None \
+                and d["rev_per_s"] is not None:
+            raise BadInput(f"{source}: give per_rev or rev_per_s, not both")
+        kw = dict(d)
+        if kw.get("rev_per_s") is not None:
+            kw["per_rev"] = None
+        if "probes_deg" in kw:
+            kw["probes_deg"] = _probe_list(kw["probes_deg"], f"{source}.probes_deg")
+        obj = cls.__new__(cls)
+        for f in fields(cls):
+            object.__setattr__(obj, f.name, kw.get(f.name, f.default))
+        _check(obj, source)
+        return obj
+
+
+def parse_probes(text: str, name: str = "--tip-timing") -> TipTimingConfig:
+    """``'0,37,95,162'`` -> a config with these probe angles (deg) and defaults for the rest."""
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        angles = [float(p) for p in parts]
+    except ValueError:
+        raise BadInput(f"{name}: probe angles are comma-separated degrees, e.g. 0,37,95,162; "
+                       f"got {text!r}") from None
+    return TipTimingConfig.from_dict({"probes_deg": angles}, name)
+
+
+def _probe_list(value, name) -> tuple:
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+        raise BadInput(f"{name} must be a list of 1..{MAX_PROBES} angles in [0, 360) deg, "
+                       f"got {value!r}")
+    return tuple(value)
+
+
+def _number(obj, key, source, lo=None, hi=None, *, lo_open=False, hi_open=False, none=False,
+            integer=False):
+    value = getattr(obj, key)
+    if value is None and none:
+        return
+    span = (f"{'(' if lo_open else '['}{'-inf' if lo is None else f'{lo:g}'}, "
+            f"{'inf' if hi is None else f'{hi:g}'}{')' if hi_open else ']'}")
+    want = "an integer" if integer else f"a number in {span}"
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+            or (integer and not float(value).is_integer()):
+        raise BadInput(f"{source}.{key} must be {want}{' or absent' if none else ''}, "
+                       f"got {value!r}")
+    v = float(value)
+    bad = (not np.isfinite(v) or (lo is not None and (v < lo or (lo_open and v == lo)))
+           or (hi is not None and (v > hi or (hi_open and v == hi))))
+    if bad:
+        raise BadInput(f"{source}.{key} must be in {span}, got {value!r}")
+    object.__setattr__(obj, key, int(v) if integer else v)
+
+
+def _check(obj: TipTimingConfig, source: str):
+    probes = _probe_list(obj.probes_deg, f"{source}.probes_deg")
+    if not 1 <= len(probes) <= MAX_PROBES:
+        raise BadInput(f"{source}.probes_deg must have 1..{MAX_PROBES} angles, got {len(probes)}")
+    angles = []
+    for a in probes:
+        if isinstance(a, bool) or not isinstance(a, (int, float, np.integer, np.floating)) \
+                or not np.isfinite(a) or not 0.0 <= a < 360.0:
+            raise BadInput(f"{source}.probes_deg must be angles in [0, 360) deg, got {a!r}")
+        angles.append(float(a))
+    if len(set(angles)) != len(angles):
+        raise BadInput(f"{source}.probes_deg must be distinct, got {angles}")
+    object.__setattr__(obj, "probes_deg", tuple(angles))
+    _number(obj, "station", source, 0.0, 1.0)
+    _number(obj, "radius_m", source, 0.0, None, lo_open=True)
+    _number(obj, "per_rev", source, 0.0, None, lo_open=True, none=True)
+    _number(obj, "rev_per_s", source, 0.0, None, lo_open=True, none=True)
+    if (obj.per_rev is None) == (obj.rev_per_s is None):
+        raise BadInput(f"{source}: give exactly one of per_rev (> 0) and rev_per_s (> 0)")
+    _number(obj, "ramp_per_rev", source, -MAX_RAMP_PER_REV, MAX_RAMP_PER_REV)
+    _number(obj, "noise_um", source, 0.0)
+    _number(obj, "noise_us", source, 0.0)
+    _number(obj, "missing", source, 0.0, MAX_MISSING)
+    _number(obj, "once_per_rev_deg", source, 0.0, 360.0, hi_open=True, none=True)
+    _number(obj, "seed", source, 0, None, none=True, integer=True)
