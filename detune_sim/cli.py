@@ -716,6 +716,7 @@ DELEGATED = {
     "study": ("detune_sim.studies.cli", "studies",
               "distributed studies on Dask: mistuning, stability maps, detuning optimisation"),
     "ros": ("ros_node.inspect", "ros", "inspect live ROS 2 topics: list, echo TOPIC"),
+    "btt": ("detune_sim.tiptiming.cli", "btt", "blade tip timing: flutter from virtual probes"),
 }
 
 
