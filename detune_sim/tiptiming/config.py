@@ -30,8 +30,8 @@ class TipTimingConfig:
     station: chord station the probes look at (chords from the leading edge, [0, 1]).
     radius_m: tip radius (m, > 0): deflection = radius x angle.
     per_rev: rotor speed as omega_0 / Omega, the reference blade frequency in cycles per
-        revolution (> 0); or rev_per_s: the rotor speed in revolutions per second of the run's
-        seconds (> 0; then per_rev is None).
+        revolution (> 0, default 7.3 when neither is given); or rev_per_s: the rotor speed in
+        revolutions per second of the run's seconds (> 0); not both.
     ramp_per_rev: linear speed ramp, fractional change of the speed per revolution
         (Omega(t) = Omega_0 (1 + ramp f_0 t), f_0 = Omega_0 / 2 pi; |ramp| <= 0.01).
     noise_um: probe noise as a tip deflection (micrometres, standard deviation, >= 0).
@@ -45,7 +45,7 @@ class TipTimingConfig:
     probes_deg: tuple = (0.0, 37.0, 95.0, 162.0)
     station: float = DEFAULT_STATION
     radius_m: float = DEFAULT_RADIUS_M
-    per_rev: float | None = DEFAULT_PER_REV
+    per_rev: float | None = None
     rev_per_s: float | None = None
     ramp_per_rev: float = 0.0
     noise_um: float = 0.0
@@ -89,12 +89,7 @@ class TipTimingConfig:
         unknown = sorted(set(d) - known)
         if unknown:
             raise BadInput(f"{source}: unknown key {unknown[0]!r} (valid: {', '.join(sorted(known))})")
-        if "per_rev" in d and "rev_per_s" in d and d["per_rev"] is not None \
-                and d["rev_per_s"] is not None:
-            raise BadInput(f"{source}: give per_rev or rev_per_s, not both")
         kw = dict(d)
-        if kw.get("rev_per_s") is not None:
-            kw["per_rev"] = None
         if "probes_deg" in kw:
             kw["probes_deg"] = _probe_list(kw["probes_deg"], f"{source}.probes_deg")
         obj = cls.__new__(cls)
@@ -159,8 +154,10 @@ def _check(obj: TipTimingConfig, source: str):
     _number(obj, "radius_m", source, 0.0, None, lo_open=True)
     _number(obj, "per_rev", source, 0.0, None, lo_open=True, none=True)
     _number(obj, "rev_per_s", source, 0.0, None, lo_open=True, none=True)
-    if (obj.per_rev is None) == (obj.rev_per_s is None):
-        raise BadInput(f"{source}: give exactly one of per_rev (> 0) and rev_per_s (> 0)")
+    if obj.per_rev is not None and obj.rev_per_s is not None:
+        raise BadInput(f"{source}: give per_rev (omega_0 per revolution) or rev_per_s, not both")
+    if obj.per_rev is None and obj.rev_per_s is None:
+        object.__setattr__(obj, "per_rev", DEFAULT_PER_REV)
     _number(obj, "ramp_per_rev", source, -MAX_RAMP_PER_REV, MAX_RAMP_PER_REV)
     _number(obj, "noise_um", source, 0.0)
     _number(obj, "noise_us", source, 0.0)
