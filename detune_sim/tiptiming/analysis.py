@@ -52,6 +52,7 @@ from ..errors import BadInput, ComputationFailed
 
 MIN_REVOLUTIONS = 8          # see check_record
 DETECT_REVOLUTIONS = 16      # first detection window
+NOISE_BLOCK = 4             # revolutions per block of the noise-floor estimate
 OVERSAMPLE = 4               # frequency grid points per resolution 2 pi / (omega_0 T)
 DETECTION_THRESHOLD = 40.0   # a term's LS power over the noise variance (chi^2_2: mean 2;
                              # the largest of ~1e4 noise-only cells ~ 2 ln 1e4 = 18)
@@ -309,6 +310,19 @@ def _periodogram(s: Samples, resid: np.ndarray, m: int, nu: np.ndarray) -> np.nd
     return np.where(det > 1e-9 * np.maximum(cc * ss, 1e-300), power, 0.0)
 
 
+def _noise_floor(s: Samples, fit) -> float:
+    """The noise variance: the smallest mean-square residual over blocks of NOISE_BLOCK
+    revolutions (the residual of the whole window still holds the terms not yet found, which
+    would raise the threshold above them: a decay's strongly damped modes, a flutter's early
+    revolutions), never above the whole window's."""
+    scale = s.size / max(fit.dof, 1)
+    blocks = (s.rev - s.rev.min()) // NOISE_BLOCK
+    sums = np.bincount(blocks, fit.residual ** 2)
+    counts = np.bincount(blocks)
+    full = counts >= 0.5 * counts.max()
+    return float(min(fit.noise_var, scale * np.min(sums[full] / counts[full])))
+
+
 def _grid(s: Samples, band) -> np.ndarray:
     span = s.t.max() - s.t.min()
     step = 2 * np.pi / (OVERSAMPLE * span)
@@ -322,7 +336,7 @@ def _detect(s: Samples, terms: list, band, max_terms: int) -> list:
     fit = fit_terms(s, terms)
     strongest = 0.0
     while len(fit.terms) < max_terms and fit.dof > 0:
-        noise = fit.noise_var
+        noise = _noise_floor(s, fit)
         best = (0.0, None, None)
         for m in range(s.n_blades):
             power = _periodogram(s, fit.residual, m, grid)
@@ -532,6 +546,30 @@ def _prune(s: Samples, fit: Fit) -> Fit:
     return fit
 
 
+NONLINEAR_WARNING = 0.01     # relative second-order term of the probes' view
+
+
+def _nonlinearity_warning(data) -> list:
+    """A warning when the twist the deflections imply makes the probes' view nonlinear
+    (second order alpha tan(xi), probes.TipSection), if the log says the section."""
+    from .probes import TipSection
+    c = data.config
+    try:
+        section = TipSection(float(c["chord_m"]), float(c["x0"]), float(c["stagger_deg"]))
+        gain = abs(section.gain(float(c["station"])))
+    except (KeyError, TypeError, ValueError):
+        return []
+    if gain == 0:
+        return []
+    alpha = 1e-6 * np.nanmax(np.abs(data.deflection_um)) / gain
+    level = alpha * np.tan(np.radians(section.stagger_deg))
+    if level <= NONLINEAR_WARNING:
+        return []
+    return [f"deflections up to {np.nanmax(np.abs(data.deflection_um)):.4g} um (twist "
+            f"{alpha:.3g} rad if torsion): the probes' view is nonlinear by ~{100 * level:.2g} % "
+            "there; products of modes appear (flagged harmonic) and d may be biased"]
+
+
 def _verdict(s, fit, modes, data, band, layout) -> TipTimingResult:
     rho = float(np.mean(2 * np.pi * data.rev_per_s) / data.omega_0_rad_s)
     common = dict(revolutions=data.revolutions, n_blades=data.n_blades,
@@ -546,7 +584,7 @@ def _verdict(s, fit, modes, data, band, layout) -> TipTimingResult:
                                f"({DETECTION_THRESHOLD:g} noise variances)", **common)
     k = max(real, key=lambda i: modes[i].damping)
     least = modes[k]
-    warnings = []
+    warnings = _nonlinearity_warning(data)
     alternatives = _alternatives(s, fit, k, rho, band)
     if alternatives:
         alt = alternatives[0]
