@@ -101,9 +101,11 @@ def _sweeps(case, seeds):
             runs = [_point(record, eig, p["probes"], p["noise_um"], p["revolutions"], s)
                     for s in range(seeds)]
             rows.append(_summary(runs))
+            err = rows[-1]["damping_error_rms"]
             print(f"{case:8s} {name:11s} P={len(p['probes'])} noise={p['noise_um']:4g} "
-                  f"R={p['revolutions']:3d}: right {rows[-1]['right']}/{seeds}, "
-                  f"d err {rows[-1]['damping_error_rms']:.2g}", flush=True)
+                  f"R={p['revolutions']:3d}: right {rows[-1]['right']}/{seeds}, d err "
+                  f"{'-' if err is None else f'{err:.2g}'}, verdicts {rows[-1]['verdicts']}",
+                  flush=True)
         out[name] = rows
     return {"eig": {"label": eig.label, "damping": eig.damping, "frequency": eig.frequency},
             "tolerance": max(0.1 * abs(eig.damping), 2e-4), "sweeps": out}

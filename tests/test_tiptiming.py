@@ -332,3 +332,19 @@ def test_btt_analyse_refuses_a_layout_that_aliases(tmp_path, unstable_run, capsy
     assert cli.main(["btt", "analyse", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert "cannot resolve the nodal diameter" in err and "\n" not in err
+
+
+def test_btt_analyse_without_a_verdict_exits_4(tmp_path, capsys):
+    """A barely growing wave in heavy noise, written by TelemetryWriter alone: the estimates
+    are printed, then one line saying why there is no verdict."""
+    from detune_sim.telemetry.mcap_writer import TelemetryWriter, tip_timing_metadata
+    data = _analytic([(1, 2e-5 + 1.004j, 30.0)], revolutions=12, noise=20.0)
+    data.config = {"probes_deg": list(data.probes_deg)}
+    path = tmp_path / "noisy.mcap"
+    with TelemetryWriter(path, N, moment_unit="C_M",
+                         tip_timing=tip_timing_metadata(data)) as writer:
+        writer.write_tip_timing(data.once_per_rev_s, data.toa_s, data.deflection_um)
+    assert cli.main(["btt", "analyse", str(path), "--json"]) == 4
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["verdict"]["stable"] is None
+    assert captured.err.strip().startswith("detune-sim btt: error: no verdict: d =")

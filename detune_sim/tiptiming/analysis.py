@@ -250,15 +250,16 @@ def _project(s: Samples, xd: np.ndarray, ms, lam) -> _Projection:
     return _Projection(a - 1j * b, resid, 0.5 * (jtj + jtj.T), -(deriv.T @ resid))
 
 
-LM_STEPS = 200
+LM_STEPS = 200               # final fit
+LM_STEPS_STAGE = 40          # detection and window stages (the next stage goes on from here)
 
 
 def _levenberg_marquardt(evaluate, theta, tight: bool):
     """Minimise the residual's RSS over theta (Levenberg-Marquardt on the normal equations)."""
-    tol = 1e-14 if tight else 1e-9
+    tol = 1e-14 if tight else 1e-7
     cur = evaluate(theta)
     mu = 1e-3
-    for _ in range(LM_STEPS):
+    for _ in range(LM_STEPS if tight else LM_STEPS_STAGE):
         diag = np.maximum(np.diag(cur.jtj), 1e-300)
         step = -_solve_gram(cur.jtj + mu * np.diag(diag), cur.jtr)
         new_theta = theta + step
@@ -294,20 +295,29 @@ def fit_terms(s: Samples, terms: list, *, tight: bool = False) -> Fit:
 
 # ---------------------------------------------------------------- detection
 
-def _periodogram(s: Samples, resid: np.ndarray, m: int, nu: np.ndarray) -> np.ndarray:
-    """Least-squares power of one term (wave m, frequency nu, no growth) in the residual."""
-    e = np.exp(1j * (np.outer(nu, s.t) + (2 * np.pi * m / s.n_blades) * s.blade))
-    c, sn = e.real, e.imag
-    xc, xs = c @ resid, sn @ resid
-    gc = np.add.reduceat(c, s.starts, axis=1)
-    gs = np.add.reduceat(sn, s.starts, axis=1)
-    cc = np.einsum("ij,ij->i", c, c) - (gc * gc / s.counts).sum(axis=1)
-    ss = np.einsum("ij,ij->i", sn, sn) - (gs * gs / s.counts).sum(axis=1)
-    cs = np.einsum("ij,ij->i", c, sn) - (gc * gs / s.counts).sum(axis=1)
+def _periodograms(s: Samples, resid: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """Least-squares power of one term (wave m, frequency nu, no growth) in the residual, for
+    every wave m at once (N, Q): exp(i (nu t + j sigma_m)) = exp(i nu t) exp(i j sigma_m), so
+    sums over the samples are sums over (probe, blade) groups of sums of exp(i nu t)."""
+    e = np.exp(1j * np.outer(nu, s.t))                          # (Q, S)
+    a = np.add.reduceat(e * resid, s.starts, axis=1)            # (Q, G): sum r e^{i nu t}
+    b = np.add.reduceat(e * e, s.starts, axis=1)                # sum e^{2 i nu t}
+    c = np.add.reduceat(e, s.starts, axis=1)                    # sum e^{i nu t}
+    blade = s.blade[s.starts]
+    ph = np.exp(2j * np.pi * np.outer(blade, np.arange(s.n_blades)) / s.n_blades)   # (G, N)
+    z = a @ ph                                                  # (Q, N): sum r e^{i theta}
+    w = b @ (ph * ph)                                           # sum e^{2 i theta}
+    g = c[:, :, None] * ph[None]                                # (Q, G, N) group sums
+    inv = 1.0 / s.counts[None, :, None]
+    gc, gs = g.real, g.imag
+    cc = 0.5 * (s.size + w.real) - (gc * gc * inv).sum(axis=1)
+    ss = 0.5 * (s.size - w.real) - (gs * gs * inv).sum(axis=1)
+    cs = 0.5 * w.imag - (gc * gs * inv).sum(axis=1)
+    xc, xs = z.real, z.imag
     det = cc * ss - cs * cs
     with np.errstate(divide="ignore", invalid="ignore"):
         power = (ss * xc * xc - 2 * cs * xc * xs + cc * xs * xs) / det
-    return np.where(det > 1e-9 * np.maximum(cc * ss, 1e-300), power, 0.0)
+    return np.where(det > 1e-9 * np.maximum(cc * ss, 1e-300), power, 0.0).T
 
 
 def _noise_floor(s: Samples, fit) -> float:
@@ -338,22 +348,20 @@ def _detect(s: Samples, terms: list, band, max_terms: int) -> list:
     while len(fit.terms) < max_terms and fit.dof > 0:
         noise = _noise_floor(s, fit)
         best = (0.0, None, None)
-        for m in range(s.n_blades):
-            power = _periodogram(s, fit.residual, m, grid)
-            for t in fit.terms:       # not again where a term of this wave already is
-                if t.m == m:
-                    power[np.abs(grid - t.lam.imag) < 2 * step] = 0.0
-            i = int(np.argmax(power))
-            if power[i] > best[0]:
-                best = (power[i], m, i)
+        powers = _periodograms(s, fit.residual, grid)
+        for t in fit.terms:           # not again where a term of this wave already is
+            powers[t.m, np.abs(grid - t.lam.imag) < 2 * step] = 0.0
+        m, i = np.unravel_index(int(np.argmax(powers)), powers.shape)
+        if powers[m, i] > 0:
+            best = (powers[m, i], int(m), int(i))
         strongest = max(strongest, best[0])
         if best[1] is None or best[0] < max(DETECTION_THRESHOLD * noise,
                                             DYNAMIC_RANGE * strongest):
             break
         _, m, i = best
-        power = _periodogram(s, fit.residual, m, grid[max(i - 1, 0):i + 2])
+        power = powers[m, max(i - 1, 0):i + 2]
         nu = grid[i]
-        if power.size == 3 and power[0] + power[2] - 2 * power[1] < 0:   # parabolic peak
+        if i > 0 and power.size == 3 and power[0] + power[2] - 2 * power[1] < 0:  # parabola
             nu += 0.5 * step * (power[0] - power[2]) / (power[0] + power[2] - 2 * power[1])
         fit = fit_terms(s, fit.terms + [Term(m, complex(0.0, nu))])
     return fit.terms
