@@ -449,9 +449,10 @@ def _modes(s: Samples, fit: Fit) -> list:
         part = (c * e[:, k]).real
         ibpa = float(wrap_deg(360.0 * term.m / n))
         nd = int(round(ibpa * n / 360.0))
+        a0, a1 = abs(c) * np.exp(np.clip(term.lam.real * np.array([t0, t1]), -MAX_EXPONENT,
+                                         MAX_EXPONENT))
         out.append(TipMode(ibpa, nd, term.lam.imag, term.lam.real, float(std[2 * k + 1]),
-                           float(std[2 * k]), float(abs(c) * np.exp(term.lam.real * t0)),
-                           float(abs(c) * np.exp(term.lam.real * t1)),
+                           float(std[2 * k]), float(a0), float(a1),
                            float(part @ part / fit.noise_var),
                            wave_direction(np.radians(ibpa))))
     return out

@@ -13,7 +13,9 @@ from ..ranges import parse_values
 
 def add_parser(sub):
     btt = sub.add_parser("btt", help="blade tip timing: flutter from virtual probes",
-                         description="Blade tip timing (README 'Tip timing').")
+                         description="Blade tip timing: the geometry and the method are in "
+                                     "the docstrings of detune_sim/tiptiming/probes.py and "
+                                     "analysis.py.")
     bsub = btt.add_subparsers(dest="btt", required=True)
     p = bsub.add_parser("analyse", help="flutter modes and verdict from a log's tip-timing data",
                         description="Asynchronous response frequency, interblade phase and "
