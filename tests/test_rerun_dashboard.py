@@ -1,5 +1,8 @@
 """The Rerun dashboard read back with Rerun's own reader (rerun.chunk.RrdReader, rerun-sdk 0.41):
-the tau timeline, the verdict text, the rotor geometry and the default timeline of the blueprint."""
+the tau timeline, the verdict text, the rotor geometry, and the blueprint as a user reads it:
+the timeline, titles that fit, the drawn plots' axes in tau, the blades' colours, the moment
+scaled to the response, unstable modes in red, the whole rotor and root locus in view, the run
+parameters beside the verdict."""
 import math
 
 import numpy as np
@@ -9,8 +12,9 @@ from rerun.chunk import RrdReader
 
 from detune_sim.record import ModeEstimate, SimulationRecord
 from detune_sim.telemetry import write_rrd
-from detune_sim.telemetry.rerun_log import (_WAVE_POINTS, TAU, TAU_TICKS, RerunLogger,
-                                            open_recording, summary_modes, verdict_markdown)
+from detune_sim.telemetry.rerun_log import (_WAVE_POINTS, PLOT_H, PLOT_W, TAU, TITLE_MAX,
+                                            RerunLogger, open_recording, summary_modes,
+                                            verdict_markdown)
 
 N = 8
 LABELS = ["beta=+0/1", "beta=+45/1", "beta=-45/1"]
@@ -52,6 +56,12 @@ def static_text(chunks, entity):
     return batch.column("TextDocument:text").flatten()[0].as_py()
 
 
+def tau_s(batch):
+    """A chunk's tau column (a duration: one timeline second per tau) in tau."""
+    assert batch.schema.field(TAU).type == pa.duration("ns")
+    return batch.column(TAU).cast(pa.int64()).to_numpy() * 1e-9
+
+
 def time_panel_timeline(blueprint):
     return blueprint["/time_panel"][-1].column("TimePanelBlueprint:timeline").flatten()[0].as_py()
 
@@ -67,12 +77,15 @@ def test_tau_timeline_and_default_view(dashboard):
     record, (chunks, blueprint) = dashboard
     batches = [b for b, static in chunks["/blades/angle/blade_00"] if not static]
     tau = np.concatenate([b.column(TAU).cast(pa.int64()).to_numpy() for b in batches])
-    np.testing.assert_array_equal(np.sort(tau), np.rint(record.tau * TAU_TICKS))
+    np.testing.assert_array_equal(np.sort(tau), np.rint(record.tau * 1e9))
+    assert all(b.schema.field(TAU).type == pa.duration("ns") for b in batches)
     sim = np.concatenate([b.column("sim_time").cast(pa.int64()).to_numpy() for b in batches])
     np.testing.assert_array_equal(np.sort(sim), np.rint(record.time_s * 1e9))
     identified = [e for e in chunks if e.startswith("/damping/identified/")]
     assert identified
     for entity in ["/rotor/blades", "/rotor/wave", "/root_locus/plane/identified"] + identified:
+        assert all(TAU in b.schema.names for b, static in chunks[entity] if not static)
+    for entity in ("/plots/angle/cursor", "/plots/moment/cursor", "/plots/damping/cursor"):
         assert all(TAU in b.schema.names for b, static in chunks[entity] if not static)
     assert time_panel_timeline(blueprint) == TAU        # no chord/speed given: tau
 
@@ -83,8 +96,8 @@ def test_real_seconds_default_when_scales_are_given(tmp_path):
     chunks, blueprint = read(write_rrd(record, tmp_path / "scaled.rrd"))
     assert time_panel_timeline(blueprint) == "sim_time"
     batch = [b for b, s in chunks["/blades/angle/blade_03"] if not s][0]
-    tau = batch.column(TAU).cast(pa.int64()).to_numpy()
-    np.testing.assert_array_equal(tau, np.rint(record.tau[:tau.size] * TAU_TICKS))
+    tau = tau_s(batch)
+    np.testing.assert_allclose(tau, record.tau[:tau.size], atol=1e-9)
 
 
 def test_verdict_text(dashboard):
@@ -123,7 +136,7 @@ def test_rotor_geometry(dashboard):
     assert np.all(radii >= 0.04)                                          # and thick
     # coloured by the sign of the angle: red > 0, blue < 0
     colors = frames[-1].column("LineStrips2D:colors")[-1].as_py()
-    tau_last = frames[-1].column(TAU).cast(pa.int64()).to_numpy()[-1] / TAU_TICKS
+    tau_last = tau_s(frames[-1])[-1]
     angle = record.angle[np.argmin(np.abs(record.tau - tau_last))]
     rgba = [((c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255) for c in colors]
     for a, (r, g, b) in zip(angle, rgba):
@@ -134,7 +147,7 @@ def test_rotor_geometry(dashboard):
     assert np.ptp(np.unwrap(np.array(stagger) - 2 * np.pi * np.arange(N) / N)) > math.radians(20)
     last = [b for b, s in chunks["/rotor/wave"] if not s][-1]
     curve = np.array(last.column("LineStrips2D:strips")[-1].as_py()[-1])
-    tau_wave = last.column(TAU).cast(pa.int64()).to_numpy()[-1] / TAU_TICKS
+    tau_wave = tau_s(last)[-1]
     angle = record.angle[np.argmin(np.abs(record.tau - tau_wave))]
     assert len(curve) == _WAVE_POINTS + 1 and np.all(curve[0] == curve[-1])   # closed
     at_blades = np.hypot(*curve[:-1:_WAVE_POINTS // N].T)    # the curve through the blades:
@@ -161,8 +174,172 @@ def test_logger_public_methods_and_summary(tmp_path):
     chunks, blueprint = read(path)
     assert "p-k +1.200e-03" in static_text(chunks, "/verdict")
     assert time_panel_timeline(blueprint) == "sim_time"     # seconds_per_tau != 1: seconds
-    tau = [b for b, s in chunks["/blades/angle/blade_00"] if not s][0].column(TAU)
-    assert tau.cast(pa.int64()).to_numpy()[-1] == round(t[-1] / 2.0 * TAU_TICKS)
+    tau = tau_s([b for b, s in chunks["/blades/angle/blade_00"] if not s][0])
+    assert tau[-1] == pytest.approx(t[-1] / 2.0, abs=1e-9)
     eig = [b for b, s in chunks["/root_locus/plane/eig"] if s][-1]
     labels = eig.column("Points2D:labels").flatten().to_pylist()
     assert [x for x in labels if x] == ["beta=+45/1"]
+
+
+# ---------------------------------------------------------------- the blueprint as a user reads it
+
+def views(blueprint):
+    """{view entity: {'name', 'class', 'origin'}} and {view entity/property: last batch}."""
+    out, props = {}, {}
+    for entity, batches in blueprint.items():
+        b = batches[-1]
+        if "ViewBlueprint:display_name" in b.schema.names:
+            out[entity] = {"name": b.column("ViewBlueprint:display_name").flatten()[0].as_py(),
+                           "class": b.column("ViewBlueprint:class_identifier").flatten()[0].as_py(),
+                           "origin": b.column("ViewBlueprint:space_origin").flatten()[0].as_py()}
+        props[entity] = b
+    return out, props
+
+
+def view_of(blueprint, origin, cls="2D"):
+    found, props = views(blueprint)
+    (entity,) = [e for e, v in found.items() if v["origin"] == origin and v["class"] == cls]
+    return entity, found[entity], props
+
+
+def static_batch(chunks, entity):
+    """The entity's latest static row (a later log replaces an earlier one)."""
+    b = [b for b, static in chunks[entity] if static][-1]
+    return b.slice(b.num_rows - 1)
+
+
+def labels_of(chunks, entity):
+    return static_batch(chunks, entity).column("Points2D:labels").flatten().to_pylist()
+
+
+def rgb(packed):
+    return ((packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255)
+
+
+def colours_of(chunks, entity, component="LineStrips2D:colors"):
+    return [rgb(c) for c in static_batch(chunks, entity).column(component).flatten().to_pylist()]
+
+
+def test_titles_fit_and_panels(dashboard):
+    """Every view's title is short enough for its panel; side panels collapsed; the run
+    parameters sit beside the verdict (top row), not squeezed under the plots."""
+    _, (chunks, blueprint) = dashboard
+    found, props = views(blueprint)
+    assert len(found) >= 9
+    for v in found.values():
+        assert 0 < len(v["name"]) <= TITLE_MAX, v["name"]
+    assert props["/time_panel"].column("TimePanelBlueprint:state").to_pylist()[-1] == [2]
+    for panel in ("/blueprint_panel", "/selection_panel"):
+        assert props[panel].column("PanelBlueprint:state").to_pylist()[-1] == [2]   # collapsed
+    verdict = next(e for e, v in found.items() if v["origin"] == "/verdict")
+    params = next(e for e, v in found.items() if v["origin"] == "/run/params")
+    rows = [b for e, b in props.items() if e.startswith("/container/")
+            and "ContainerBlueprint:contents" in b.schema.names
+            and {verdict.lstrip("/"), params.lstrip("/")}
+            <= set(b.column("ContainerBlueprint:contents").flatten().to_pylist())]
+    assert rows, "the run parameters are not in the verdict's row"
+    text = static_text(chunks, "/run/params")
+    assert text.count("\n|") >= 6 and max(len(line) for line in text.splitlines()) < 160
+
+
+def test_drawn_plots_read_in_tau(dashboard):
+    """The time plots' axis values are tau (0 .. the run's end), not thousandths; the axis says
+    tau; the cursor spans the box."""
+    record, (chunks, blueprint) = dashboard
+    for name in ("angle", "moment", "damping"):
+        labels = labels_of(chunks, f"/plots/{name}/axes/values")
+        names = labels_of(chunks, f"/plots/{name}/axes/names")
+        assert any(n.startswith("tau") for n in names)
+        positions = static_batch(chunks, f"/plots/{name}/axes/values").column(
+            "Points2D:positions").flatten().to_pylist()
+        xs = [float(t) for t, (x, y) in zip(labels, positions) if y > PLOT_H]   # below the box
+        assert min(xs) == 0 and 0.5 * record.tau[-1] <= max(xs) <= record.tau[-1]
+        _, view, props = view_of(blueprint, f"/plots/{name}")
+        bounds = props[f"{_}/VisualBounds2D"].column("VisualBounds2D:range").to_pylist()[-1][0]
+        assert bounds["x_range"][0] < 0 and bounds["x_range"][1] > PLOT_W
+        assert bounds["y_range"][0] < 0 and bounds["y_range"][1] > PLOT_H + 0.3
+        cursor = [b for b, s in chunks[f"/plots/{name}/cursor"] if not s][-1]
+        line = cursor.column("LineStrips2D:strips")[-1].as_py()[0]
+        assert [p[1] for p in line] == [0.0, PLOT_H] and 0 <= line[0][0] <= PLOT_W
+
+
+def test_blade_colours_tie_plots_to_rotor(dashboard):
+    """One distinct colour per blade: its drawn line, its interactive series and its number in
+    the rotor view; the angle plot has a legend of blade numbers in those colours."""
+    _, (chunks, _) = dashboard
+    rotor = colours_of(chunks, "/rotor/labels", "Points2D:colors")
+    assert len(set(rotor)) == N
+    for j in range(N):
+        name = f"blade_{j:02d}"
+        assert colours_of(chunks, f"/plots/angle/series/{name}/b0000") == [rotor[j]]
+        assert colours_of(chunks, f"/plots/moment/series/{name}/b0000") == [rotor[j]]
+        assert colours_of(chunks, f"/blades/angle/{name}", "SeriesLines:colors") == [rotor[j]]
+    legend = dict(zip(labels_of(chunks, "/plots/angle/axes/notes"),
+                      colours_of(chunks, "/plots/angle/axes/notes", "Points2D:colors")))
+    assert all(legend[f"{j:02d}"] == rotor[j] for j in range(N))
+
+
+def test_damping_plot_zero_line_and_unstable_red(dashboard):
+    """A zero line; the unstable model mode (+1e-3) red, the stable ones not; the asinh axis
+    labels 0 and +-1e-3 so d = +1e-3 reads apart from 0; the unstable mode labelled."""
+    _, (chunks, blueprint) = dashboard
+    assert "/plots/damping/axes/zero" in chunks
+    for label, d in zip(LABELS, [-0.004, 0.001, -0.002]):
+        entity = "/plots/damping/series/eig/" + label.replace("=", "\\=").replace(
+            "+", "\\+").replace("/", "\\/")
+        (r, g, b), = colours_of(chunks, entity)
+        assert (r > 150 and r > 2 * g and r > 2 * b) == (d > 0), (label, (r, g, b))
+    ticks = labels_of(chunks, "/plots/damping/axes/values")
+    assert {"0", "+1e-3", "-1e-3"} <= set(ticks)
+    positions = static_batch(chunks, "/plots/damping/axes/values").column(
+        "Points2D:positions").flatten().to_pylist()
+    y = {t: p[1] for t, p in zip(ticks, positions)}
+    assert y["0"] - y["+1e-3"] > 0.1 * PLOT_H             # +1e-3 drawn well above zero
+    notes = labels_of(chunks, "/plots/damping/axes/notes")
+    assert any(n.startswith("beta=+45/1 +1.0e-03") for n in notes)
+    assert any("red" in n and "unstable" in n for n in notes)
+    _, view, props = view_of(blueprint, "/damping", "TimeSeries")     # interactive: no legend
+    assert props[f"{_}/PlotLegend"].column("PlotLegend:visible").to_pylist()[-1] == [False]
+
+
+def test_rotor_and_locus_wholly_in_view(dashboard):
+    """Every blade number and key label lies inside the rotor view's bounds (with room for
+    the label's box); the root locus has axis values and a key for every line and marker."""
+    _, (chunks, blueprint) = dashboard
+    entity, _, props = view_of(blueprint, "/rotor")
+    bounds = props[f"{entity}/VisualBounds2D"].column("VisualBounds2D:range").to_pylist()[-1][0]
+    for part in ("labels", "key"):
+        pts = np.array(static_batch(chunks, f"/rotor/{part}").column(
+            "Points2D:positions").flatten().to_pylist())
+        assert np.all(np.abs(pts[:, 1]) + 0.2 <= bounds["y_range"][1])
+        assert np.all(np.abs(pts[:, 0]) + 0.2 <= bounds["x_range"][1])
+    values = labels_of(chunks, "/root_locus/axes/values")
+    assert len(values) >= 5 and all(float(v) == float(v) for v in values)     # numbers
+    key = " ".join(labels_of(chunks, "/root_locus/axes/notes"))
+    for what in ("model modes", "identified", "design point", "red line: d = 0",
+                 "orange line: warn"):
+        assert what in key
+    entity, _, props = view_of(blueprint, "/root_locus")
+    b = props[f"{entity}/VisualBounds2D"].column("VisualBounds2D:range").to_pylist()[-1][0]
+    frame = np.array(static_batch(chunks, "/root_locus/axes/frame").column(
+        "LineStrips2D:strips")[0].as_py()[0])
+    assert b["x_range"][0] < frame[:, 0].min() and frame[:, 0].max() < b["x_range"][1]
+    assert b["y_range"][0] < frame[:, 1].min() and frame[:, 1].max() < b["y_range"][1]
+
+
+def test_moment_scaled_to_the_response_spike_clipped(tmp_path):
+    """A t = 0 spike 20 x the response: the interactive axis and the drawn box are scaled to the
+    response, the spike's strip is clipped at the frame, and the plot says so."""
+    record = make_record()
+    record.moment[:3] = 20 * np.abs(record.moment).max()
+    chunks, blueprint = read(write_rrd(record, tmp_path / "spike.rrd"))
+    late = np.abs(record.moment[record.tau >= 1.0]).max()
+    entity, view, props = view_of(blueprint, "/blades/moment", "TimeSeries")
+    lo, hi = props[f"{entity}/ScalarAxis"].column("ScalarAxis:range").to_pylist()[-1][0]
+    assert hi == pytest.approx(1.1 * late) and lo == -hi
+    _, drawn, _ = view_of(blueprint, "/plots/moment")
+    assert "spike clipped" in drawn["name"]
+    strip = np.array(static_batch(chunks, "/plots/moment/series/blade_00/b0000").column(
+        "LineStrips2D:strips")[0].as_py()[0])
+    assert np.abs(strip[:, 1]).max() <= hi * (1 + 1e-6)
+    assert any("spike" in n and "clipped" in n for n in labels_of(chunks, "/plots/moment/axes/notes"))
