@@ -2,9 +2,21 @@
 
 Every figure stands alone: a title with the parameter set (and case, k, phase where it applies),
 units on every axis, the paper's unstable ranges as labelled bars (one row per case, so two cases
-never overlap), the paper's design-point claims as markers, and labels only on the least-stable
-modes of a root locus (placed where they overlap no other label; tests/test_plots.py checks it; a label that finds no
-free place is left out).
+never overlap; "stable over the range" a hatched bar), the paper's design-point claims as
+markers, and labels only on the least-stable modes of a root locus (placed where they overlap no
+other label; a label that finds no free place is left out).  tests/test_plots.py checks that
+every text lies inside its figure, that no two texts overlap and that none is smaller than
+MIN_FONT points.
+
+One phase convention in every figure, named on it: the phase of blade 1 relative to blade 0,
+phi = arg(alpha_1 / alpha_0) (PHASE), the paper's; on a tuned rotor it is the interblade phase
+angle sigma of conventions.py.  A root locus labels each case's least-stable mode with it, and
+on a tuned rotor the next least-stable ones too (their phi is their sigma); a detuned rotor's
+other modes mix two travelling waves and their phi needs the mode shape, which the root locus
+does not carry (RootLocus.adjacent_phase_deg, when a locus has it, labels them as well).
+
+Damping axes: symlog, linear within +-LINTHRESH, every decade labelled on both sides of zero,
+the unstable side (d > 0) shaded.
 """
 from pathlib import Path
 
@@ -14,19 +26,41 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from matplotlib.patches import Patch  # noqa: E402
+from matplotlib.ticker import FixedLocator, FuncFormatter  # noqa: E402
+
 from .cases import CASES, DESIGN_K  # noqa: E402
 from .reproduce import PAPER  # noqa: E402
 
 COLORS = {1: "tab:blue", 2: "tab:orange", 3: "tab:green", 4: "tab:red", 5: "tab:purple"}
 LABELLED = 3          # root-locus labels: the least-stable modes of each case
 D_AXIS = "damping d (paper eq. 8; > 0 unstable)"
-LINTHRESH = 2e-3      # symlog: linear within +-2e-3 (the window near zero), compressed beyond
+LINTHRESH = 1e-3      # symlog: linear within +-1e-3 (the window near zero), a decade per unit beyond
+MIN_FONT = 7.0        # no text smaller (points); tests/test_plots.py checks it
+PHASE = "φ = arg(α₁/α₀), blade 1 relative to blade 0"   # the figures' one phase convention
+UNSTABLE_SHADE = dict(color="tab:red", alpha=0.07, lw=0, zorder=0)
+
+
+def _tuned(number) -> bool:
+    c = CASES[number]
+    return not (c.spacing or c.frequency)
 
 
 def _design_phase(case):
-    """The phase the paper quotes for the design point and the model's value of it (deg)."""
-    c = CASES[case.case]
-    return case.design.adjacent_phase_deg if (c.spacing or c.frequency) else case.design.ibpa_deg
+    """phi of the design point's least-stable mode (deg): the paper's phase."""
+    return case.design.ibpa_deg if _tuned(case.case) else case.design.adjacent_phase_deg
+
+
+def _locus_phases(case):
+    """{mode index: phi (deg)} for the modes whose phi is known: every mode when the locus
+    carries adjacent_phase_deg or the rotor is tuned (phi = sigma), else the least stable."""
+    loc = case.locus
+    phi = getattr(loc, "adjacent_phase_deg", None)
+    if phi is None and _tuned(case.case):
+        phi = loc.ibpa_deg
+    if phi is not None:
+        return {i: float(x) for i, x in enumerate(np.asarray(phi, float))}
+    return {int(loc.least_stable_index): _design_phase(case)}
 
 
 OFFSETS = [(dx * r, dy * r) for r in (1, 1.8, 2.7, 3.8)
@@ -39,20 +73,21 @@ def _locus(ax, case, requests):
     loc = case.locus
     color = COLORS[case.case]
     ax.scatter(loc.frequency, loc.damping, s=22, color=color, label=f"case {case.case}", zorder=3)
-    for i in np.argsort(loc.damping)[::-1][:LABELLED]:
-        requests.append((f"{loc.ibpa_deg[i]:+.0f}°", (loc.frequency[i], loc.damping[i]), color))
+    phases = _locus_phases(case)
+    for i in [i for i in np.argsort(loc.damping)[::-1] if i in phases][:LABELLED]:
+        requests.append((f"φ {phases[i]:+.0f}°", (loc.frequency[i], loc.damping[i]), color))
     ref = PAPER[case.case]
     if "design_ibpa_deg" not in ref:
         return
     i = loc.least_stable_index
     ax.scatter([loc.frequency[i]], [loc.damping[i]], s=120, facecolors="none", edgecolors=color,
-               lw=1.2, zorder=4, label=f"case {case.case} least stable: {_design_phase(case):+.0f}°"
-                                      f" (paper: {ref['design_ibpa_deg']:+.0f}°, {ref['design']})")
-    if not (CASES[case.case].spacing or CASES[case.case].frequency):   # a tuned wave: mark it
+               lw=1.2, zorder=4, label=f"case {case.case} least stable: φ {_design_phase(case):+.0f}°"
+                                      f" (paper: φ {ref['design_ibpa_deg']:+.0f}°, {ref['design']})")
+    if _tuned(case.case):                                      # a tuned wave: mark it
         j = int(np.argmin(np.abs((loc.ibpa_deg - ref["design_ibpa_deg"] + 180) % 360 - 180)))
         ax.scatter([loc.frequency[j]], [loc.damping[j]], s=120, marker="D", facecolors="none",
                    edgecolors="k", lw=1.0, zorder=4,
-                   label=f"paper's critical wave {ref['design_ibpa_deg']:+.0f}° (model d "
+                   label=f"paper's critical wave φ {ref['design_ibpa_deg']:+.0f}° (model d "
                          f"{loc.damping[j]:+.1e})")
 
 
@@ -79,8 +114,9 @@ def _place_labels(ax, requests):
             a.remove()
 
 
-def _bands(ax, cases):
-    """The paper's unstable k ranges as bars at the top of the axes, one row per case."""
+def _bands(ax, cases, k_range=None):
+    """The paper's unstable k ranges as bars at the top of the axes, one row per case; a case
+    the paper finds stable over the range gets a hatched, unfilled bar over the whole range."""
     for row, case in enumerate(cases):
         top = 1.0 - 0.045 * row
         ranges = PAPER[case.case]["unstable_k"]
@@ -88,7 +124,10 @@ def _bands(ax, cases):
             ax.axvspan(lo, hi, ymin=top - 0.035, ymax=top, color=COLORS[case.case], alpha=0.55,
                        lw=0, label=f"paper: case {case.case} unstable" if j == 0 else None)
         if not ranges:
-            ax.plot([], [], " ", label=f"paper: case {case.case} stable over the range")
+            lo, hi = k_range if k_range is not None else (case.k[0], case.k[-1])
+            ax.axvspan(lo, hi, ymin=top - 0.035, ymax=top, facecolor="none",
+                       edgecolor=COLORS[case.case], hatch="///", lw=0.6, alpha=0.7,
+                       label=f"paper: case {case.case} stable over the range")
 
 
 def _damping(ax, case):
@@ -100,11 +139,36 @@ def _damping(ax, case):
                 ls="none", label=f"paper: case {case.case} neutral at k = 1")
 
 
-def _damping_axes(ax):
-    ax.axhline(0, color="k", lw=0.6)
-    ax.set_yscale("symlog", linthresh=LINTHRESH)
+def _decade_label(v, _pos=None) -> str:
+    if v == 0:
+        return "0"
+    e = int(round(np.log10(abs(v))))
+    return f"{'+' if v > 0 else '−'}1e{e}"
+
+
+def _damping_axes(ax, ylabel=True):
+    """Symlog d axis, linear within +-LINTHRESH: 0 and every decade on both sides labelled,
+    2..9 x each decade as minor ticks; the unstable side (d > 0) shaded and named."""
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_yscale("symlog", linthresh=LINTHRESH, linscale=1.0)
+    lo, hi = ax.get_ylim()
+    top = max(hi, 2 * LINTHRESH)
+    bottom = min(lo, -2 * LINTHRESH)
+    ax.set_ylim(bottom, top)
+    e0 = int(round(np.log10(LINTHRESH)))
+    decades = [10.0 ** e for e in range(e0, 2) if 10.0 ** e <= max(top, -bottom) * 1.0001]
+    major = sorted([0.0] + [s * v for v in decades for s in (1, -1) if bottom <= s * v <= top])
+    minor = [s * m * v for v in decades for m in range(2, 10) for s in (1, -1)
+             if bottom <= s * m * v <= top]
+    ax.yaxis.set_major_locator(FixedLocator(major))
+    ax.yaxis.set_minor_locator(FixedLocator(minor))
+    ax.yaxis.set_major_formatter(FuncFormatter(_decade_label))
+    ax.grid(axis="y", which="major", color="0.88", lw=0.6, zorder=0)
+    ax.axhspan(0, top, **UNSTABLE_SHADE)
+    ax.text(0.01, 0.5 * LINTHRESH, "d > 0: unstable", transform=ax.get_yaxis_transform(),
+            color="tab:red", fontsize=8, va="center", ha="left", alpha=0.8)
     ax.set(xlabel="reduced frequency k = ω c / U (paper's k)",
-           ylabel=f"least-stable d (symlog, linear within ±{LINTHRESH:g})")
+           ylabel=f"least-stable d (symlog, linear within ±{LINTHRESH:g})" if ylabel else "")
 
 
 def figures(rep, outdir: Path, tag: str) -> list:
@@ -119,8 +183,12 @@ def figures(rep, outdir: Path, tag: str) -> list:
         for n in numbers:
             _locus(a, by[n], requests)
         a.axhline(0, color="k", lw=0.6)
+        lo, hi = a.get_ylim()
+        if hi > 0:
+            a.axhspan(0, hi, **UNSTABLE_SHADE)
+            a.set_ylim(lo, hi)
         a.set(xlabel="frequency ν = ω / ω₀", ylabel=D_AXIS,
-              title=f"Root locus at k = {DESIGN_K:g} (labels: IBPA of the {LABELLED} least stable)")
+              title=f"Root locus at k = {DESIGN_K:g}; labels: phase φ of the least stable")
         _legend_below(a)
         for n in numbers:
             _damping(b, by[n])
@@ -129,7 +197,7 @@ def figures(rep, outdir: Path, tag: str) -> list:
         b.set_title("Least-stable damping against k")
         _legend_below(b)
         fig.suptitle(f"{_case_list(numbers)}, M = {rep.params.mach:g}, 12 blades — "
-                     f"{rep.params.label}", fontsize=10)
+                     f"{rep.params.label}\nphase: {PHASE}", fontsize=10)
         _place_labels(a, requests)
         paths.append(_save(fig, outdir / f"{name}_{tag}.png"))
     paths.append(summary_figure(rep, outdir, tag))
@@ -138,15 +206,18 @@ def figures(rep, outdir: Path, tag: str) -> list:
 
 def summary_figure(rep, outdir: Path, tag: str) -> Path:
     """All five cases' least damping vs k side by side, each with the paper's range."""
-    fig, axes = plt.subplots(1, 5, figsize=(17, 5.0), sharey=True, layout="constrained")
+    fig, axes = plt.subplots(1, 5, figsize=(18, 5.8), sharey=True, layout="constrained")
     for ax, case in zip(axes, sorted(rep.cases, key=lambda c: c.case)):
         _damping(ax, case)
         _bands(ax, [case])
-        _damping_axes(ax)
-        ax.set_title(f"case {case.case}: {CASES[case.case].title}", fontsize=8)
-        _legend_below(ax, ncol=1, fontsize=6)
-        if ax is not axes[0]:
-            ax.set_ylabel("")
+    lo = min(ax.get_ylim()[0] for ax in axes)
+    hi = max(ax.get_ylim()[1] for ax in axes)
+    for ax, case in zip(axes, sorted(rep.cases, key=lambda c: c.case)):
+        ax.set_ylim(lo, hi)
+        _damping_axes(ax, ylabel=ax is axes[0])
+        ax.set_title(_wrap(f"case {case.case}: {CASES[case.case].title}", 34), fontsize=10)
+        ax.set_xlabel("reduced frequency k = ω c / U")
+        _legend_below(ax, ncol=1, fontsize=8.5)
     fig.suptitle(f"Least-stable damping of the five cases, M = {rep.params.mach:g} — "
                  f"{rep.params.label}", fontsize=10)
     return _save(fig, outdir / f"fig_summary_five_cases_{tag}.png")
@@ -183,9 +254,15 @@ def pressure_figure(pressures, outdir: Path, tag: str, rep=None) -> Path:
     return _save(fig, outdir / f"fig13_16_pressures_{tag}.png")
 
 
-def _legend_below(ax, ncol=2, fontsize=7):
+def _legend_below(ax, ncol=2, fontsize=8):
     ax.legend(fontsize=fontsize, ncol=ncol, loc="upper center", bbox_to_anchor=(0.5, -0.14),
               frameon=False)
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+    text = text.replace(" %", "\u00a0%")         # "8 %" stays on one line
+    return "\n".join(textwrap.wrap(text, width)) or text
 
 
 def _case_list(numbers) -> str:

@@ -1,8 +1,12 @@
-"""Figures stand alone: every text inside the figure, no two labels overlapping, units on axes.
+"""Figures stand alone: every text inside the figure, no two texts overlapping, none too small,
+units on axes, one phase convention named on the figure.
 
-The figures are drawn from a real (coarse) reproduction; each is inspected with matplotlib's own
-text extents just before it is saved.
+The reproduction's figures are drawn from a real (coarse) reproduction, the study figures from
+small results of the studies' own types; each is inspected with matplotlib's own text extents
+(its renderer) just before it is saved.
 """
+import matplotlib.text as mtext
+import matplotlib.transforms as mtransforms
 import numpy as np
 import pytest
 
@@ -17,6 +21,46 @@ DISC = Discretisation(cells=20, periods=20)
 def _inside(box, fig):
     return box.x0 >= -1 and box.y0 >= -1 and box.x1 <= fig.bbox.width + 1 and \
         box.y1 <= fig.bbox.height + 1
+
+
+def _texts(fig):
+    """Every drawn, non-empty text of the figure with its extent: the tick labels matplotlib
+    draws (those within the view), offset texts, titles, axis labels, legend entries,
+    annotations, colour-bar labels, the figure title."""
+    renderer = fig.canvas.get_renderer()
+    ticks, drawn = set(), []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                ticks.update({id(tick.label1), id(tick.label2)})
+            drawn += [lab for tick in axis._update_ticks() for lab in (tick.label1, tick.label2)
+                      if tick.get_visible() and lab.get_visible()]
+    others = [t for t in fig.findobj(mtext.Text) if id(t) not in ticks]
+    out = []
+    for t in drawn + others:
+        if not t.get_visible() or not t.get_text().strip():
+            continue
+        box = t.get_window_extent(renderer)
+        if t.get_clip_on() and t.get_clip_box() is not None:   # only its visible part counts
+            box = mtransforms.Bbox.intersection(box, t.get_clip_box())
+        if box is not None and box.width > 0 and box.height > 0:
+            out.append((t, box))
+    return out
+
+
+def check_text_layout(fig, name):
+    """No text outside the figure, no two texts overlapping (a shrink of 1 px each way allows
+    touching), none smaller than plots.MIN_FONT points."""
+    fig.canvas.draw()
+    texts = _texts(fig)
+    for t, box in texts:
+        assert _inside(box, fig), f"{name}: '{t.get_text()}' outside the figure {box}"
+        assert t.get_fontsize() >= plots.MIN_FONT, f"{name}: '{t.get_text()}' {t.get_fontsize()} pt"
+    shrunk = [(t, mtransforms.Bbox.from_extents(b.x0 + 1, b.y0 + 1, b.x1 - 1, b.y1 - 1))
+              for t, b in texts]
+    for i, (t1, b1) in enumerate(shrunk):
+        for t2, b2 in shrunk[i + 1:]:
+            assert not b1.overlaps(b2), f"{name}: '{t1.get_text()}' and '{t2.get_text()}' overlap"
 
 
 def _check(fig, path):
@@ -38,6 +82,7 @@ def _check(fig, path):
     for ax in fig.axes:
         assert ax.get_xlabel() and (ax.get_ylabel() or len(ax.get_shared_y_axes().get_siblings(ax)) > 1)
     assert fig.get_suptitle()
+    check_text_layout(fig, path.name)
 
 
 @pytest.fixture(scope="module")
@@ -75,5 +120,40 @@ def test_bands_name_each_case(rep, tmp_path, monkeypatch):
     for n in (1, 2, 3, 4):
         assert f"paper: case {n} unstable" in legends
     assert "paper: case 5 stable over the range" in legends
-    assert any(s.startswith("paper's critical wave +60") for s in legends)
+    assert any(s.startswith("paper's critical wave φ +60") for s in legends)
     assert np.isfinite(rep.cases[0].damping).all()
+
+
+def test_one_phase_convention_per_figure(rep, tmp_path, monkeypatch):
+    """fig11_12 (and every root locus): the labels and the legend give one phase, phi, named in
+    the figure's title; the least-stable mode's label is the legend's value for that case."""
+    import re
+    seen = {}
+
+    def inspect(fig, path):
+        ann = [a for ax in fig.axes for a in ax.texts if a.__class__.__name__ == "Annotation"]
+        legend = [t.get_text() for ax in fig.axes if ax.get_legend()
+                  for t in ax.get_legend().get_texts()]
+        seen[path.name] = (fig.get_suptitle(), ann, legend)
+        return path
+
+    monkeypatch.setattr(plots, "_save", inspect)
+    plots.figures(rep, tmp_path, "x")
+    by = {c.case: c for c in rep.cases}
+    for name, (title, ann, legend) in seen.items():
+        if "summary" in name:
+            continue
+        assert plots.PHASE in title, name
+        assert ann and all(a.get_text().startswith("φ ") for a in ann), name
+        for text in legend:
+            assert not re.search(r"IBPA|pair phase|σ|β", text), (name, text)
+            m = re.match(r"case (\d) least stable: φ ([+-]\d+)° \(paper: φ [+-]\d+°", text)
+            if not m:
+                continue
+            case = by[int(m.group(1))]
+            i = case.locus.least_stable_index
+            xy = (case.locus.frequency[i], case.locus.damping[i])
+            labels = [a.get_text() for a in ann if np.allclose(a.xy, xy)]
+            assert labels == [f"φ {m.group(2)}°"], (name, text, labels)
+    title, ann, legend = seen["fig11_12_combined_detuning_x.png"]
+    assert any("case 4 least stable: φ" in t for t in legend)
