@@ -5,6 +5,8 @@ The reproduction's figures are drawn from a real (coarse) reproduction, the stud
 small results of the studies' own types; each is inspected with matplotlib's own text extents
 (its renderer) just before it is saved.
 """
+from pathlib import Path
+
 import matplotlib.text as mtext
 import matplotlib.transforms as mtransforms
 import numpy as np
@@ -157,3 +159,76 @@ def test_one_phase_convention_per_figure(rep, tmp_path, monkeypatch):
             assert labels == [f"φ {m.group(2)}°"], (name, text, labels)
     title, ann, legend = seen["fig11_12_combined_detuning_x.png"]
     assert any("case 4 least stable: φ" in t for t in legend)
+
+
+# ---------------------------------------------------------------- study figures
+
+@pytest.fixture
+def checked_saves(monkeypatch):
+    """Every figure the studies save goes through check_text_layout first; {name: figure}."""
+    import matplotlib.figure
+    seen = {}
+    original = matplotlib.figure.Figure.savefig
+
+    def savefig(fig, path, *args, **kwargs):
+        check_text_layout(fig, Path(path).name)
+        seen[Path(path).name] = fig
+        return original(fig, path, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    return seen
+
+
+def test_map_colour_bar_labelled_on_both_sides_of_zero(tmp_path, checked_saves):
+    """A map mostly unstable with a thin stable corner: the colour bar still has labelled ticks
+    below d = 0 (TwoSlopeNorm squeezes that side), 0 itself, and ticks above."""
+    from detune_sim.studies.maps import MapResult
+    from detune_sim.studies.plots import map_figure
+    mach, gap = np.linspace(1.1, 1.3, 5), np.linspace(0.75, 0.85, 4)
+    d = 2e-2 * (mach[:, None] - 1.12) / 0.18 + 1e-3 * (gap[None, :] - 0.8) / 0.05
+    result = MapResult(1, ("mach", "gap"), (mach, gap), d, np.ones_like(d), np.zeros_like(d),
+                       np.full(d.shape + (2,), np.nan), {"mach": 1.15, "gap": 0.7889})
+    map_figure(result, tmp_path / "map.png")
+    fig = checked_saves["map.png"]
+    bar = fig.axes[1]
+    values = [float(t.get_text().replace("−", "-")) for t in bar.get_yticklabels() if t.get_text()]
+    assert min(values) < 0 and 0 in values and max(values) > 0
+    assert sum(v < 0 for v in values) >= 1 and sum(v > 0 for v in values) >= 3
+    assert "10" in bar.get_ylabel() and "unstable" in bar.get_ylabel()
+    assert not bar.yaxis.get_offset_text().get_text()          # no offset text to misread
+
+
+def test_best_pattern_figure_every_case_visible(tmp_path, checked_saves):
+    """The optimised curve lies under the paper's cases (a case equal to it stays visible);
+    the title clear of the axis (no offset text); the unstable side shaded."""
+    from detune_sim.studies.optimise import OptimiseResult
+    from detune_sim.studies.plots import optimise_figure
+    k = np.linspace(0.9, 1.3, 41)
+    curve = 3e-3 * np.sin(6 * k)
+    cases = {n: (float(c.max()), k, c) for n, c in
+             ((n, curve + (0 if n == 5 else 1e-3 * n)) for n in range(1, 6))}
+    result = OptimiseResult(4, "alternate", 0.1, 0.0, 0.133, np.array([0.05]),
+                            1 + 0.05 * np.array([1, -1] * 6), -1e-3, float(curve.max()), k,
+                            curve, cases, [])
+    optimise_figure(result, tmp_path / "best.png")
+    ax = checked_saves["best.png"].axes[0]
+    best = [ln for ln in ax.get_lines() if ln.get_label().startswith("optimised")][0]
+    case5 = [ln for ln in ax.get_lines() if ln.get_label().startswith("case 5")][0]
+    assert case5.get_zorder() > best.get_zorder() and best.get_alpha() < 1
+    assert not ax.yaxis.get_offset_text().get_text() and "× 10" in ax.get_ylabel()
+    assert any(getattr(p, "get_facecolor", None) and p.get_facecolor()[0] > 0.5
+               for p in ax.patches)                             # the shaded d > 0 side
+
+
+def test_mistuning_figure_layout(tmp_path, checked_saves):
+    from types import SimpleNamespace as NS
+    from detune_sim.studies.plots import mistuning_figure
+    quantiles = lambda m: tuple(NS(q=q, value=m + (q - 50) * 1e-5, ci=(m - 1e-4, m + 1e-4))
+                                for q in (5.0, 50.0, 95.0))
+    summary = [NS(sigma=s, n=200, p_flutter=p, p_flutter_ci=(max(0, p - .1), min(1, p + .1)),
+                  quantiles=quantiles(-1e-3 + 2e-2 * s))
+               for s, p in ((0.005, 0.1), (0.01, 0.3), (0.02, 0.6), (0.04, 0.9))]
+    result = NS(case=4, summary=summary, case_damping=-1.5e-3, tuned_damping=2e-3,
+                k=np.array([0.9, 1.3]))
+    mistuning_figure(result, tmp_path / "mistuning.png")
+    assert "mistuning.png" in checked_saves
