@@ -678,8 +678,9 @@ def cmd_logs(args):
     if not folder.is_dir():
         raise ValueError(f"folder: {folder} is not a directory")
     files = sorted(p for p in folder.iterdir() if p.suffix in OPENERS)
+    width = max((len(str(p)) for p in files), default=0)      # one column, however long a name
     for p in files:
-        print(f"{str(p):42s} {OPENERS[p.suffix].format(p=p)}")
+        print(f"{str(p):<{width}}  {OPENERS[p.suffix].format(p=p)}")
     if not files:
         print(f"no logs in {folder}")
     return 0

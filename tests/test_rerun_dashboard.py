@@ -343,3 +343,45 @@ def test_moment_scaled_to_the_response_spike_clipped(tmp_path):
         "LineStrips2D:strips")[0].as_py()[0])
     assert np.abs(strip[:, 1]).max() <= hi * (1 + 1e-6)
     assert any("spike" in n and "clipped" in n for n in labels_of(chunks, "/plots/moment/axes/notes"))
+
+
+# ---------------------------------------------------------------- the text forms
+
+def test_replay_summary_is_a_short_aligned_table(tmp_path):
+    """`detune-sim replay --summary-only`: one line per topic and per parameter, values in one
+    column, the 12-element arrays and the fit's JSON summarised, no line over 110 characters."""
+    from detune_sim.telemetry import replay_summary, write_mcap
+    record = make_record()
+    fit = {"band": [0.78, 1.235], "tol": 0.001, "max_error": 0.00010139834274202266,
+           "groups": [{"beta_deg": 0.0, "poles": 12, "needles": []}] * 4, "n_states": 304}
+    record.params.update({"fit": fit, "structure": {"mass_ratio": [200.0] * N,
+                                                    "freq_ratio": [1.04, 0.96] * (N // 2)},
+                          "initial": {"angle": [0.01] + [0.0] * (N - 1)}})
+    path = write_mcap(record, tmp_path / "run.mcap")
+    text = str(replay_summary(path))
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= 110
+    assert "[" not in text and "{" not in text                 # no raw JSON, no raw arrays
+    start = lines.index("  parameters:") + 1
+    rows = [line for line in lines[start:] if line.startswith("    ")]
+    assert len(rows) == len(record.params)
+    assert len({len(r) - len(r[4:].split("  ", 1)[1].lstrip()) for r in rows}) == 1   # a column
+    body = {r.split()[0]: r.split(None, 1)[1] for r in rows}
+    assert body["case"] == "5" and list(body)[:3] == ["case", "mach", "k"]   # the key ones first
+    assert "mass_ratio: 8 × 200" in body["structure"]
+    assert "1.04, 0.96 alternating (8 values)" in body["structure"]
+    assert "angle: 0.01, then 7 × 0" in body["initial"]
+    assert "groups: 4 entries" in body["fit"] and "max_error: 0.0001014" in body["fit"]
+    topics = [line for line in lines[1:start] if line.startswith("  /")]
+    assert len({line.index(line.split()[1]) for line in topics}) == 1     # types aligned
+
+
+def test_logs_columns_stay_aligned_for_long_names(tmp_path, capsys):
+    from detune_sim.cli import main
+    for name in ("a.rrd", "case5_k1.0_pluck_mach1.15_a_rather_long_name_for_a_run.mcap", "b.png"):
+        (tmp_path / name).write_bytes(b"x")
+    assert main(["logs", str(tmp_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 3
+    openers = {len(line) - len(line.split("  ", 1)[1].lstrip()) for line in lines}
+    assert len(openers) == 1, lines

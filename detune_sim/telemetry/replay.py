@@ -105,21 +105,105 @@ class ReplaySummary:
         return problems
 
     def __str__(self):
+        """A short aligned table: the file, its topics, the run's parameters one line each
+        (lists and nested values summarised, long ones cut), the verdict and the run status."""
         lines = [f"{self.path}: {self.message_count} messages, "
                  f"{self.duration_s:.6g} s simulated"]
+        rows = []
         for info in self.topics.values():
             qos = info.qos[0] if info.qos else None
-            qos_text = (f"{qos.reliability}/{qos.durability}/{qos.history} {qos.depth}"
-                        if qos else "-")
-            lines.append(f"  {info.topic:<20} {info.schema_name:<38} {info.message_count:>9}  "
-                         f"{qos_text}")
-        lines += [f"  param {k} = {v}" for k, v in self.params.items()]
+            rows.append((info.topic, info.schema_name, str(info.message_count),
+                         f"{qos.reliability}/{qos.durability}/{qos.history} {qos.depth}"
+                         if qos else "-"))
+        if rows:
+            rows.insert(0, ("topic", "type", "messages", "QoS"))
+            w = [max(len(r[i]) for r in rows) for i in range(3)]
+            lines += [f"  {a:<{w[0]}}  {b:<{w[1]}}  {c:>{w[2]}}  {d}" for a, b, c, d in rows]
+        params = ordered_params(self.params)
+        if params:
+            width = max(len(k) for k in params)
+            lines.append("  parameters:")
+            room = max(40, LINE_WIDTH - 6 - width)
+            lines += [f"    {k:<{width}}  {short_value(v, room)}" for k, v in params.items()]
+        verdict = _verdict(_json(self.results, "summary"))
+        if verdict:
+            lines.append(f"  verdict: {verdict}")
         run = self.run_status()
         if run:
             lines.append(f"  RUN: {run}")
         if self.problem:
             lines.append(f"  PROBLEM: {self.problem}")
         return "\n".join(lines)
+
+
+PARAM_WIDTH = 96          # a parameter's value: at most this many characters by default
+LINE_WIDTH = 100          # the summary's parameter lines: at most this wide (values cut with …)
+FIRST = ("case", "mach", "k", "excitation", "duration_tau", "duration_tau_requested", "dt_tau",
+         "spacing_detuning", "freq_detuning", "model")
+
+
+def ordered_params(params: dict) -> dict:
+    """The parameters a reader looks for first, then the rest in the file's order."""
+    head = {k: params[k] for k in FIRST if k in params}
+    return {**head, **{k: v for k, v in params.items() if k not in head}}
+
+
+def _num(x) -> str:
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
+
+
+def short_value(v, limit: int = PARAM_WIDTH) -> str:
+    """One short cell for a parameter's value (JSON text is parsed first): numbers to 4
+    significant digits, lists as 'n × v' / 'a, b alternating (n values)' / 'a .. b (n values)',
+    lists of records as 'n entries', dicts as 'key: value; ...', text cut with '…'."""
+    if isinstance(v, str):
+        try:
+            parsed = json.loads(v)
+        except ValueError:
+            parsed = v
+        if not isinstance(parsed, str):
+            return short_value(parsed, limit)
+        text = v
+    elif isinstance(v, bool) or v is None:
+        text = json.dumps(v)
+    elif isinstance(v, (int, float)):
+        text = _num(v)
+    elif isinstance(v, (list, tuple)):
+        nums = [x for x in v if isinstance(x, (int, float)) and not isinstance(x, bool)]
+        if not v:
+            text = "none"
+        elif all(isinstance(x, dict) for x in v):
+            text = f"{len(v)} entries"
+        elif len(v) > 3 and len(nums) == len(v):
+            if len(set(nums)) == 1:
+                text = f"{len(v)} × {_num(nums[0])}"
+            elif len(set(nums[0::2])) == 1 and len(set(nums[1::2])) == 1:
+                text = f"{_num(nums[0])}, {_num(nums[1])} alternating ({len(v)} values)"
+            elif len(set(nums[1:])) == 1:
+                text = f"{_num(nums[0])}, then {len(v) - 1} × {_num(nums[1])}"
+            else:
+                text = f"{_num(min(nums))} .. {_num(max(nums))} ({len(v)} values)"
+        else:
+            text = ", ".join(short_value(x, 30) for x in v)
+    elif isinstance(v, dict):
+        text = "; ".join(f"{k}: {short_value(x, 40)}" for k, x in v.items())
+    else:
+        text = str(v)
+    text = " ".join(text.split())
+    return text if len(text) <= limit else text[:limit - 1] + "…"
+
+
+def _verdict(summary) -> str | None:
+    """'UNSTABLE: least-stable beta=-60/2, d = +1.012e-03 (model)' from a run's summary."""
+    verdict = (summary or {}).get("verdict") if isinstance(summary, dict) else None
+    if not verdict:
+        return None
+    try:
+        d = f"{float(verdict['damping_eig']):+.3e}"
+    except (KeyError, TypeError, ValueError):
+        d = "n/a"
+    state = "STABLE" if verdict.get("stable") else "UNSTABLE"
+    return f"{state}: least-stable mode {verdict.get('least_stable')}, d = {d} (model; > 0 unstable)"
 
 
 @dataclass(frozen=True)

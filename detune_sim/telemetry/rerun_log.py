@@ -50,6 +50,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .mcap_writer import DampingThresholds, blade_names
+from .replay import ordered_params, short_value
 
 APP_ID = "detune_sim"
 SIM_TIME = "sim_time"
@@ -139,40 +140,9 @@ def _estimate_period(t, x):
     return 2.0 * (t[crossings[-1]] - t[crossings[0]]) / (crossings.size - 1)
 
 
-def _short(v, limit: int = 110) -> str:
-    """A parameter's value in one short cell: lists as 'n x v' / 'a, b alternating (n)' /
-    'a .. b (n values)', dicts as 'key: value; ...', long text cut with '…'."""
-    if isinstance(v, str):
-        try:
-            parsed = json.loads(v)
-        except ValueError:
-            parsed = None
-        if isinstance(parsed, (dict, list)):
-            return _short(parsed, limit)
-        text = v
-    elif isinstance(v, (list, tuple)):
-        nums = [x for x in v if isinstance(x, (int, float)) and not isinstance(x, bool)]
-        if len(v) > 3 and len(nums) == len(v):
-            if len(set(nums)) == 1:
-                text = f"{len(v)} × {_num(nums[0])}"
-            elif len(set(nums[0::2])) == 1 and len(set(nums[1::2])) == 1:
-                text = f"{_num(nums[0])}, {_num(nums[1])} alternating ({len(v)} values)"
-            else:
-                text = f"{_num(min(nums))} .. {_num(max(nums))} ({len(v)} values)"
-        else:
-            text = ", ".join(_short(x, 30) for x in v) if v else "none"
-    elif isinstance(v, dict):
-        text = "; ".join(f"{k}: {_short(x, 40)}" for k, x in v.items())
-    elif isinstance(v, float):
-        text = _num(v)
-    else:
-        text = str(v)
-    text = " ".join(text.split()).replace("|", "/")
-    return text if len(text) <= limit else text[:limit - 1] + "…"
-
-
 def _markdown(params: dict) -> str:
-    rows = "\n".join(f"| {k} | {_short(v)} |" for k, v in params.items())
+    rows = "\n".join(f"| {k} | {short_value(v, 110).replace('|', '/')} |"
+                     for k, v in ordered_params(params).items())
     return "| parameter | value |\n|---|---|\n" + rows
 
 
