@@ -479,7 +479,7 @@ class RerunLogger:
             [ring * _DISK_RADIUS, ring * 0.6 * _DISK_RADIUS], colors=[(110, 110, 110)],
             radii=_radius(1.5)), static=True)
         rec.log(f"{ROTOR}/labels", rr.Points2D(
-            self._centres * [1.38, -1.38], radii=_radius(0.5),
+            self._centres * [1.45, -1.45], radii=_radius(0.5),
             labels=[n.removeprefix("blade_") for n in self.names], colors=self.colors,
             show_labels=True), static=True)
         rec.log(f"{ROTOR}/key", rr.Points2D(
@@ -578,7 +578,7 @@ class RerunLogger:
                 self._early.append((sub, pts, self.colors[j]))
         self._log_frames(t, angle)
         if not self._drawn:              # provisional axes for a live viewer; redrawn at finish
-            self._draw_time_plots()
+            self._draw_time_plots(cursor=False)
             self._drawn = True
 
     def log_identified(self, t, labels, damping, frequency):
@@ -676,7 +676,7 @@ class RerunLogger:
             return 1.1 * late, spike
         return 1.1 * max(late, spike) or 1.0, None
 
-    def _draw_time_plots(self):
+    def _draw_time_plots(self, cursor: bool = True):
         xr = self._tau_range()
         a = 1.08 * self._peak["angle"] or 1.0
         ticks = [(v, tick_label(v)) for v in nice_ticks(-a, a)]
@@ -697,7 +697,7 @@ class RerunLogger:
         self._plots["moment"].frame(xr, (-m, m), ticks, self._xlabel(),
                                     f"C_M [{self.moment_unit}]" if self.moment_unit != "C_M"
                                     else "C_M", notes)
-        for name in ("angle", "moment"):
+        for name in ("angle", "moment") if cursor else ():
             self._cursor(self._plots[name])
 
     def _cursor(self, plot):
@@ -720,7 +720,7 @@ class RerunLogger:
         colors = dict(zip(labels, _mode_colors(d_eig, th.error_at)))
         for label, (ts, ds) in self._track.items():
             colors.setdefault(label, _GREY)
-        for i, (label, d) in enumerate(zip(labels, d_eig)):
+        for label, d in zip(labels, d_eig):
             plot.put(f"eig/{_entity(label)}", list(xr), [d, d], colors[label], width=0.9)
         for label, (ts, ds) in self._track.items():
             plot.put(f"identified/{_entity(label)}", np.asarray(ts) / self._to_s, ds,
@@ -742,7 +742,7 @@ class RerunLogger:
                             (f"asinh scale, linear within ±{tick_label(DAMPING_LINEAR)}", _INK)):
             notes.append((_right(right, text), -0.17, text, color))
             right -= CHAR * (len(text) + 3)
-        text = "lines: model eigenvalues · dots: identified (sliding windows)"
+        text = "lines: model · dots: identified (sliding windows)"
         notes.append((_left(0.0, text), PLOT_H + 0.29, text, _INK))
         plot.frame(xr, (lo - pad, hi + pad), ticks, self._xlabel(),
                    "d", notes)
