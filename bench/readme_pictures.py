@@ -4,7 +4,7 @@
 * docs/images/dashboard_case5.png: logs/case5.rrd in Rerun's own web viewer, screenshot by
   ../shared/tools/rerun-screenshot (headless Chromium; `apt-get install -y chromium`).
 
-    make run && .venv/bin/python -m bench.readme_pictures [--wait 150]
+    make run && .venv/bin/python -m bench.readme_pictures [--wait 240]
 """
 import argparse
 from pathlib import Path
@@ -20,8 +20,8 @@ TOOLS = [ROOT.parent / "shared" / "tools" / "rerun-screenshot",          # besid
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--wait", type=float, default=150.0,
-                    help="s for the viewer to load (the dashboard takes ~100 s in headless "
+    ap.add_argument("--wait", type=float, default=240.0,
+                    help="s for the viewer to load (the dashboard takes 100-240 s in headless "
                          "Chromium with software WebGL on a busy 2-core machine)")
     ap.add_argument("--tool", type=Path, help="the rerun-screenshot script (default: the first of "
                     + ", ".join(str(t) for t in TOOLS) + " that exists)")
