@@ -110,11 +110,17 @@ def test_figures_stand_alone(rep, tmp_path, monkeypatch):
 
 def test_bands_name_each_case(rep, tmp_path, monkeypatch):
     """The paper's ranges: one legend entry per case, bars in separate rows (no overlap)."""
-    legends = []
+    legends, handles, damping_axes = [], [], []
 
     def inspect(fig, path):
-        legends.extend(t.get_text() for ax in fig.axes if ax.get_legend()
-                       for t in ax.get_legend().get_texts())
+        fig.canvas.draw()
+        for ax in fig.axes:
+            if ax.get_legend():
+                texts = [t.get_text() for t in ax.get_legend().get_texts()]
+                legends.extend(texts)
+                handles.extend(zip(ax.get_legend().legend_handles, texts))
+            if ax.get_yscale() == "symlog":
+                damping_axes.append(ax)
         return path
 
     monkeypatch.setattr(plots, "_save", inspect)
@@ -122,6 +128,15 @@ def test_bands_name_each_case(rep, tmp_path, monkeypatch):
     for n in (1, 2, 3, 4):
         assert f"paper: case {n} unstable" in legends
     assert "paper: case 5 stable over the range" in legends
+    for handle, text in handles:                  # every entry has a symbol: the stable range's
+        if text == "paper: case 5 stable over the range":     # is a hatched bar
+            assert handle.get_hatch() and handle.get_facecolor()[3] == 0
+    for ax in damping_axes:                       # 0 and every decade labelled on both sides
+        ticks = {t.get_text() for t in ax.get_yticklabels()}
+        lo, hi = ax.get_ylim()
+        want = {"0"} | {f"{'+' if s > 0 else '−'}1e{e}" for e in (-3, -2, -1) for s in (1, -1)
+                        if lo <= s * 10.0 ** e <= hi}
+        assert want <= ticks and len(want) >= 3, (want, ticks)
     assert any(s.startswith("paper's critical wave φ +60") for s in legends)
     assert np.isfinite(rep.cases[0].damping).all()
 
