@@ -131,12 +131,17 @@ def test_bands_name_each_case(rep, tmp_path, monkeypatch):
     for handle, text in handles:                  # every entry has a symbol: the stable range's
         if text == "paper: case 5 stable over the range":     # is a hatched bar
             assert handle.get_hatch() and handle.get_facecolor()[3] == 0
+    checked = 0
     for ax in damping_axes:                       # 0 and every decade labelled on both sides
-        ticks = {t.get_text() for t in ax.get_yticklabels()}
+        ticks = {t.get_text() for t in ax.get_yticklabels() if t.get_visible()} - {""}
+        if not ax.yaxis.get_tick_params()["labelleft"] or not ticks:
+            continue                              # a shared axis: its neighbour labels it
+        checked += 1
         lo, hi = ax.get_ylim()
         want = {"0"} | {f"{'+' if s > 0 else '−'}1e{e}" for e in (-3, -2, -1) for s in (1, -1)
                         if lo <= s * 10.0 ** e <= hi}
         assert want <= ticks and len(want) >= 3, (want, ticks)
+    assert checked >= 4          # figs 8, 9-10, 11-12 and the summary's first panel
     assert any(s.startswith("paper's critical wave φ +60") for s in legends)
     assert np.isfinite(rep.cases[0].damping).all()
 
