@@ -148,7 +148,7 @@ def _check_keys(f: _File, data: dict) -> None:
 
 
 def _suggest(word, options) -> str:
-    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.5)
     return f" (did you mean {close[0]}?)" if close else ""
 
 
@@ -322,7 +322,7 @@ def describe(rotor: Rotor) -> dict:
                f"{'above the even' if c.spacing_detuning > 0 else 'above the odd'} blades)")
     f = st.freq_ratio
     freq = ("tuned (all omega_0)" if np.all(f == 1.0) else
-            "alternate, " + ", ".join(f"{v:.4g}" for v in f[:2]) if n % 2 == 0 and
+            f"alternate: even blades {f[0]:.4g}, odd blades {f[1]:.4g}" if n % 2 == 0 and
             st.repeats(2) and not st.repeats(1) else
             f"per blade: {f.min():.4g}..{f.max():.4g} (mean {f.mean():.4g}, std {f.std():.3g})")
     crossings = resonance_crossings(c, n, *K_RANGE)

@@ -39,11 +39,14 @@ def test_preset_error_within_its_bound(reference, name):
     assert _err(_cm(Cascade(), 1.0, PRESETS[name]), reference) < PRESET_ERROR[name]
 
 
-@pytest.mark.parametrize("spacing, k", [(0.0, 0.3), (0.0, 1.4), (0.133, 1.4), (0.133, 2.0)])
+@pytest.mark.parametrize("spacing, k", [(0.0, 0.3), (0.0, 0.32), (0.0, 0.52), (0.0, 1.4),
+                                        (0.133, 1.4), (0.133, 2.0)])
 def test_preset_error_across_k(spacing, k):
     """Every preset within PRESET_ERROR_K at low and high k on both geometries: above k = 1 the
     cells grow as HIGH_K_CELLS k (with 100 cells the default was 5.7e-4 at k = 1.4 uniform and
-    7.5e-4 at 2.0 alternate; measured now 1.3e-4 and 1.3e-4)."""
+    7.5e-4 at 2.0 alternate; measured now 1.3e-4 and 1.3e-4); at k = 0.32 and 0.52 the
+    hydrodynamic tail holds them (with the plain tail: default 1.2e-3 at 0.32, fast 6.5e-2 at
+    0.32 and 1.1e-1 at 0.52)."""
     cascade = Cascade(spacing_detuning=spacing)
     phases = rotor_phases(12, cascade.period)
 
@@ -84,7 +87,8 @@ def test_preset_error_at_low_k(spacing):
         for m, motion in enumerate(MOTIONS):
             assert _err(got[..., m], ref[..., m]) < PRESET_ERROR_K[name], (name, motion)
     if spacing == 0.0:      # the k >= LOW_K preset would not do: the growth holds the bound
-        assert _err(_motions(cascade, 0.1, PRESETS["default"])[..., 1], ref[..., 1]) > 1e-2
+        assert _err(_motions(cascade, 0.1, PRESETS["default"])[..., 1], ref[..., 1]) > \
+            PRESET_ERROR_K["default"]
 
 
 @pytest.mark.parametrize("spacing, k", [(0.0, 0.3), (0.0, 1.4), (0.133, 2.0)])
@@ -104,7 +108,7 @@ def test_low_k_presets_keep_the_cost_at_and_above_low_k():
     for name in PRESETS:
         for k in (LOW_K, 0.6, 1.0):
             assert Discretisation.preset(name, k).periods == PRESETS[name].periods
-            assert not Discretisation.preset(name, k).hydrodynamic
+            assert Discretisation.preset(name, k).hydrodynamic
         assert Discretisation.preset(name, 0.0) == PRESETS[name]      # steady: no far field
         tiny = Discretisation.preset(name, 1e-6)
         assert tiny.periods == np.ceil(PRESETS[name].periods * LOW_K_MAX_SCALE)
@@ -117,7 +121,8 @@ def test_hydrodynamic_tail_converges_in_periods(k):
     e^-32 there), the plain tail is 3.0e-2 (k = 0.1) and 1.1e-3 (k = 0.32, sigma = -90 deg, 3 deg
     from a resonance) off, the hydrodynamic one 3.5e-3 and 7.1e-5 (50 cells)."""
     ref = _cm(Cascade(), k, Discretisation(cells=50, periods=800))
-    plain = _err(_cm(Cascade(), k, Discretisation(cells=50, periods=80)), ref)
+    plain = _err(_cm(Cascade(), k, Discretisation(cells=50, periods=80, hydrodynamic=False)),
+                 ref)
     hydro = _err(_cm(Cascade(), k, Discretisation(cells=50, periods=80, hydrodynamic=True)), ref)
     assert hydro < plain / 8, (hydro, plain)
     assert hydro < (5e-3 if k < 0.2 else 1e-4)

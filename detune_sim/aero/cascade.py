@@ -42,7 +42,9 @@ class Discretisation:
     Mach-wave jump points are tracked up to this many reflections from the blade edges (None:
     the whole closure under the shifts, up to max_jumps); hydrodynamic: the kernels' hydrodynamic
     part exp(-i k x - k |y|) is summed exactly in the tail and the cylindrical waves are fitted
-    to the rest (tail.py; False: the cylindrical-wave fit of the whole kernel, as before).
+    to the rest (tail.py).  False is the cylindrical-wave fit of the whole kernel, which the
+    hydrodynamic part leaks into: 2.4e-2 of max |C_M| at k = 0.52 with the tables' 50 cells and
+    40 periods (2.5e-3 with it), 1.2e-3 for the default preset at k = 0.32 (1.1e-4).
 
     Jump points are chosen by reflection order: the first reflections are the jumps that
     matter.  The whole closure of the default geometry (nearly commensurate) has 179 points,
@@ -60,7 +62,7 @@ class Discretisation:
     tail_window: int = 30
     max_jumps: int = 400
     reflections: int | None = 3
-    hydrodynamic: bool = False
+    hydrodynamic: bool = True
 
     def __post_init__(self):
         if self.cells < 4:
@@ -148,9 +150,9 @@ class Resolution:
 # values: bench/results/aero.json; fast 2.7e-3, default 1.3e-4, fine 3.5e-5).  du = 1/25
 # changes C_M by <= 5e-6 against 1/100 (k = 0.6-1.4, four geometries).
 PRESETS = {
-    "fast": Discretisation(cells=25, periods=30, du=1.0 / 20.0),
+    "fast": Discretisation(cells=25, periods=45, du=1.0 / 20.0),
     "default": Discretisation(cells=100, periods=80),
-    "fine": Discretisation(cells=200, periods=160, du=1.0 / 50.0),
+    "fine": Discretisation(cells=250, periods=160, du=1.0 / 50.0),
 }
 PRESET_ERROR = {"fast": 4e-3, "default": 3e-4, "fine": 6e-5}
 # Above k = 1 the presets' cells grow as HIGH_K_CELLS k (Discretisation.preset(name, k)).  With
