@@ -1,6 +1,7 @@
 """Verification of the time-domain model against the exact continued roots (the acceptance table).
 
-For each paper case (calibrated parameters) at k_ref = 0.9, 1.0, 1.1, 1.2 (the acceptance) and
+For each paper case (calibrated parameters), and with --rotors for the rotors outside the
+paper (OFF_PAPER: a 24-blade fan, random mistuning, another geometry, another structure), at k_ref = 0.9, 1.0, 1.1, 1.2 (the acceptance) and
 0.95, 1.05, 1.15 (between them) on the SWEEP_DISC tables: the per-group fit and its state space; every structural eigenvalue against the root of
 the continued aerodynamics (continuation.py, independent of the fit), the least-stable mode,
 the stability verdict against p-k, the largest real part of the non-structural eigenvalues, and
@@ -9,6 +10,7 @@ eigenvalues and the exact root, also at other identification orders (IDENT_ORDER
 `python -m bench.readme` renders the README table.
 
     .venv/bin/python -m bench.verify_timedomain [--cases 1,2,3,4,5] [--k 0.9,0.95,1.0,1.05,1.1,1.15,1.2]
+    .venv/bin/python -m bench.verify_timedomain --rotors      (-> rotor_verification.json)
 """
 import argparse
 import json
@@ -20,15 +22,43 @@ import numpy as np
 
 from detune_sim.aero.resonance import resonance_crossings
 from detune_sim.aero.tables import RotorAero
-from detune_sim.cases import CALIBRATED, build
 from detune_sim.continuation import continued_roots
-from detune_sim.identify import (DECAY_EXTRA_ORDER, DECAY_HANKEL_COLUMNS, ModalBasis,
-                                 identify_decay, match_modes)
+from detune_sim.geometry import Cascade
+from detune_sim.rotor import Rotor, RotorStructure, random_mistuning
+from detune_sim.identify import (DECAY_EXTRA_ORDER, DECAY_HANKEL_COLUMNS, identify_decay,
+                                 match_modes)
 from detune_sim.run import mode_band
+from detune_sim.run.online import modal_basis
 from detune_sim.stability import k_method
 from detune_sim.timedomain import Simulator, pluck
 
 RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
+ROTOR_RESULTS = Path(__file__).parent / "results" / "rotor_verification.json"
+
+
+def _case1(**structure):
+    """Case 1's geometry with another structure (the calibrated set's)."""
+    c1 = Rotor.paper(1)
+    st = c1.structure
+    values = {"mass_ratio": st.mass_ratio, "r_alpha": st.r_alpha, "freq_ratio": st.freq_ratio,
+              "damping": st.damping, **structure}
+    return c1.replace(structure=RotorStructure(**values))
+
+
+# the rotors outside the paper of issue 18's acceptance: (builder, k_ref values)
+OFF_PAPER = {
+    "24-blade fan (M 1.3, stagger 60, gap 0.75, x0 0.4, mu 150, g 0.002)": (
+        lambda: Rotor(Cascade(1.3, 60.0, 0.75, 0.4), RotorStructure.tuned(24, 150.0, 0.5774,
+                                                                          0.002), name="fan24"),
+        (1.0,)),
+    "case-1 geometry, 12 random frequencies (std 0.02, seed 7)": (
+        lambda: _case1(freq_ratio=random_mistuning(12, 0.02, 7).freq_ratio), (1.0,)),
+    "M 1.25, stagger 55, gap 0.9, x0 0.4 (case-1 structure)": (
+        lambda: Rotor(Cascade(1.25, 55.0, 0.9, 0.4), Rotor.paper(1).structure, name="m125"),
+        (0.8, 1.0)),
+    "case-1 geometry, mu 100, g 0.002": (
+        lambda: _case1(mass_ratio=np.full(12, 100.0), damping=np.full(12, 0.002)), (1.0,)),
+}
 IDENT_ORDERS = (24, 32, 48)         # identification orders compared with the default
 IDENT_COLUMNS = (200, 400)          # Hankel widths compared with the default
 ROUNDING = 1e-15                    # relative perturbation of the record: identification's
@@ -37,21 +67,21 @@ ACCEPTANCE_K = (0.9, 1.0, 1.1, 1.2)  # the flow speeds of the acceptance; the ot
 COMMAND = ".venv/bin/python -m bench.verify_timedomain"
 
 
-def verify(case, k_ref, tables):
-    cascade, structure = build(case, CALIBRATED)
-    aero = tables.setdefault(cascade, RotorAero(cascade, 12))
+def verify(rotor, k_ref, tables):
+    cascade, structure, n = rotor.cascade, rotor.structure, rotor.n_blades
+    aero = tables.setdefault((cascade, n), RotorAero(cascade, n))
     t0 = time.perf_counter()
     sim = Simulator(structure, aero, k_ref, 0.05, workers=2)
     modes, model = sim.modes, sim.model
     exact = continued_roots(structure, aero, k_ref, aero_many=aero.many,
-                            branch_points=resonance_crossings(cascade, 12, 0.5 * k_ref,
+                            branch_points=resonance_crossings(cascade, n, 0.5 * k_ref,
                                                               1.6 * k_ref))
     km = k_method(structure, aero, k_ref)
     j = match_modes(modes.p, modes.shapes, exact.p, exact.shapes)
     jk = match_modes(modes.p, modes.shapes, km.p, km.shapes)
-    sim.reset(pluck(12, 0, 0.01))
-    angle = np.concatenate([[sim.output()[:12]], sim.step(8000).angle])
-    basis = ModalBasis.travelling_waves(12, model.period)
+    sim.reset(pluck(n, 0, 0.01))
+    angle = np.concatenate([[sim.output()[:n]], sim.step(8000).angle])
+    basis = modal_basis(structure, model.period, modes.shapes, modes.labels)   # as `run`
     band = mode_band(structure)            # what `detune-sim run` identifies with
     ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref, basis, band=band)}
     # convergence of the identification in its model order (extra poles beyond the structural)
@@ -64,7 +94,7 @@ def verify(case, k_ref, tables):
     for width in IDENT_COLUMNS:
         found = identify_decay(angle, 0.05, k_ref, basis, band=band, columns=width)
         by_columns[str(width)] = max(abs(m.damping - model_d[m.label]) for m in found)
-    noisy = angle * (1 + ROUNDING * np.random.default_rng(case).standard_normal(angle.shape))
+    noisy = angle * (1 + ROUNDING * np.random.default_rng(n).standard_normal(angle.shape))
     perturbed = {m.label: m for m in identify_decay(noisy, 0.05, k_ref, basis, band=band)}
     structural = set(np.round(modes.s, 9))
     others = [s for s in model.eigenvalues() if s.imag >= 0 and np.round(s, 9) not in structural]
@@ -82,7 +112,8 @@ def verify(case, k_ref, tables):
     least = max(rows, key=lambda r: r["d_exact"])
     conv = [r for r in rows if r["exact_converged"]]
     out = {
-        "case": case, "k_ref": k_ref, "n_states": model.n_states,
+        "case": rotor.paper_case(), "rotor": rotor.name, "blades": n, "k_ref": k_ref,
+        "n_states": model.n_states,
         "mode_selection": modes.selection,
         "poles_per_group": [g.n_poles for g in sim.fit.groups],
         "fit_max_error": sim.fit.max_error, "fit_held_out_error": sim.fit.held_out_error,
@@ -110,21 +141,46 @@ def verify(case, k_ref, tables):
     return out
 
 
+def _line(name, r):
+    return (f"{name} k_ref {r['k_ref']}: {r['n_states']} states, max |dd| "
+            f"{r['max_dd_converged']:.1e} |dnu| {r['max_dnu_converged']:.1e}, least "
+            f"{r['least_d_model']:+.3e} vs exact {r['least_d_exact']:+.3e} (p-k "
+            f"{r['least_d_pk']:+.3e}), ident {r['max_dd_identified_vs_model']:.1e}, unconverged "
+            f"{r['unconverged']}, max Re aero {r['max_re_nonstructural']:+.1e}, "
+            f"{r['seconds']:.0f} s")
+
+
+def _ok(r) -> bool:
+    return (r["least_ok"] and r["verdict_ok"] and r["all_modes_ok"] and r["ident_ok"]
+            and r["max_re_nonstructural"] < 0)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="1,2,3,4,5")
     ap.add_argument("--k", default="0.9,0.95,1.0,1.05,1.1,1.15,1.2")
+    ap.add_argument("--rotors", action="store_true",
+                    help="the rotors outside the paper (OFF_PAPER) instead of the cases")
     args = ap.parse_args(argv)
     tables, results = {}, []
+    if args.rotors:
+        for name, (build, ks) in OFF_PAPER.items():
+            for k_ref in ks:
+                r = verify(build(), k_ref, tables)
+                r["description"] = name
+                results.append(r)
+                print(_line(name, r), flush=True)
+        ROTOR_RESULTS.parent.mkdir(exist_ok=True)
+        ROTOR_RESULTS.write_text(json.dumps({"command": f"{COMMAND} --rotors",
+                                             "results": results}, indent=1, default=float))
+        print(f"acceptance: {'met' if all(_ok(r) for r in results) else 'NOT met'}; "
+              f"written {ROTOR_RESULTS}")
+        return
     for case in (int(c) for c in args.cases.split(",")):
         for k_ref in (float(k) for k in args.k.split(",")):
-            r = verify(case, k_ref, tables)
+            r = verify(Rotor.paper(case), k_ref, tables)
             results.append(r)
-            print(f"case {case} k_ref {k_ref}: {r['n_states']} states, max |dd| {r['max_dd_converged']:.1e}"
-                  f" |dnu| {r['max_dnu_converged']:.1e}, least {r['least_d_model']:+.3e} vs exact "
-                  f"{r['least_d_exact']:+.3e} (p-k {r['least_d_pk']:+.3e}), ident "
-                  f"{r['max_dd_identified_vs_model']:.1e}, unconverged {r['unconverged']}, "
-                  f"max Re aero {r['max_re_nonstructural']:+.1e}, {r['seconds']:.0f} s", flush=True)
+            print(_line(f"case {case}", r), flush=True)
     RESULTS.parent.mkdir(exist_ok=True)
     RESULTS.write_text(json.dumps({"command": f"{COMMAND} --cases {args.cases} --k {args.k}",
                                    "identify_extra_order": DECAY_EXTRA_ORDER,
@@ -132,9 +188,7 @@ def main(argv=None):
                                    "rounding": ROUNDING,
                                    "acceptance_k": list(ACCEPTANCE_K),
                                    "results": results}, indent=1, default=float))
-    ok = all(r["least_ok"] and r["verdict_ok"] and r["all_modes_ok"] and r["ident_ok"]
-             and r["max_re_nonstructural"] < 0 for r in results
-             if any(abs(r["k_ref"] - k) < 1e-9 for k in ACCEPTANCE_K))
+    ok = all(_ok(r) for r in results if any(abs(r["k_ref"] - k) < 1e-9 for k in ACCEPTANCE_K))
     print(f"acceptance (k_ref {', '.join(map(str, ACCEPTANCE_K))}): "
           f"{'met' if ok else 'NOT met'}; written {RESULTS}")
     print(f"reproduce: {COMMAND} --cases {args.cases} --k {args.k}")

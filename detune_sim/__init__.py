@@ -10,3 +10,11 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    """``detune_sim.Rotor`` on first use (the package itself stays light to import)."""
+    if name == "Rotor":
+        from .rotor import Rotor
+        return Rotor
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -150,7 +150,9 @@ def stability(rotor, k=None, *, dk_roots: float = DK_ROOTS, disc=SWEEP_DISC, cac
     sweep = k_sweep(rotor.structure, aero, grid)
     d_k = np.asarray(sweep.least_stable_damping)
     iv_k = k_method_intervals(rotor.structure, aero, grid, d_k)
-    nu_edge = {e: k_method(rotor.structure, aero, e).least_stable().frequency
+    # an edge that is a crossing maps to k_ref = k / nu; the range's own ends stay where they are
+    nu_edge = {e: 1.0 if e in (grid[0], grid[-1]) else
+               k_method(rotor.structure, aero, e).least_stable().frequency
                for iv in iv_k for e in iv}
     roots_k = np.round(np.arange(k_min, k_max + 0.5 * dk_roots, dk_roots), 10)
     roots_k = roots_k[roots_k <= k_max + 1e-12]

@@ -274,3 +274,82 @@ def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+# ------------------------------------------------------------ `detune-sim stability`
+
+METHOD_STYLE = {"exact": dict(color="tab:green", marker="o", label="exact continued root"),
+                "pk": dict(color="tab:blue", marker="s", label="p-k"),
+                "k_method": dict(color="tab:orange", marker="^",
+                                 label="k-method (paper eq. 8)")}
+
+
+def stability_figures(report, outdir: Path) -> list:
+    """`detune-sim stability --out DIR` figures: the root locus of every mode by the three
+    methods at each point (a single k, or the range's least and most stable points), and the
+    least-stable d against k of each method over a range; written paths."""
+    outdir = Path(outdir)
+    written = []
+    points = report.points
+    if report.sweep is not None and len(points) > 2:
+        s = report.sweep
+        worst = int(np.argmax(s.damping_pk))
+        points = (points[worst],)
+    for p in points:
+        written.append(_stability_locus(report.rotor, p, outdir))
+    if report.sweep is not None:
+        written.append(_stability_sweep(report.rotor, report.sweep, outdir))
+    return written
+
+
+def _room(ax, values):
+    """y limits with room above and below the data on a symlog axis (half a decade beyond
+    LINTHRESH, a third of it within)."""
+    v = np.asarray([x for x in values if np.isfinite(x)])
+    pad = lambda x: x * 3.0 if abs(x) > LINTHRESH else x + np.sign(x or 1) * LINTHRESH / 3  # noqa: E731
+    ax.set_ylim(min(pad(v.min()), -LINTHRESH) if v.min() < 0 else -LINTHRESH,
+                max(pad(v.max()), LINTHRESH) if v.max() > 0 else LINTHRESH)
+
+
+def _stability_locus(rotor, point, outdir: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(7.2, 5.0))
+    _room(ax, [getattr(m, f"damping_{k}") for m in point.modes for k in METHOD_STYLE])
+    for method, style in METHOD_STYLE.items():
+        d = [getattr(m, f"damping_{method}") for m in point.modes]
+        nu = [getattr(m, f"frequency_{method}") for m in point.modes]
+        ax.plot(nu, d, ls="none", ms=6, mfc="none" if method != "exact" else style["color"],
+                **style)
+    least = point.least_stable
+    ax.annotate(f"least stable: {least.label}", (least.frequency_exact, point.damping),
+                xytext=(-10, 8), textcoords="offset points", fontsize=8, ha="right")
+    _damping_axes(ax)
+    ax.set(xlabel="frequency ν = ω / ω₀ (mode)",
+           ylabel=f"d of each mode (symlog, linear within ±{LINTHRESH:g})")
+    ax.set_title(_wrap(f"{rotor.name}: every mode at k = {point.k_ref:g} by the three methods "
+                       f"({'STABLE' if point.stable else 'UNSTABLE'})", 70), fontsize=10)
+    _legend_below(ax, ncol=3)
+    fig.tight_layout()
+    return _save(fig, outdir / f"stability_locus_k{point.k_ref:g}.png")
+
+
+def _stability_sweep(rotor, sweep, outdir: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(7.2, 5.0))
+    _room(ax, np.concatenate([sweep.damping_k_method, sweep.damping_pk, sweep.damping_exact]))
+    ax.plot(sweep.k, sweep.damping_k_method, color=METHOD_STYLE["k_method"]["color"], lw=1.0,
+            label="k-method (paper eq. 8; k of the motion)")
+    ax.plot(sweep.k_ref, sweep.damping_pk, **{**METHOD_STYLE["pk"], "label": "p-k (k_ref)"},
+            lw=1.0, ms=4)
+    conv = sweep.exact_converged
+    ax.plot(sweep.k_ref[conv], sweep.damping_exact[conv],
+            **{**METHOD_STYLE["exact"], "label": "exact continued root (k_ref)"}, ls="none",
+            ms=5)
+    for lo, hi in sweep.intervals_pk:
+        ax.axvspan(lo, hi, color="tab:red", alpha=0.10, lw=0)
+    _damping_axes(ax)
+    ax.set(xlabel="reduced frequency k = ω₀ c / U (k_ref; the k-method: the motion's k)")
+    ranges = ", ".join(f"{a:.3g}..{b:.3g}" for a, b in sweep.intervals_pk) or "none"
+    ax.set_title(_wrap(f"{rotor.name}: least-stable d; flutter (p-k, shaded): {ranges}", 70),
+                 fontsize=10)
+    _legend_below(ax, ncol=2)
+    fig.tight_layout()
+    return _save(fig, outdir / "stability_damping_vs_k.png")

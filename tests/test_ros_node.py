@@ -60,9 +60,17 @@ def new_domain() -> int:
     return domain
 
 
+# Fast DDS over UDP on localhost only, in the nodes and in this process: its shared-memory
+# transport keeps ports in /dev/shm that a node killed at teardown leaves locked, and a
+# participant closing its channel to such a port crashed (segmentation fault in
+# SharedMemChannelResource::release, gdb; 1 module run in 3)
+TRANSPORT = {"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}
+os.environ.update(TRANSPORT)
+
+
 def ros_env(domain: int) -> dict:
     return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                PYTHONUNBUFFERED="1")
+                PYTHONUNBUFFERED="1", **TRANSPORT)
 
 
 def stamp_s(msg) -> float:
@@ -101,8 +109,14 @@ class Processes:
         return proc
 
     def close(self):
+        """SIGTERM each (a clean ROS shutdown), SIGKILL what is left after 10 s."""
         for proc in self.procs:
             if proc.poll() is None:
+                proc.terminate()
+        for proc in self.procs:
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
             proc.log.close()

@@ -5,10 +5,10 @@ import json
 import numpy as np
 
 from .. import __version__
-from ..identify import ModalBasis, damping_track, identify_decay, identify_noise
+from ..identify import damping_track, identify_decay, identify_noise
 from ..timedomain import simulate as simulate_record
 from .config import RunConfig
-from .online import mode_band
+from .online import modal_basis, mode_band
 from .outputs import FORMATS, check_outputs
 from .setup import WORKERS, prepare
 from .summary import RunResult, locus_json, mode_summaries, references, verdict
@@ -28,7 +28,8 @@ def run(cfg: RunConfig, tables=None):
     rec = simulate_record(rotor.structure, aero, k_ref, cfg.dt, cfg.duration,
                           initial=ex.initial, kicks=ex.kicks, noise_intensity=ex.noise,
                           forcing=ex.forcing, seed=cfg.seed, scales=cfg.scales, workers=WORKERS)
-    basis = ModalBasis.travelling_waves(rotor.n_blades, rec.params["fit"]["period"])
+    basis = modal_basis(rotor.structure, rec.params["fit"]["period"], rec.mode_shapes,
+                        [m.label for m in rec.modes_eig])
     if cfg.excitation == "eo":
         rec.modes_identified = []
     else:

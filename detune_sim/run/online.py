@@ -22,10 +22,21 @@ def mode_band(structure) -> tuple:
     return band_for(structure.freq_ratio, 1.0)
 
 
-def _identify_job(angle, dt, k_ref, period, method, expected, band=None):
+def modal_basis(structure, period, shapes, labels):
+    """The coordinates the modes are identified in: the travelling waves of the aerodynamic
+    period when the structure repeats with it (the state space is block-diagonal in its cells),
+    else the model's own mode shapes (N, M) with their labels (a modal filter: a mistuned
+    rotor's modes mix the waves; measured on case 1 with 12 random frequencies, std 0.02:
+    2.9e-3 off in d by the waves)."""
+    from ..identify import ModalBasis
+    if structure.repeats(period):
+        return ModalBasis.travelling_waves(structure.n_blades, period)
+    return ModalBasis.from_shapes(shapes, labels)
+
+
+def _identify_job(angle, dt, k_ref, basis, method, expected, band=None):
     """In the identification worker: [(label, d, f, d_std, f_std)] of one window."""
-    from ..identify import ModalBasis, identify_decay, identify_noise
-    basis = ModalBasis.travelling_waves(angle.shape[1], period)
+    from ..identify import identify_decay, identify_noise
     if method == "noise":
         modes = identify_noise(angle, dt, k_ref, basis)
     else:
@@ -33,10 +44,10 @@ def _identify_job(angle, dt, k_ref, period, method, expected, band=None):
     return [(m.label, m.damping, m.frequency, m.damping_std, m.frequency_std) for m in modes]
 
 
-def _track_job(angle, dt, k_ref, period, method, expected, band=None):
+def _track_job(angle, dt, k_ref, basis, method, expected, band=None):
     """_identify_job and the worker's seconds for it (the cost that sets the track's stride)."""
     t0 = time.perf_counter()
-    rows = _identify_job(angle, dt, k_ref, period, method, expected, band)
+    rows = _identify_job(angle, dt, k_ref, basis, method, expected, band)
     return time.perf_counter() - t0, rows
 
 
@@ -52,9 +63,9 @@ class OnlineIdentification:
     cost is known: 2) are not finished is skipped (counted).  The simulation never waits for the analysis, and at the end at most
     the queued windows remain.  Memory: the last n_win samples and the summary record."""
 
-    def __init__(self, n_blades, dt, k_ref, period, method, window_tau, step_tau, id_samples,
+    def __init__(self, n_blades, dt, k_ref, basis, method, window_tau, step_tau, id_samples,
                  expected, seconds_per_tau, track=True, band=None):
-        self.dt, self.k_ref, self.period, self.method = dt, k_ref, period, method
+        self.dt, self.k_ref, self.basis, self.method = dt, k_ref, basis, method
         self.expected, self.to_s, self.band = expected, seconds_per_tau, band
         self.n_win = int(round(window_tau / dt))
         self.n_step = max(1, int(round(step_tau / dt)))
@@ -76,7 +87,7 @@ class OnlineIdentification:
 
     def _submit(self, angle):
         return self.pool.submit(_track_job, np.ascontiguousarray(angle), self.dt, self.k_ref,
-                                self.period, self.method, self.expected, self.band)
+                                self.basis, self.method, self.expected, self.band)
 
     def _note_cost(self, seconds):
         """A window took `seconds` in the worker: the stride that keeps it under TRACK_DUTY."""
@@ -140,7 +151,7 @@ class OnlineIdentification:
             record = np.concatenate(self.id_parts)
             self.id_parts = []
             self.id_future = self.pool.submit(_identify_job, record, self.dt, self.k_ref,
-                                              self.period, self.method, self.expected, self.band)
+                                              self.basis, self.method, self.expected, self.band)
 
     def poll(self):
         """Finished track windows [(time_s, labels, d, f)] in time order."""

@@ -15,7 +15,7 @@ import numpy as np
 from .. import __version__
 from ..record import ModeEstimate
 from .config import RunConfig
-from .online import OnlineIdentification, mode_band
+from .online import OnlineIdentification, modal_basis, mode_band
 from .outputs import STREAM_FORMATS, check_outputs, check_space, estimate_size
 from .parts import PART_SAMPLES
 from .setup import Setup, prepare
@@ -131,7 +131,9 @@ def _online(cfg, setup, n_steps, start) -> OnlineIdentification | None:
     sim, dt, window = setup.sim, setup.sim.dt_tau, cfg.track_window
     labels, damping, frequency = start.eig
     return OnlineIdentification(
-        sim.n_blades, dt, setup.k_ref, sim.model.period, cfg.method, window, window / 2,
+        sim.n_blades, dt, setup.k_ref,
+        modal_basis(setup.structure, sim.model.period, sim.modes.shapes, sim.modes.labels),
+        cfg.method, window, window / 2,
         min(n_steps + 1, int(round(min(ID_SPAN_TAU, cfg.duration) / dt)) + 1),
         {lab: complex(d, f) for lab, d, f in zip(labels, damping, frequency)},
         cfg.scales.seconds_per_tau, track=window < cfg.duration,
