@@ -523,7 +523,21 @@ def _cache_option(p):
 
 
 def _cache_dir(value):
-    return None if value == "none" else value
+    """--cache: 'default', 'none' (memory only) or a directory that is, or can be made,
+    writable; BadInput naming --cache otherwise (a file, /proc/...: it ran without a cache)."""
+    from .errors import BadInput
+    from .run import writable_location
+    if value in ("default", "none"):
+        return None if value == "none" else value
+    path = Path(value)
+    if path.exists() and not path.is_dir():
+        raise BadInput(f"--cache: {path} is not a directory (a cache directory, 'default' or "
+                       "'none')")
+    try:
+        writable_location(path / "aero.npz", "--cache")
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    return value
 
 
 def _cache_parser(sub):
@@ -600,6 +614,9 @@ class _RunProgress:
 
 
 def cmd_run(args):
+    # Rerun's file sink reports a full disk itself, in a log line of its own at the end; the
+    # run says it once, with what the files hold (set before rerun is imported)
+    os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
     from .run import SignalGuard
     with SignalGuard() as guard:          # first: a signal at any later moment is handled
         return _run(args, guard)
@@ -615,21 +632,36 @@ def _scales(rotor, args):
     return Scales(**{**vars(rotor.scales), **over}) if over else rotor.scales
 
 
+def _out_prefix(text):
+    """--out: a file prefix (PREFIX.parts/, PREFIX.mcap, PREFIX.rrd are written beside it)."""
+    from .errors import BadInput
+    if not str(text).strip():
+        raise BadInput("--out: expected a file prefix such as logs/run, got ''")
+    path = Path(text)
+    if path.exists() and not (path.is_file() or path.is_dir()) or \
+            Path(os.path.realpath(path.parent)) == Path("/dev"):
+        raise BadInput(f"--out: {text} is a device, not a file prefix (the run writes "
+                       f"{path.name}.parts/, .mcap and .rrd beside it)")
+
+
 def _run(args, guard):
     from .aero.cascade import Discretisation
-    from .errors import EXIT_ANALYSIS
+    from .errors import EXIT_ANALYSIS, BadInput
     from .run import RunConfig, stream
 
     for name in ("cells", "periods"):
         if getattr(args, name) < 4:
             raise ValueError(f"--{name} must be an integer >= 4, got {getattr(args, name)}")
     max_size = None if args.max_size is None else _size(args.max_size)
+    _out_prefix(args.out)
+    if args.seed < 0:
+        raise BadInput(f"--seed must be an integer >= 0, got {args.seed}")
+    cache = _cache_dir(args.cache)
     rotor = load_rotor(args, default_case=5)
     rotor = rotor.replace(scales=_scales(rotor, args))
     cfg = RunConfig(rotor, args.k, args.duration, args.dt, args.excitation, args.blade,
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
-                    disc=Discretisation(cells=args.cells, periods=args.periods),
-                    cache=_cache_dir(args.cache))
+                    disc=Discretisation(cells=args.cells, periods=args.periods), cache=cache)
     progress = _RunProgress(not args.quiet and sys.stderr.isatty(), rotor.n_blades, args.dt)
     result = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
                     setup_progress=progress.setup, max_size=max_size)
@@ -637,18 +669,26 @@ def _run(args, guard):
     span = out["span_tau"]
     for w in out["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
-    if out["interrupted"]:
+    if out["interrupted"] and not out["io_fault"]:
         print(f"detune-sim run: interrupted ({out['signal'] or 'signal'}) at tau = {span[1]:.6g} "
               f"of {out['duration_tau_requested']:.6g}; files left, valid, tau {span[0]:g} to "
               f"{span[1]:.6g}: {', '.join(out['files'])}", file=sys.stderr)
+    if out["io_fault"]:
+        print(f"detune-sim run: error: {out['io_fault']}; the files hold what reached the "
+              f"disk (`detune-sim repair {args.out}` indexes them): {', '.join(out['files'])}",
+              file=sys.stderr)
     if args.json:
         print(json.dumps(out, default=float))
-    else:
+    elif not out["io_fault"]:
         _print_run(cfg, result)
+    if out["io_fault"]:
+        from .errors import EXIT_IO
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(EXIT_IO)
     if out["interrupted"]:
         # everything is closed and flushed: skip the interpreter's slow teardown (worker and
         # Rerun threads), so that the process ends well within a second of the signal
-        import os
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(128 + (guard.signum or 2))
@@ -850,12 +890,14 @@ def _print_stability(report):
 def _replay_parser(sub):
     p = sub.add_parser("replay", help="summarise an MCAP log and turn it into a Rerun recording")
     p.add_argument("log", help="a detune_sim .mcap file")
-    p.add_argument("--rrd", help="write this .rrd (default: LOG with .rrd, if it does not exist)")
+    p.add_argument("--rrd", help="write the log as this Rerun recording (.rrd); without --rrd, "
+                   "--spawn or --connect only the summary is printed")
     p.add_argument("--spawn", action="store_true", help="stream to a newly spawned Rerun viewer")
     p.add_argument("--connect", help="stream to a running viewer at this address")
     p.add_argument("--ros", action="store_true", help="republish on ROS 2 topics with the original timing")
     p.add_argument("--rate", type=float, default=1.0, help="replay rate factor (with --ros)")
-    p.add_argument("--summary-only", action="store_true", help="print the summary, convert nothing")
+    p.add_argument("--summary-only", action="store_true",
+                   help="print the summary only (the default without --rrd/--spawn/--connect)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --rrd")
     p.set_defaults(func=cmd_replay)
 
@@ -898,10 +940,9 @@ def cmd_replay(args):
     if not Path(args.log).is_file():
         raise ValueError(f"log: {args.log}: no such file")
     rrd = args.rrd
-    convert = not (args.ros or args.summary_only)
+    # a recording only when asked: by default the summary (a long log's .rrd is hundreds of MB)
+    convert = not (args.ros or args.summary_only) and bool(rrd or args.spawn or args.connect)
     if convert:
-        if rrd is None and not (args.spawn or args.connect):
-            rrd = str(Path(args.log).with_suffix(".replay.rrd"))
         if rrd is not None:
             writable_location(rrd, "--rrd")
             if Path(rrd).exists() and not args.overwrite:
@@ -917,7 +958,11 @@ def cmd_replay(args):
                 from ros_node.replay_ros import republish
             except ImportError as exc:
                 raise ValueError(f"--ros needs rclpy (pip install -e '.[ros]'): {exc}") from None
-            republish(args.log, rate=args.rate)
+            stats = republish(args.log, rate=args.rate)
+            if stats.signal:                # stopped by SIGINT / SIGTERM: 130 / 143
+                print(f"detune-sim replay: stopped by {_signal.Signals(stats.signal).name} "
+                      f"after {sum(stats.published.values())} messages", file=sys.stderr)
+                return 128 + stats.signal
             return 0
         if not convert:
             return 0
@@ -926,6 +971,25 @@ def cmd_replay(args):
             print(f"written: {rrd}  (open with: rerun {rrd})")
     except TelemetryFileError as exc:
         raise ValueError(str(exc)) from None
+    return 0
+
+
+def _repair_parser(sub):
+    p = sub.add_parser("repair", help="make an unfinished run's files whole (kill -9, power loss, "
+                       "a full disk)",
+                       description="PREFIX.parts/: meta.json gets the span its complete parts "
+                       "hold; PREFIX.mcap without a summary is rewritten indexed (mcap recover); "
+                       "PREFIX.rrd that does not verify is rewritten by `rerun rrd merge`. The "
+                       "originals are kept as *.unrepaired; complete files are left as they are.",
+                       epilog="exit status: 0 done; 2 no such run; 5 an I/O fault")
+    p.add_argument("prefix", help="the run's output prefix (as `run --out PREFIX`)")
+    p.set_defaults(func=cmd_repair)
+
+
+def cmd_repair(args):
+    from .run.repair import repair
+    for line in repair(args.prefix):
+        print(line)
     return 0
 
 
@@ -982,6 +1046,7 @@ def build_parser():
     _rotor_parser(sub)
     _stability_parser(sub)
     _replay_parser(sub)
+    _repair_parser(sub)
     _logs_parser(sub)
     _delegated_placeholders(sub)
     return parser

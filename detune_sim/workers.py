@@ -12,6 +12,7 @@
   (``kill_pool``, by pid).
 """
 import multiprocessing
+import os
 import signal
 import threading
 from concurrent.futures import ProcessPoolExecutor
@@ -57,12 +58,20 @@ def _context_for(method: str):
     return multiprocessing.get_context("fork") if method == "fork" else MainlessSpawnContext()
 
 
-def ignore_signals():
+def ignore_signals(parent: int | None = None):
     """In a worker: Ctrl-C (sent to the whole terminal group) is the parent's to handle;
-    SIGTERM ends it quietly."""
+    SIGTERM ends it quietly; and it dies with its parent (Linux PR_SET_PDEATHSIG: after a
+    kill -9 of the run, a worker blocked on its task queue would otherwise live on)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        import ctypes
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)     # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass                            # not Linux: the pool's own shutdown only
+    if parent is not None and os.getppid() != parent:
+        os._exit(0)                     # the parent died before the line above
 
 
 @contextmanager
@@ -84,7 +93,7 @@ def process_pool(workers: int, method: str | None = None) -> ProcessPoolExecutor
     ignore Ctrl-C and never re-run the main script.  The workers start at the first submits:
     make those inside ``signals_blocked()``."""
     return ProcessPoolExecutor(int(workers), mp_context=_context_for(method or start_method()),
-                               initializer=ignore_signals)
+                               initializer=ignore_signals, initargs=(os.getpid(),))
 
 
 def kill_pool(pool: ProcessPoolExecutor) -> None:

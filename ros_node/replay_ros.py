@@ -7,12 +7,15 @@ whose topics or schemas are not detune_sim's is rejected before anything is publ
 (ReplayError, logged).  Standalone: ``python -m ros_node.replay_ros LOG.mcap [--rate 2]``.
 """
 import argparse
+import signal
+import threading
 import time
 import warnings
 from dataclasses import dataclass, field
 
 import rclpy
 from builtin_interfaces.msg import Time
+from rclpy.signals import SignalHandlerOptions
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -39,7 +42,30 @@ class ReplayStats:
     published: dict = field(default_factory=dict)      # topic -> messages
     duration_s: float = 0.0                            # wall clock
     interrupted: bool = False
+    signal: int | None = None                          # SIGINT / SIGTERM that stopped it
     problem: str | None = None                         # what a damaged file lost
+
+
+class _Stop:
+    """SIGINT / SIGTERM end the replay between two messages (rclpy's own handlers are off:
+    they shut the context down under a publish, which then raised RCLError)."""
+
+    def __init__(self, stats: ReplayStats):
+        self.stats, self.previous = stats, {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.stats.interrupted = True
+        self.stats.signal = self.stats.signal or signum
+
+    def __exit__(self, *exc):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
 
 
 def check_log(path):
@@ -69,9 +95,12 @@ def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscrib
     summary = check_log(path)
     own_context = not rclpy.ok()
     if own_context:
-        rclpy.init()
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(NODE_NAME)
     stats = ReplayStats()
+    stop = _Stop(stats) if own_context else None
+    if stop is not None:
+        stop.__enter__()
     try:
         pubs = {}
         for topic, info in summary.topics.items():
@@ -83,7 +112,7 @@ def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscrib
                             for t, info in summary.topics.items() if t in pubs]
                      + (["/clock"] if clock else []),
                      f"replaying {path} at {rate:g}x its recorded speed")
-        _wait_for(node, pubs[TOPIC_BLADES], wait_for_subscribers, wait_timeout_s)
+        _wait_for(node, pubs[TOPIC_BLADES], wait_for_subscribers, wait_timeout_s, stats)
         pub_clock = node.create_publisher(Clock, "/clock", CLOCK_QOS) if clock else None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -92,6 +121,8 @@ def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscrib
     except KeyboardInterrupt:
         stats.interrupted = True
     finally:
+        if stop is not None:
+            stop.__exit__()
         node.destroy_node()
         if own_context:
             rclpy.try_shutdown()
@@ -108,9 +139,9 @@ def _qos_name(profile) -> str:
             f"{profile.depth}").replace("_", " ")
 
 
-def _wait_for(node, pub, count, timeout_s):
+def _wait_for(node, pub, count, timeout_s, stats):
     deadline = time.monotonic() + timeout_s
-    while pub.get_subscription_count() < count and rclpy.ok():
+    while pub.get_subscription_count() < count and rclpy.ok() and not stats.interrupted:
         if time.monotonic() > deadline:
             node.get_logger().warn(f"{pub.get_subscription_count()} of {count} subscribers "
                                    f"after {timeout_s:g} s; replaying anyway")
@@ -124,10 +155,12 @@ def _play(messages, pubs, pub_clock, rate, stats):
         first = m.log_time_ns if first is None else first
         due = start + (m.log_time_ns - first) * 1e-9 / rate
         while (wait := due - time.monotonic()) > 0:
-            if not rclpy.ok():
+            if not rclpy.ok() or stats.interrupted:
                 stats.interrupted = True
                 return
             time.sleep(min(wait, MAX_SLEEP_S))
+        if stats.interrupted:
+            return
         pubs[m.topic].publish(m.data)
         if pub_clock is not None:
             sec, nanosec = divmod(m.log_time_ns, 1_000_000_000)
@@ -145,11 +178,11 @@ def main(argv=None) -> int:
                     help="wait (up to 10 s) for N subscribers of /blade_states before playing")
     args = ap.parse_args(argv)
     try:
-        republish(args.log, args.rate, clock=args.clock,
-                  wait_for_subscribers=args.wait_for_subscribers)
+        stats = republish(args.log, args.rate, clock=args.clock,
+                          wait_for_subscribers=args.wait_for_subscribers)
     except ReplayError:
         return 2
-    return 0
+    return 128 + stats.signal if stats.signal else 0
 
 
 if __name__ == "__main__":

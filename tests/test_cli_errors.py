@@ -46,12 +46,17 @@ CASES = [
     (["run", "--max-size", "lots"], "--max-size"),
     (["run", "--duration", "1e13", "--dt", "0.05"], "--duration"),   # not enough disk
     (["run", "--cells", "2"], "--cells"),
+    (["run", "--out", ""], "--out"),                            # an empty prefix
+    (["run", "--out", "/dev/null"], "--out"),                   # wrote /dev/null.parts, ...
+    (["run", "--seed", "-1"], "--seed"),
+    (["run", "--cache", "{d}/a_file"], "--cache"),              # ran without a cache
+    (["run", "--cache", "/proc/detune"], "--cache"),
     (["reproduce", "--out", "{d}/a_file"], "--out"),
     (["reproduce", "--out", "/proc/detune"], "--out"),
     (["calibrate", "--out", "{d}/a_file/sub"], "--out"),
     (["replay", "{d}/log.mcap", "--rrd", "/proc/detune/x.rrd"], "--rrd"),
     (["replay", "{d}/log.mcap", "--rrd", "{d}/a_file/x.rrd"], "--rrd"),
-    (["replay", "{d}/log.mcap"], "--rrd"),                      # log.replay.rrd exists
+    (["replay", "{d}/log.mcap", "--rrd", "{d}/log.replay.rrd"], "--rrd"),   # it exists
     (["replay", "{d}/log.mcap", "--connect", "foo:bar"], "--connect"),
     (["replay", "{d}/log.mcap", "--connect", "http://127.0.0.1:9876/proxy"], "--connect"),
     (["replay", "{d}/log.mcap", "--connect", "rerun+http://127.0.0.1:{port}/proxy"], "--connect"),
@@ -122,3 +127,14 @@ def test_output_into_a_closed_pipe_stops_quietly(argv):
     finally:
         os.close(write)
     assert p.returncode == 128 + signal.SIGPIPE and p.stderr == "", p.stderr
+
+
+def test_replay_writes_a_recording_only_when_asked(place, tmp_path):
+    """`replay LOG` prints the summary and writes nothing (it wrote LOG.replay.rrd, 740 MB for
+    a long log, and a 0-byte file on a full disk that blocked the next replay)."""
+    log = tmp_path / "log.mcap"
+    log.write_bytes((place / "log.mcap").read_bytes())
+    p = subprocess.run([sys.executable, "-m", "detune_sim.cli", "replay", str(log)],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 0 and "/blade_states" in p.stdout, p.stderr
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["log.mcap"]

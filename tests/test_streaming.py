@@ -119,6 +119,13 @@ def test_complete_run_files_and_summary(cache, tmp_path):
         angle = np.array([reader.deserialize(raw, c.msgtype).position
                           for c, _, raw in reader.messages(connections=conns)])
     np.testing.assert_array_equal(angle, parts["angle"])
+    # the size estimate that --max-size and the free-space check use: an upper bound, not far
+    # above what was written (it was 10x for short runs: a fixed 20 MB for the .rrd)
+    from detune_sim.run.outputs import estimate_size
+    written = sum(f.stat().st_size for f in Path(f"{prefix}.parts").iterdir()) + sum(
+        Path(f"{prefix}.{e}").stat().st_size for e in ("mcap", "rrd"))
+    estimate = estimate_size(out["samples"], 12, out["rrd_decimation"])["total"]
+    assert written <= estimate <= 2.5 * written, (written, estimate)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

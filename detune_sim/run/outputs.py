@@ -100,14 +100,22 @@ def check_outputs(prefix, overwrite=False, formats=FORMATS, option="--out") -> d
     return paths
 
 
-def estimate_size(n_samples: int, n_blades: int) -> dict:
-    """Upper estimates of the output sizes in bytes (measured ratios, bench/bench_run.py)."""
+RRD_FIXED = 1_500_000        # the dashboard's panels, blueprint and drawn plots (bytes)
+RRD_PER_SCALAR = 40         # per decimated sample and blade series (angle, moment)
+
+
+def estimate_size(n_samples: int, n_blades: int, rrd_step: int = 1) -> dict:
+    """Upper estimates of the output sizes in bytes, calibrated on measured runs (case 1,
+    12 blades, pluck, 100 / 1000 / 4000 / 20000 tau: parts 0.62 / 6.1 / 24 / 122 MB, MCAP
+    0.65 / 6.2 / 25 / 124 MB, .rrd 1.2 / 6.3 / 10.2 / 48.5 MB with every 7th sample): the parts
+    exactly (uncompressed float64), the MCAP uncompressed (zstd halves a decay, not noise), the
+    .rrd from its fixed part and the samples the dashboard gets (every rrd_step-th)."""
     from ..telemetry.mcap_writer import blade_names
     from ..telemetry.ros2_schemas import JointStateEncoder
     enc = JointStateEncoder(blade_names(n_blades), "rotor")
     parts = n_samples * (2 + 3 * n_blades) * 8
     mcap = n_samples * (enc.size + 31 + 16)            # uncompressed: zstd only shrinks it
-    rrd = n_samples * 2 * n_blades * 17 + 20_000_000   # time + value per scalar, frames
+    rrd = RRD_FIXED + -(-n_samples // max(1, rrd_step)) * 2 * n_blades * RRD_PER_SCALAR
     return {"parts": parts, "mcap": mcap, "rrd": rrd, "total": parts + mcap + rrd}
 
 

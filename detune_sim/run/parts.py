@@ -9,6 +9,8 @@ import numpy as np
 from .outputs import PARTS_META
 
 PART_SAMPLES = 25_000       # samples per .npz part of PREFIX.parts (12 blades: 7.6 MB)
+RESERVE = ".meta-reserve"   # a file of RESERVE_BYTES while the run goes (see fail)
+RESERVE_BYTES = 1 << 17
 
 
 class PartsWriter:
@@ -32,11 +34,17 @@ class PartsWriter:
         self.meta = dict(meta, status="running")
         self._cols, self._count, self.parts, self.bytes, self.samples = None, 0, 0, 0, 0
         self._write_meta()
+        # room kept for the last meta.json: on a full disk, fail() frees it to say why
+        (self.path / RESERVE).write_bytes(b"\0" * RESERVE_BYTES)
 
     def _write_meta(self):
         tmp = self.path / (PARTS_META + ".tmp")
-        tmp.write_text(json.dumps(self.meta, default=float))
-        os.replace(tmp, self.path / PARTS_META)
+        try:
+            tmp.write_text(json.dumps(self.meta, default=float))
+            os.replace(tmp, self.path / PARTS_META)
+        except OSError:
+            tmp.unlink(missing_ok=True)
+            raise
 
     def append(self, tau, time_s, angle, velocity, moment) -> bool:
         """Copy one block into the part being filled (one preallocated buffer of part_samples
@@ -58,31 +66,59 @@ class PartsWriter:
         return written
 
     def flush(self):
+        """Write the part being filled, then meta.json with the span now on disk (so an
+        unfinished run's metadata says what its parts hold).  A failed write (a full disk)
+        removes the part's temporary file and raises the OSError: the parts before stay."""
         if not self._count:
             return
         cols = [c[:self._count] for c in self._cols]
         self._count = 0
         name = self.path / f"part-{self.parts:06d}.npz"
         tmp = self.path / f".part-{self.parts:06d}.tmp"
-        with open(tmp, "wb") as f:
-            np.savez(f, **dict(zip(("tau", "time_s", "angle", "velocity", "moment"), cols)))
-        os.replace(tmp, name)
+        try:
+            with open(tmp, "wb") as f:
+                np.savez(f, **dict(zip(("tau", "time_s", "angle", "velocity", "moment"), cols)))
+            os.replace(tmp, name)
+        except OSError:
+            tmp.unlink(missing_ok=True)
+            raise
         self.parts += 1
         self.samples += cols[0].size
         self.bytes += name.stat().st_size
+        self.meta.update(parts=self.parts, samples=self.samples,
+                         span_tau_written=[0.0, float(cols[0][-1])])
+        self._write_meta()
 
     def close(self, **meta):
         self.flush()
         self.meta.update(meta, parts=self.parts, samples=self.samples)
         self.meta["status"] = "interrupted" if self.meta.get("interrupted") else "complete"
         self._write_meta()
+        (self.path / RESERVE).unlink(missing_ok=True)
+
+    def fail(self, reason: str):
+        """status failed with the reason and the span on disk, in the room kept for it."""
+        (self.path / RESERVE).unlink(missing_ok=True)
+        self.meta.update(status="failed", reason=reason, parts=self.parts, samples=self.samples,
+                         span_tau=self.meta.get("span_tau_written", [0.0, 0.0]))
+        self._write_meta()
 
 
 def load_parts(path) -> dict:
-    """PREFIX.parts -> {tau, time_s, angle, velocity, moment: concatenated arrays, meta}."""
+    """PREFIX.parts -> {tau, time_s, angle, velocity, moment: concatenated arrays, meta}.
+
+    An unfinished run's parts (status running or failed: killed, or a write failed) are read
+    as they are, every complete part, with a warning saying what was recovered."""
+    import warnings
     path = Path(path)
     meta = json.loads((path / PARTS_META).read_text())
     files = sorted(path.glob("part-*.npz"))
+    if meta.get("status") in ("running", "failed"):
+        span = meta.get("span_tau_written") or [0.0, 0.0]
+        warnings.warn(f"{path}: an unfinished run (status {meta['status']}"
+                      + (f": {meta['reason']}" if meta.get("reason") else "")
+                      + f"): {len(files)} complete part(s), tau 0..{span[1]:.6g}; "
+                      "`detune-sim repair` marks it recovered", stacklevel=2)
     out = {"meta": meta}
     cols = {k: [] for k in ("tau", "time_s", "angle", "velocity", "moment")}
     for f in files:

@@ -7,7 +7,8 @@ per damping track window, ``finish(RunEnd)`` when the run's result is known, and
 always (also after an error or a signal: the file stays valid with what was written).  ``flush()`` makes
 what was sent so far readable (after each part of PREFIX.parts).
 """
-from contextlib import ExitStack
+import errno
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -81,18 +82,37 @@ class PartsSink:
         pass
 
     def finish(self, end: RunEnd):
+        if end.final.get("io_fault"):           # the parts' own span: what reached the disk
+            self.writer.meta.update(summary=end.summary)
+            try:
+                self.writer.flush()
+            finally:
+                self.fail(end.final["io_fault"])
+            return
         self.writer.close(**end.final, summary=end.summary)
 
     @property
     def bytes(self) -> int:
         return self.writer.bytes if self.writer else 0
 
+    def fail(self, reason: str):
+        """Mark the parts failed (what is on disk stays; meta.json says why and what span)."""
+        if self.writer is None:
+            return
+        try:
+            self.writer.fail(reason)
+        except OSError:
+            pass                        # meta.json keeps the span of the last part written
+
     def close(self):
         w = self.writer
         if w is not None and w.meta.get("status") == "running":
-            w.flush()
-            w.meta["status"] = "failed"
-            w._write_meta()
+            try:
+                w.flush()
+            except OSError as exc:
+                self.fail(f"{exc.strerror or exc}")
+                return
+            self.fail(w.meta.get("reason") or "the run ended before its end")
 
 
 class McapSink:
@@ -163,7 +183,11 @@ class RerunSink:
 
     def flush(self):
         self.feed.flush()
-        self.rec.flush(timeout_sec=10.0)
+        try:
+            self.rec.flush(timeout_sec=10.0)
+        except RuntimeError as exc:      # its file writer stopped: a write failed (full disk)
+            raise OSError(errno.EIO, f"the Rerun recording stopped writing ({exc})",
+                          str(self.path)) from exc
 
     def finish(self, end: RunEnd):
         if end.locus is not None:
@@ -189,7 +213,10 @@ class RerunSink:
             except Exception:   # noqa: BLE001 - the data is flushed below regardless
                 pass
         if self.rec is not None:
-            self.rec.flush(timeout_sec=30.0)
+            try:
+                self.rec.flush(timeout_sec=30.0)
+            except RuntimeError:         # a failed write; the MCAP and the parts hold the run
+                pass
             self.rec.disconnect()
 
 
@@ -223,11 +250,16 @@ class Sinks:
             self.files.append(sink.path)
 
     def states(self, b: Block):
-        self.mcap.states(b)
-        self.rerun.states(b)
-        if self.parts.states(b):
+        with _naming(self.mcap):
+            self.mcap.states(b)
+        with _naming(self.rerun):
+            self.rerun.states(b)
+        with _naming(self.parts):
+            wrote_part = self.parts.states(b)
+        if wrote_part:
             for sink in self.all:
-                sink.flush()
+                with _naming(sink):
+                    sink.flush()
 
     def identified(self, windows):
         for t, labels, d, f in windows:
@@ -235,12 +267,33 @@ class Sinks:
                 sink.identified(t, labels, d, f)
 
     def finish(self, end: RunEnd):
+        """Every sink's last records; after a failed write each one on its own: a sink that
+        cannot write (a full disk) does not keep the others from finishing."""
+        failures = []
         for sink in self.all:
-            sink.finish(end)
+            try:
+                sink.finish(end)
+            except OSError as exc:
+                failures.append(exc)
+                if isinstance(sink, PartsSink) and not end.final.get("io_fault"):
+                    sink.fail(f"{exc.strerror or exc}")
+        if failures and not end.final.get("io_fault"):
+            raise failures[0]
 
     @property
     def bytes(self) -> int:
         return sum(s.bytes for s in self.all)
+
+
+@contextmanager
+def _naming(sink):
+    """A failed write names the file it failed on."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename:
+            raise
+        raise OSError(exc.errno, exc.strerror or str(exc), str(sink.path)) from exc
 
 
 def rerun_decimation(dt: float, k_ref: float, frequencies=()) -> int:

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import __version__
 from ..record import ModeEstimate
-from .config import RunConfig
+from .config import MODE_MARGIN, RunConfig
 from .online import OnlineIdentification, modal_basis, mode_band
 from .outputs import STREAM_FORMATS, check_outputs, check_space, estimate_size
 from .parts import PART_SAMPLES
@@ -38,7 +38,9 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     guard = guard or SignalGuard()
     paths = check_outputs(prefix, overwrite, STREAM_FORMATS)
     n_total = int(round(cfg.duration / cfg.dt))
-    check_space(paths["mcap"], estimate_size(n_total + 1, cfg.rotor.n_blades)["total"], max_size)
+    step = rerun_decimation(cfg.dt, cfg.k_ref, [MODE_MARGIN * cfg.rotor.structure.freq_ratio.max()])
+    check_space(paths["mcap"], estimate_size(n_total + 1, cfg.rotor.n_blades, step)["total"],
+                max_size)
     setup = setup or set_up(cfg, guard, setup_progress)
     t_start = time.perf_counter()
     sim = setup.sim
@@ -49,14 +51,15 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
         with guard.deferred():
             sinks.start(start)
             ident = _online(cfg, setup, n_steps, start)
-            _simulate(setup, sinks, ident, guard, n_steps, block_steps, progress)
-        done = _analyse(setup, ident, sinks, guard, n_steps)
+            fault = _simulate(setup, sinks, ident, guard, n_steps, block_steps, progress)
+        done = _analyse(setup, ident, sinks, guard, n_steps, fault)
         result = _result(cfg, setup, sinks, ident, done, start, n_steps, guard, t_start)
         with guard.deferred():
             sinks.finish(RunEnd(
                 final={"span_tau": result.span_tau, "duration_tau": result.span_tau[1],
                        "duration_tau_requested": result.duration_tau_requested,
-                       "interrupted": result.interrupted, "warnings": result.warnings},
+                       "interrupted": result.interrupted, "warnings": result.warnings,
+                       "io_fault": result.io_fault},
                 result=result.as_json(), end_s=result.span_tau[1] * cfg.scales.seconds_per_tau,
                 locus=done.locus, modes_eig=sim.eigen_modes(),
                 modes_identified=done.identified))
@@ -140,8 +143,18 @@ def _online(cfg, setup, n_steps, start) -> OnlineIdentification | None:
         band=mode_band(setup.structure))
 
 
-def _simulate(setup, sinks, ident, guard, n_steps, block_steps, progress):
-    """Step until n_steps or a signal; every block to the sinks and the identification."""
+def _simulate(setup, sinks, ident, guard, n_steps, block_steps, progress) -> OSError | None:
+    """Step until n_steps or a signal; every block to the sinks and the identification.  A
+    failed write (a full disk) ends the run like a signal: it is returned, the files keep what
+    reached them."""
+    try:
+        _step(setup, sinks, ident, guard, n_steps, block_steps, progress)
+    except OSError as exc:
+        return exc
+    return None
+
+
+def _step(setup, sinks, ident, guard, n_steps, block_steps, progress):
     sim, n, scales = setup.sim, setup.sim.n_blades, setup.rotor.scales
     to_s, factor = scales.seconds_per_tau, scales.moment_factor
 
@@ -172,13 +185,20 @@ class _Analysis:
     interrupted: bool = False
     failed: bool = False
     warnings: list = field(default_factory=list)
+    fault: str | None = None        # the write that failed and stopped the run
 
 
-def _analyse(setup, ident, sinks, guard, n_steps) -> _Analysis:
+def _analyse(setup, ident, sinks, guard, n_steps, fault=None) -> _Analysis:
     """The end of a run: the summary's identification, the references and the root locus;
-    each failure a warning, a signal skips what is left."""
+    each failure a warning, a signal or a failed write skips what is left."""
     out = _Analysis(interrupted=guard.stopped)
     sim = setup.sim
+    if fault is not None:
+        where = getattr(fault, "filename", None)
+        out.fault = (f"writing {where or 'the outputs'} failed at tau = "
+                     f"{sim.steps * sim.dt_tau:.6g} of {n_steps * sim.dt_tau:.6g} "
+                     f"({fault.strerror or fault})")
+        return out                      # said by the caller, in one line
     if out.interrupted:
         out.warnings.append(f"interrupted at tau = {sim.steps * sim.dt_tau:.6g} of "
                             f"{n_steps * sim.dt_tau:.6g}: the files hold the simulation up to "
@@ -226,7 +246,7 @@ def _result(cfg, setup, sinks, ident, done, start, n_steps, guard, t_start) -> R
     sim = setup.sim
     warnings = list(done.warnings)
     track = None
-    if ident is not None:
+    if ident is not None and not done.fault:
         if ident.skipped or ident.max_stride > 1:
             cost = "" if ident.cost is None else f", {ident.cost:.2g} s per window"
             warnings.append(
@@ -249,7 +269,8 @@ def _result(cfg, setup, sinks, ident, done, start, n_steps, guard, t_start) -> R
         rotor={"name": setup.rotor.name, "source": setup.rotor.source,
                "paper_case": start.params["case"]},
         span_tau=[0.0, sim.steps * sim.dt_tau], duration_tau_requested=n_steps * sim.dt_tau,
-        samples=sim.steps + 1, interrupted=bool(done.interrupted), signal=guard.signal_name,
+        samples=sim.steps + 1, interrupted=bool(done.interrupted or done.fault),
+        signal=guard.signal_name, io_fault=done.fault,
         warnings=warnings, analysis_failed=done.failed, elapsed_s=elapsed,
         blade_steps_per_s=sim.steps * sim.n_blades / max(elapsed, 1e-9),
         rrd_decimation=start.rrd_step, damping_track=track, root_locus=done.locus)

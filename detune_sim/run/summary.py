@@ -71,6 +71,7 @@ class RunResult:
     samples: int | None = None
     interrupted: bool = False
     signal: str | None = None
+    io_fault: str | None = None      # a failed write that ended the run (a full disk)
     warnings: list = field(default_factory=list)
     analysis_failed: bool = False
     elapsed_s: float | None = None

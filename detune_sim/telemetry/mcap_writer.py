@@ -260,6 +260,44 @@ def _message_dtype(size: int) -> np.dtype:
     return _MESSAGE_DTYPE_CACHE[size]
 
 
+class _DiskFile:
+    """An unbuffered file whose write() writes everything or raises: what a failed write
+    (a full disk) leaves is known to the byte, so the writer can cut the file back to its last
+    complete record (a buffered file keeps half a chunk in its buffer and writes it later)."""
+
+    def __init__(self, raw):
+        self._raw = raw
+
+    def write(self, data) -> int:
+        view = memoryview(data).cast("B")
+        done = 0
+        while done < len(view):
+            n = self._raw.write(view[done:])
+            if not n:
+                raise OSError(28, "No space left on device (short write)", self._raw.name)
+            done += n
+        return done
+
+    def tell(self) -> int:
+        return self._raw.tell()
+
+    def seek(self, offset, whence=0) -> int:
+        return self._raw.seek(offset, whence)
+
+    def truncate(self, size=None) -> int:
+        return self._raw.truncate(size)
+
+    def flush(self):
+        pass
+
+    def close(self):
+        self._raw.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._raw.closed
+
+
 class _ChunkedWriter:
     """The subset of ``mcap.writer.Writer`` that TelemetryWriter uses, writing the same bytes
     (same chunk boundaries, records, indexes, statistics and summary; tests/test_telemetry.py
@@ -293,6 +331,8 @@ class _ChunkedWriter:
         self._metadata_indexes = []
         self._counts = {}                    # channel -> messages (order of first message)
         self._message_count = self._chunk_count = 0
+        self.lost_messages = 0               # messages of chunks a failed write dropped
+        self.good = 0                        # end of the last record known to be on disk
         self._start_time = self._end_time = 0
         self._reset_chunk()
 
@@ -332,8 +372,38 @@ class _ChunkedWriter:
         return len(data)
 
     def _finalize_chunk(self):
+        """Write the open chunk and its message indexes, then flush: a failed write (a full
+        disk) truncates the file back to the chunk's start, leaves the writer as before the
+        chunk (its messages are not counted) and raises the OSError."""
         if self._n_chunk == 0:
             return
+        start = self._stream.tell()
+        saved = (self._chunk_count, len(self._chunk_fields), len(self._index_offsets))
+        try:
+            self._write_chunk()
+            self._stream.flush()
+        except OSError:
+            self._rollback(start, saved)
+            raise
+        self.good = self._stream.tell()
+
+    def _rollback(self, start, saved):
+        """Undo a chunk that could not be written (file truncated to `start`)."""
+        self._chunk_count = saved[0]
+        del self._chunk_fields[saved[1]:]
+        del self._index_offsets[saved[2]:]
+        for channel, entries in self._index.items():
+            self._counts[channel] -= sum(t.size for t, _ in entries)
+        self._message_count -= self._n_chunk
+        self.lost_messages += self._n_chunk
+        self._reset_chunk()
+        try:
+            self._stream.seek(start)
+            self._stream.truncate()
+        except OSError:
+            pass
+
+    def _write_chunk(self):
         self._chunk_count += 1
         if self._compress:
             data = b"".join(self._pieces)
@@ -391,6 +461,7 @@ class _ChunkedWriter:
     def start(self, profile: str = "", library: str = LIBRARY_IDENTIFIER):
         self._stream.write(_MAGIC)
         self._write_record(Header(profile, library))
+        self.good = self._stream.tell()
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         schema = Schema(id=len(self._schemas) + 1, data=data, encoding=encoding, name=name)
@@ -415,6 +486,7 @@ class _ChunkedWriter:
         offset = self._stream.tell()
         length = self._write_record(Metadata(name=name, metadata=data))
         self._metadata_indexes.append(MetadataIndex(offset=offset, length=length, name=name))
+        self.good = self._stream.tell()
 
     def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
                     sequence: int = 0):
@@ -516,7 +588,7 @@ class TelemetryWriter:
         self.names = blade_names(n_blades)
         self._encoder = JointStateEncoder(self.names, FRAME_ID)
         try:
-            self._file = open(self.path, "wb" if overwrite else "xb")
+            self._file = _DiskFile(open(self.path, "wb" if overwrite else "xb", buffering=0))
         except FileExistsError:
             raise FileExistsError(f"{self.path} exists; refusing to overwrite it "
                                   "(pass overwrite=True to replace it)") from None
@@ -536,6 +608,7 @@ class TelemetryWriter:
         self._records = None                 # reused Message-record buffer (_state_records)
         self.message_count = 0
         self.closed = False
+        self.failure = None                  # the OSError a full disk ended the file with
         self._writer.add_metadata(METADATA_PARAMS, metadata_strings(params or {}))
         if tip_timing is not None:
             self._writer.add_metadata(METADATA_TIP_TIMING, metadata_strings(tip_timing))
@@ -676,9 +749,24 @@ class TelemetryWriter:
             return
         with self._signals.busy() if self._signals else nullcontext():
             self.closed = True
-            self._writer.add_metadata(METADATA_RESULTS, metadata_strings(self._results))
-            self._writer.finish()
-            self._file.close()
+            try:
+                self._writer.add_metadata(METADATA_RESULTS, metadata_strings(self._results))
+                self._writer.finish()
+            except OSError as exc:
+                # a full disk: the chunks written so far stay (a half-written summary goes);
+                # without a summary a streaming reader reads them, `detune-sim repair`
+                # indexes them
+                self.failure = exc
+                try:
+                    self._file.seek(self._writer.good)
+                    self._file.truncate()
+                except OSError:
+                    pass
+            finally:
+                try:
+                    self._file.close()
+                except OSError as exc:
+                    self.failure = getattr(self, "failure", None) or exc
         if self._signals is not None:
             self._signals.restore()
 
