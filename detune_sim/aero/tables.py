@@ -70,6 +70,60 @@ def save_npz(path: Path, **arrays) -> None:
             Path(tmp).unlink(missing_ok=True)
 
 
+_WARNED = set()                 # (path, inode, size, mtime) of the unreadable files warned about
+
+
+def read_npz(path, reader, what="cache file"):
+    """reader(the NpzFile at path), or None: absent, or unreadable.  An unreadable file
+    (truncated, garbled, empty, not a file: anything np.load or the reader raises) costs only
+    recomputation: one warning line naming it (once per file version), and the caller's next
+    save_npz replaces it.  What fuzzing the tables' and the fits' files raised: BadZipFile
+    (truncation, a garbled header or CRC), EOFError (empty), NotImplementedError (a garbled zip
+    version), KeyError (a garbled member name), ValueError (a garbled .npy header, pickled
+    data), OSError (a garbled offset), IsADirectoryError.  The zip's CRCs are checked before
+    np.load so that a garbled .npy header (a huge shape) is never allocated."""
+    import zipfile
+
+    path = Path(path)
+    try:
+        stat = path.stat()
+    except FileNotFoundError:
+        return None
+    except OSError as exc:
+        warn_unreadable(path, None, what, exc)
+        return None
+    try:
+        with open(path, "rb") as fh:
+            if fh.read(4) != b"PK\x03\x04":
+                raise zipfile.BadZipFile("not an .npz file (no zip header)" if stat.st_size
+                                         else "empty file")
+            with zipfile.ZipFile(fh) as z:
+                bad = z.testzip()
+                if bad is not None:
+                    raise zipfile.BadZipFile(f"member {bad} fails its CRC check")
+        with np.load(path, allow_pickle=False) as f:
+            return reader(f)
+    except Exception as exc:           # noqa: BLE001 (whatever the damage: recompute, replace)
+        warn_unreadable(path, stat, what, exc)
+        return None
+
+
+def warn_unreadable(path, stat, what, exc):
+    import warnings
+
+    ident = (str(path),) + ((stat.st_ino, stat.st_size, stat.st_mtime_ns) if stat else ())
+    if ident in _WARNED:
+        return
+    _WARNED.add(ident)
+    reason = " ".join(str(exc).split()) or type(exc).__name__
+    warnings.warn(f"{what} {path} is unreadable ({type(exc).__name__}: {reason[:200]}); "
+                  "recomputing it and replacing the file", UnreadableCacheFile, stacklevel=3)
+
+
+class UnreadableCacheFile(RuntimeWarning):
+    """A cache file could not be read: it is recomputed and replaced."""
+
+
 def source_fingerprint(paths) -> str:
     """Hash of the source files at paths: what was computed by other code is not reused."""
     h = hashlib.sha256()
@@ -171,16 +225,25 @@ class RotorAero:
         return self.cache_dir / f"aero-{hashlib.sha256(text.encode()).hexdigest()[:20]}.npz"
 
     def _read(self) -> dict:
+        """The k -> matrix stored in the file; {} if there is none (or another key's); an
+        unreadable file warns once (read_npz) and is replaced by the next save."""
         path = self.path
-        if path is None or not path.exists():
+        if path is None:
             return {}
-        try:
-            with np.load(path) as f:
-                if json.loads(str(f["key"])) != _key(self.cascade, self.n_blades, self.disc):
-                    return {}
-                return {round(float(k), 12): a for k, a in zip(f["k"], f["a"])}
-        except (OSError, ValueError, KeyError):
-            return {}                      # unreadable: recomputed, then overwritten
+        key = _key(self.cascade, self.n_blades, self.disc)
+        n = self.n_blades
+
+        def tables(f):
+            if json.loads(str(f["key"])) != key:
+                return {}
+            k, a = np.asarray(f["k"], dtype=float), np.asarray(f["a"])
+            if k.ndim != 1 or a.shape != (k.size, n, n) or a.dtype.kind != "c" \
+                    or not (np.all(np.isfinite(k)) and np.all(np.isfinite(a))):
+                raise ValueError(f"k {k.shape} and matrices {a.shape} {a.dtype} do not make "
+                                 f"a table of {n} x {n} finite complex matrices")
+            return {round(float(x), 12): m for x, m in zip(k, a)}
+
+        return read_npz(path, tables, "aerodynamic table cache file") or {}
 
     def _load(self):
         for k, a in self._read().items():

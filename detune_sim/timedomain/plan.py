@@ -25,7 +25,8 @@ import sys
 
 import numpy as np
 
-from ..aero.tables import clear_cache, group_crossings, save_npz, source_fingerprint
+from ..aero.tables import warn_unreadable, clear_cache, group_crossings, read_npz, save_npz, \
+    source_fingerprint
 from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
     fit_rotor, sample_points
 from .statespace import build_state_space, unstable_groups
@@ -59,9 +60,12 @@ def plan_model(aero, structure, k_ref: float, band=None, tol: float | None = Non
     k = sample_points(band)
     a = _sample(aero, k, workers, structure.n_blades)
     path = _fit_path(aero, structure, k_ref, band, tol, k, a)
-    fit = _load_fit(path)
+    fit = _load_fit(path, structure)
     if fit is not None:
-        return fit, build_state_space(structure, fit, k_ref)
+        try:
+            return fit, build_state_space(structure, fit, k_ref)
+        except Exception as exc:       # noqa: BLE001 (a stored fit that does not build: replan)
+            warn_unreadable(path, None, "time-domain fit cache file", exc)
     period = aero_period(a)
     if period == 1 and not structure.repeats(1) and structure.n_blades % 2 == 0 \
             and structure.repeats(2):
@@ -119,14 +123,19 @@ def _settings() -> dict:
             for m in (rfa, vectfit, statespace, sys.modules[__name__])}
 
 
-def _load_fit(path) -> RotorFit | None:
-    if path is None or not path.exists():
+def _load_fit(path, structure=None) -> RotorFit | None:
+    """The stored fit at path, or None: absent, or unreadable (aero.tables.read_npz: one
+    warning naming the file; planned again, and the new fit replaces the file)."""
+    if path is None:
         return None
-    try:
-        with np.load(path) as f:
-            return RotorFit.from_arrays(f)
-    except (OSError, ValueError, KeyError, TypeError):
-        return None                     # unreadable: planned again, then overwritten
+
+    def fit(f):
+        r = RotorFit.from_arrays(f)
+        if structure is not None and r.n_blades != structure.n_blades:
+            raise ValueError(f"a fit of {r.n_blades} blades, not {structure.n_blades}")
+        return r
+
+    return read_npz(path, fit, "time-domain fit cache file")
 
 
 def _store_fit(path, fit: RotorFit) -> None:
