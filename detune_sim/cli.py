@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from . import conventions
-from .errors import EXIT_BAD_INPUT, DetuneSimError
+from .errors import EXIT_BAD_INPUT, EXIT_COMPUTATION, EXIT_IO, DetuneSimError
 from .geometry import DEFAULT_GAP, DEFAULT_MACH, DEFAULT_STAGGER_DEG, DEFAULT_X0, Cascade, validate_k
 from .ranges import parse_values
 
@@ -784,6 +784,9 @@ def main(argv=None):
     except DetuneSimError as exc:     # its own class, its own exit status (errors.py)
         print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
         return exc.exit_status
+    except np.linalg.LinAlgError as exc:   # a ValueError in numpy, but no bad input: numerics
+        print(f"detune-sim {args.command}: error: linear algebra failed: {exc}", file=sys.stderr)
+        return EXIT_COMPUTATION
     except (ValueError, FileExistsError, FileNotFoundError) as exc:
         print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -792,9 +795,9 @@ def main(argv=None):
         if isinstance(exc, RunInterrupted):
             print(f"detune-sim {args.command}: {exc}", file=sys.stderr)
             return 128 + (exc.signum or 2)
-        if isinstance(exc, OSError):
+        if isinstance(exc, OSError):      # reading or writing failed: an I/O fault
             print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
-            return 1
+            return EXIT_IO
         raise
     except KeyboardInterrupt:
         print(f"detune-sim {args.command}: interrupted", file=sys.stderr)

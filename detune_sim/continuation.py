@@ -68,6 +68,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from numpy.polynomial import chebyshev as cheb
 
+from .errors import BadNumbers, NotConverged
 from .rotor import RotorStructure
 from .stability import AERO_FACTOR, pair_phase_coefficients, traveling_wave_coefficients
 
@@ -214,7 +215,7 @@ class _Sampler:
             else:
                 mats = np.stack([np.asarray(self.aero(k), dtype=complex) for k in new])
             if not np.all(np.isfinite(mats)):
-                raise ValueError("aero returned non-finite values")
+                raise BadNumbers("aero returned non-finite values")
             for k, a in zip(new, mats):
                 self.cache[k] = self.reduce(a)
         return np.stack([self.cache[k] for k in ks])        # (n_k, n_groups, m, m)
@@ -481,7 +482,7 @@ def _pk_group(inertia, stiffness, g_of_k, k_ref, tol=1e-13, max_iter=200,
             try:
                 for _ in range(max_iter):
                     if not nu > 0.0:
-                        raise RuntimeError(f"p-k: a mode frequency reached {nu:.3g} <= 0")
+                        raise NotConverged(f"p-k: a mode frequency reached {nu:.3g} <= 0")
                     pa, va = roots(nu)
                     mac = np.abs(vi.conj() @ va) / np.linalg.norm(va, axis=0)
                     j = int(np.argmax(mac))
@@ -497,7 +498,7 @@ def _pk_group(inertia, stiffness, g_of_k, k_ref, tol=1e-13, max_iter=200,
                 continue
             break
         else:
-            raise RuntimeError(failure)
+            raise NotConverged(failure)
         out_p[i], out_v[:, i] = pi, vi
     return out_p, out_v
 

@@ -3,11 +3,15 @@
 * ``BadInput`` (a ValueError): an option, a parameter or a rotor file out of its valid range;
   raised before any expensive work, nothing written.  Exit 2.
 * ``ComputationFailed`` (an ArithmeticError): a numerical method did not give a usable answer
-  (non-finite aerodynamics, a fit that cannot be made stable, ...).  Exit 4.
+  (non-finite aerodynamics, a fit that cannot be made stable, ...).  Exit 4.  Raised as
+  ``NotConverged`` (also a RuntimeError) or ``BadNumbers`` (also a ValueError), so that the
+  callers that caught those before still do; numpy's LinAlgError reaching the command line
+  exits 4 too (it is a ValueError in numpy, not bad input).
 * ``IOFault`` (an OSError): reading or writing failed (disk full, a file vanished); what was
   written before stays valid.  Exit 5.
-* ``ClusterLost``: the Dask scheduler or every worker went away during a study; the blocks
-  already written are kept and ``--resume`` continues.  Exit 6.
+* ``ClusterLost``: the Dask scheduler went away during a study (or a task's workers kept
+  dying); the blocks already written are kept and ``--resume`` continues.  Exit 6.
+* Any other OSError reaching the command line (a write that failed) is an I/O fault: exit 5.
 
 A plain ValueError from the library is bad input too (the physics objects validate with it).
 """
@@ -38,6 +42,18 @@ class ComputationFailed(DetuneSimError, ArithmeticError):
     """A computation that did not give a usable result."""
 
     exit_status = EXIT_COMPUTATION
+
+
+class NotConverged(ComputationFailed, RuntimeError):
+    """An iteration that did not converge (p-k); a RuntimeError too, as before: callers fall
+    back to another method on it (plan.cut_leans, statespace, continuation)."""
+
+
+class BadNumbers(ComputationFailed, ValueError):
+    """A computation whose numbers are unusable (non-finite aerodynamics, a model that is not
+    block diagonal, an identification that finds no modes); a ValueError too, as before: the
+    callers that report an analysis step's failure and go on (run's analyses, the ROS nodes)
+    catch it as one."""
 
 
 class IOFault(DetuneSimError, OSError):

@@ -33,6 +33,7 @@ from scipy.fft import next_fast_len
 from scipy.optimize import linear_sum_assignment
 
 from .conventions import wrap_deg
+from .errors import BadNumbers
 from .record import DampingTrack, ModeEstimate
 
 SAMPLES_PER_PERIOD = 10     # after decimation, per reference period 2 pi / k_ref (tau)
@@ -284,7 +285,7 @@ def _fit_group(y, dt, n_modes, extra_order, labels, refine=False, allow_fewer=Fa
         return _fit_exponentials(y, dt, n_modes, extra_order, refine, allow_fewer, columns,
                                  window)
     except np.linalg.LinAlgError as e:
-        raise ValueError(f"identification of {', '.join(labels)} failed ({e}): the record is "
+        raise BadNumbers(f"identification of {', '.join(labels)} failed ({e}): the record is "
                          f"not a sum of {2 * n_modes + extra_order} exponentials") from e
 
 
@@ -357,9 +358,9 @@ def _fit_exponentials(y, dt, n_modes, extra_order, refine=False, allow_fewer=Fal
     if allow_fewer:
         pick = pick[energy[pick] > 0]
         if pick.size == 0:
-            raise ValueError(f"found no oscillating mode, expected {n_modes}")
+            raise BadNumbers(f"found no oscillating mode, expected {n_modes}")
     elif pick.size < n_modes or np.any(energy[pick] <= 0):
-        raise ValueError(f"found {np.sum(energy[pick] > 0)} oscillating modes, expected {n_modes}")
+        raise BadNumbers(f"found {np.sum(energy[pick] > 0)} oscillating modes, expected {n_modes}")
     if not refine:
         return _Poles(s[pick], np.full(pick.size, np.nan))
     s, err, jac = _refine(y, t, s, pick)

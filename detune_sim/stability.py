@@ -38,6 +38,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, minimize_scalar
 
+from .errors import NotConverged
 from .conventions import wave_direction, wrap_deg
 from .rotor import RotorStructure
 
@@ -413,7 +414,7 @@ def p_k_method(structure: RotorStructure, aero: Aero, k_ref: float, tol: float =
     for _ in range(max_iter):
         nu = p.imag
         if np.any(nu <= 0.0):
-            raise RuntimeError(f"p-k: a mode frequency reached {nu.min():.3g} <= 0 at k_ref = {k_ref}")
+            raise NotConverged(f"p-k: a mode frequency reached {nu.min():.3g} <= 0 at k_ref = {k_ref}")
         p_all, vec_all = _pk_roots(inertia, stiffness, aero, k_ref, nu)
         mac = np.abs(np.einsum("jb,jbi->ji", vec.conj(), vec_all))
         pick = np.argmax(mac / np.linalg.norm(vec_all, axis=1), axis=1)
@@ -421,7 +422,7 @@ def p_k_method(structure: RotorStructure, aero: Aero, k_ref: float, tol: float =
         if np.all(np.abs(p_new - p) <= tol * np.abs(p_new)):
             return _eigen_result("p-k", k_ref * nu, np.full(p.size, k_ref), p_new, vec.T)
         p = p_new
-    raise RuntimeError(f"p-k iteration did not converge in {max_iter} iterations at k_ref = {k_ref}")
+    raise NotConverged(f"p-k iteration did not converge in {max_iter} iterations at k_ref = {k_ref}")
 
 
 def p_k_sweep(structure: RotorStructure, aero: Aero, k_ref, tol: float = 1e-10) -> Sweep:

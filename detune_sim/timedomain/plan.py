@@ -27,6 +27,7 @@ import numpy as np
 
 from ..aero.tables import warn_unreadable, clear_cache, group_crossings, read_npz, save_npz, \
     source_fingerprint
+from ..errors import BadNumbers
 from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
     fit_rotor, sample_points
 from .statespace import build_state_space, unstable_groups
@@ -156,7 +157,7 @@ def _sample(aero, k, workers, n_blades):
     if a.ndim != 3 or a.shape[1:] != (n_blades,) * 2:
         raise ValueError(f"aero(k) must return ({n_blades}, {n_blades}) matrices, got {a.shape[1:]}")
     if not np.all(np.isfinite(a)):
-        raise ValueError("aero(k) returned non-finite values on the band")
+        raise BadNumbers("aero(k) returned non-finite values on the band")
     return a
 
 

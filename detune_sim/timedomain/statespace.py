@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..checks import positive
+from ..errors import BadNumbers
 from ..identify import label_modes
 from ..record import ModeEstimate
 from ..rotor import RotorStructure
@@ -130,7 +131,7 @@ class StateSpaceModel:
             mask[np.ix_(blk.states, blk.states)] = True
         leak = np.abs(np.where(mask, 0.0, at)).max()
         if not used.all() or leak > BLOCK_CHECK * max(np.abs(at).max(), 1.0):
-            raise ValueError(f"model is not block diagonal in the cell-phase basis ({leak:.2e})")
+            raise BadNumbers(f"model is not block diagonal in the cell-phase basis ({leak:.2e})")
         return out
 
     def modes(self) -> "Modes":
