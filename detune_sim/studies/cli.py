@@ -42,7 +42,22 @@ def _common(p, k_default="0.9:1.3:0.01"):
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
 
+def _quiet_dask():
+    """The command line says what went wrong in one line of its own (a lost scheduler: exit 6,
+    errors.ClusterLost); distributed's client-side log of the same (reconnect attempts, their
+    tracebacks: 80 lines for a lost scheduler) is only noise there.  In this process, and in
+    the worker processes of a local cluster (which read it from the environment)."""
+    import logging
+    import os
+
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
+    for name in ["distributed"] + names:         # distributed's config sets some children's own
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
 def _run_kw(args):
+    _quiet_dask()
     return dict(case=args.case, k=args.k, out=args.out, resume=args.resume, scheduler=args.scheduler,
                 workers=None if args.workers is None else _number(args.workers, "--workers", int),
                 params=params_for(args.defaults),

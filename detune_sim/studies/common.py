@@ -64,3 +64,10 @@ def disc_for(cells, periods) -> Discretisation:
     cells = check_int("--cells", cells, 8, 400)
     periods = check_int("--periods", periods, 4, 400)
     return Discretisation(cells=cells, periods=periods)
+
+
+def stopped(exc, kept: int, total: int, what: str, out):
+    """The one line of a study stopped by a lost cluster (ClusterLost) or a failed write
+    (IOFault), of the same class: what happened, what is kept, that --resume continues."""
+    return type(exc)(f"{exc}; {kept} of {total} {what} are kept in {out}; run the same command "
+                     f"with --resume to continue")

@@ -23,9 +23,10 @@ from ..cases import CALIBRATED, CASES, FREQ_DETUNING, N_BLADES, SPACING_DETUNING
 from ..ranges import parse_values
 from ..rotor import RotorStructure
 from .cluster import start_study, task_id
-from .common import DEFAULT_OUT, check_case, k_grid, k_values
+from ..errors import ClusterLost, IOFault
+from .common import DEFAULT_OUT, check_case, k_grid, k_values, stopped
 from .kernel import boundaries, least_damping
-from .store import GridStore
+from .store import GridStore, io_fault, write_text
 from .tables import Tables
 
 N_BOUNDARIES = 4
@@ -172,6 +173,7 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     done = store.done()
     todo = {c: idx for c, idx in groups.items() if not all(done[i] for i in idx)}
     computed = 0
+    n_done = int(done.sum())
     try:
         tables = Tables(runner, N_BLADES, disc, lambda c: k_grid(c, ks, params.k_scale, N_BLADES),
                         params.k_scale, cache_dir)
@@ -181,7 +183,6 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
                               name="map-geometry")
             futures.append(f)
             which[task_id(f)] = cascade
-        n_done = int(done.sum())
         for f, res in runner.as_completed(futures):
             cascade = which[task_id(f)]
             chunks = tables.chunk_futures(cascade)
@@ -194,6 +195,8 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
             if on_point:
                 on_point(n_done, int(np.prod(shape)))
         k_solves = tables.computed
+    except (ClusterLost, IOFault) as exc:
+        raise stopped(exc, n_done, int(np.prod(shape)), "points", out) from None
     finally:
         if own:
             runner.close()
@@ -204,15 +207,23 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
                        tables_computed=k_solves, cluster=runner.description)
     result.dataset = to_dataset(result, ks, params, disc)
     path = out / "map.zarr"
-    result.dataset.to_zarr(path, mode="w", consolidated=False)
+    with io_fault(f"writing {path}", f"the points are kept in {out / 'points.zarr'}; "
+                                     "--resume writes it again"):
+        # consolidated: one metadata read on open (xarray warns on every open otherwise); in
+        # Zarr 3 that is zarr-python's extension (it says so in a warning: not for users)
+        import warnings
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "Consolidated metadata is currently not part",
+                                    UserWarning)
+            result.dataset.to_zarr(path, mode="w", consolidated=True)
     result.files.append(path)
     import json
-    summary = out / "summary.json"
-    summary.write_text(json.dumps(result.as_json(), indent=1, default=float))
-    result.files.append(summary)
+    result.files.append(write_text(out / "summary.json",
+                                   json.dumps(result.as_json(), indent=1, default=float)))
     if plot:
         from .plots import map_figure
-        result.files.append(map_figure(result, out / "map.png"))
+        with io_fault(f"writing {out / 'map.png'}"):
+            result.files.append(map_figure(result, out / "map.png"))
     return result
 
 

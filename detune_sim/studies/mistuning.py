@@ -21,9 +21,11 @@ import numpy as np
 from ..aero.tables import SWEEP_DISC
 from ..cases import CALIBRATED, N_BLADES, build
 from .cluster import start_study, task_id
-from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values
+from ..errors import ClusterLost, IOFault
+from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values, \
+    stopped
 from .kernel import least_damping
-from .store import BlockStore
+from .store import BlockStore, io_fault, write_text
 from .tables import Tables
 
 SIGMA_MAX = 0.3
@@ -159,6 +161,7 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
     store = BlockStore(out / "samples")
     todo = [(i, b) for i in range(len(sigmas)) for b in range(-(-samples // block))]
     done = store.done()
+    n_done = sum(t in done for t in todo)
     try:
         tables = Tables(runner, N_BLADES, disc,
                         lambda c: k_grid(c, ks, params.k_scale, N_BLADES), params.k_scale, cache_dir)
@@ -176,13 +179,14 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
                               name="mistuning-block")
             futures.append(f)
             which[task_id(f)] = (i, b)
-        n_done = len(todo) - len(missing)
         for f, res in runner.as_completed(futures):
             i, b = which[task_id(f)]
             store.write(i, b, block_frame(sigmas[i], res))
             n_done += 1
             if on_block:
                 on_block(n_done, len(todo))
+    except (ClusterLost, IOFault) as exc:
+        raise stopped(exc, n_done, len(todo), "blocks", out) from None
     finally:
         if own:
             runner.close()
@@ -194,7 +198,8 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
     result.files.append(_write_summary(result))
     if plot:
         from .plots import mistuning_figure
-        result.files.append(mistuning_figure(result, out / "sensitivity.png"))
+        with io_fault(f"writing {out / 'sensitivity.png'}"):
+            result.files.append(mistuning_figure(result, out / "sensitivity.png"))
     return result
 
 
@@ -227,9 +232,8 @@ def summarise(frame, sigmas) -> list:
 def _write_summary(result) -> Path:
     import json
 
-    path = result.out / "summary.json"
-    path.write_text(json.dumps(result.as_json(), indent=1, default=float))
-    return path
+    return write_text(result.out / "summary.json", json.dumps(result.as_json(), indent=1,
+                                                              default=float))
 
 
 def print_summary(result, file=sys.stdout):

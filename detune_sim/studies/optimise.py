@@ -28,10 +28,12 @@ from ..aero.tables import SWEEP_DISC
 from ..cases import CALIBRATED, CASES, N_BLADES, SPACING_DETUNING, build
 from ..ranges import parse_values
 from .cluster import check_workers, start_study
-from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values
+from ..errors import ClusterLost, IOFault
+from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values, \
+    stopped
 from .kernel import least_damping
 from .mistuning import SAMPLE_COST_S, TARGET_TASK_S, sample_frequencies, sample_seeds
-from .store import open_study
+from .store import io_fault, open_study, write_text
 from .tables import Tables
 
 PATTERNS = ("alternate", "abc", "free")
@@ -204,8 +206,9 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
         z = sample_frequencies(np.zeros(N_BLADES), 1.0, sample_seeds(seed, 0, range(robust_samples)))
     runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
     runs_path = out / "runs"
-    runs_path.mkdir(exist_ok=True)
     try:
+        with io_fault(f"making {runs_path}"):
+            runs_path.mkdir(exist_ok=True)
         tables = Tables(runner, N_BLADES, disc, lambda c: k_grid(c, ks, params.k_scale, N_BLADES),
                         params.k_scale, cache_dir)
         paper = {n: build(n, params) for n in sorted(CASES)}
@@ -232,8 +235,8 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
             history.append({"generation": "polish", "evaluations": obj.evaluations,
                             "best": fx, "de_best": float(de.fun), "de_message": str(de.message)})
             run = SpacingRun(s, x, fx, history, obj.evaluations)
-            done.write_text(json.dumps({"x": x.tolist(), "objective": fx, "history": history,
-                                        "evaluations": obj.evaluations}, default=float))
+            write_text(done, json.dumps({"x": x.tolist(), "objective": fx, "history": history,
+                                         "evaluations": obj.evaluations}, default=float))
             runs.append(run)
         best = min(runs, key=lambda r: r.objective)
         table = tables.table(cascades[runs.index(best)])
@@ -244,6 +247,9 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
             t = tables.table(c)
             r = least_damping(t, st.inertia, st.freq_ratio[None], st.damping)
             curves[n] = (float(r.damping[0]), t.k_paper, r.curve[0])
+    except (ClusterLost, IOFault) as exc:
+        kept = sum((runs_path / f"spacing-{i:02d}.json").exists() for i in range(len(spacings)))
+        raise stopped(exc, kept, len(spacings), "spacing levels", out) from None
     finally:
         if own:
             runner.close()
@@ -251,14 +257,15 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
                             best.objective, float(own_d.damping[0]), table.k_paper, own_d.curve[0],
                             curves, runs, out, cluster=runner.description)
     hist = out / "convergence.json"
-    hist.write_text(json.dumps([{"spacing_detuning": r.spacing, "history": r.history} for r in runs],
-                               indent=1, default=float))
+    write_text(hist, json.dumps([{"spacing_detuning": r.spacing, "history": r.history}
+                                 for r in runs], indent=1, default=float))
     summary = out / "summary.json"
     result.files += [hist, summary]
     if plot:
         from .plots import optimise_figure
-        result.files.append(optimise_figure(result, out / "best.png"))
-    summary.write_text(json.dumps(result.as_json(), indent=1, default=float))
+        with io_fault(f"writing {out / 'best.png'}"):
+            result.files.append(optimise_figure(result, out / "best.png"))
+    write_text(summary, json.dumps(result.as_json(), indent=1, default=float))
     return result
 
 

@@ -7,11 +7,14 @@
   either whole or absent); ``done()`` says which blocks exist.
 * ``GridStore``: a Zarr group of fixed-shape arrays filled point by point, with a ``done`` mask.
 """
+import contextlib
 import json
 import os
 from pathlib import Path
 
 import numpy as np
+
+from ..errors import BadInput, IOFault
 
 MANIFEST = "study.json"
 
@@ -20,38 +23,91 @@ def _jsonable(x):
     return json.loads(json.dumps(x, default=lambda v: v.tolist() if hasattr(v, "tolist") else str(v)))
 
 
-def open_study(out, config: dict, resume: bool, create=True) -> Path:
-    """Create (create=False: only check) or reopen the study folder; FileExistsError / ValueError
-    (one line) on conflicts."""
+def check_place(out, option="--out") -> Path:
+    """The study folder `out` can be made (or is a folder) and written in: BadInput (exit 2,
+    one line naming the option) otherwise.  Nothing is left behind (a probe file is created
+    and removed: the only sure test, for root, read-only mounts, /proc)."""
+    import tempfile
+
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"{option}: {out} is a file, not a folder; choose another {option}")
+    base = out
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise BadInput(f"{option}: {base} is a file, so {out} cannot be made; choose another "
+                       f"{option}")
+    try:
+        fd, probe = tempfile.mkstemp(dir=base, prefix=".detune-sim-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        reason = (exc.strerror or str(exc) or type(exc).__name__).lower()
+        raise BadInput(f"{option}: cannot write in {base} (a file there: {reason}); choose "
+                       f"another {option}") from None
+    return out
+
+
+def open_study(out, config: dict, resume: bool, create=True) -> Path:
+    """Create (create=False: only check) or reopen the study folder; BadInput (one line naming
+    the option, exit 2) on conflicts and on a place that cannot be written."""
+    out = check_place(out)
     manifest = out / MANIFEST
     config = _jsonable(config)
     if manifest.exists():
         if not resume:
-            raise FileExistsError(f"--out: {out} already holds a study; pass --resume to continue it "
-                                  f"or choose another --out")
-        old = json.loads(manifest.read_text())
+            raise BadInput(f"--out: {out} already holds a study; pass --resume to continue it "
+                           f"or choose another --out")
+        try:
+            old = json.loads(manifest.read_text())
+        except (OSError, ValueError) as exc:
+            raise BadInput(f"--resume: {manifest} is unreadable ({exc}); choose another "
+                           f"--out") from None
         diff = [k for k in list(config) + [k for k in old if k not in config] if old.get(k) != config.get(k)]
         if diff:
             k = diff[0]
-            raise ValueError(f"--resume: {out} was started with {k} = {old.get(k)!r}, "
-                             f"not {config.get(k)!r}; use the same options or another --out")
+            raise BadInput(f"--resume: {out} was started with {k} = {old.get(k)!r}, "
+                           f"not {config.get(k)!r}; use the same options or another --out")
     else:
         if out.exists() and any(out.iterdir()) and not resume:
-            raise FileExistsError(f"--out: {out} exists and is not empty; choose another --out")
-        if out.exists() and not out.is_dir():
-            raise FileExistsError(f"--out: {out} is a file; choose another --out")
+            raise BadInput(f"--out: {out} exists and is not empty; choose another --out")
         if not create:
             return out
-        out.mkdir(parents=True, exist_ok=True)
-        _atomic_write(manifest, json.dumps(config, indent=1).encode())
+        with io_fault(f"writing {manifest}"):
+            out.mkdir(parents=True, exist_ok=True)
+            _atomic_write(manifest, json.dumps(config, indent=1).encode())
     return out
+
+
+@contextlib.contextmanager
+def io_fault(what, kept=""):
+    """OSError while writing -> IOFault (exit 5, one line): what failed, and what is kept."""
+    try:
+        yield
+    except OSError as exc:
+        if isinstance(exc, IOFault):
+            raise
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        raise IOFault(f"{what} failed ({reason})" + (f"; {kept}" if kept else "")) from None
 
 
 def _atomic_write(path: Path, data: bytes):
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_text(path, text: str) -> Path:
+    """A study's result file, whole or not at all (temporary file renamed); IOFault on error."""
+    path = Path(path)
+    with io_fault(f"writing {path}"):
+        _atomic_write(path, text.encode())
+    return path
 
 
 class BlockStore:
@@ -79,8 +135,13 @@ class BlockStore:
 
         path = self.folder / self._name(series, block)
         tmp = self.folder / f".{path.name}.{os.getpid()}.tmp"
-        pq.write_table(pa.table(columns), tmp)
-        os.replace(tmp, path)
+        with io_fault(f"writing {path}"):
+            try:
+                pq.write_table(pa.table(columns), tmp)
+                os.replace(tmp, path)
+            except OSError:
+                tmp.unlink(missing_ok=True)
+                raise
 
     def read(self):
         """All blocks in (series, block) order."""
@@ -117,9 +178,10 @@ class GridStore:
         return self.group["done"][...].astype(bool)
 
     def write(self, index: tuple, values: dict):
-        for name, v in values.items():
-            self.group[name][index] = v
-        self.group["done"][index] = 1        # last: a point is done once all its values are in
+        with io_fault(f"writing {self.path}"):
+            for name, v in values.items():
+                self.group[name][index] = v
+            self.group["done"][index] = 1    # last: a point is done once all its values are in
 
     def read(self, name) -> np.ndarray:
         return self.group[name][...]
