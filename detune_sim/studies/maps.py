@@ -98,14 +98,31 @@ def parse_vary(vary) -> dict:
     for name, v in items.items():
         if name not in PARAMETERS:
             raise ValueError(f"--vary: unknown parameter '{name}' (one of {', '.join(PARAMETERS)})")
-        vals = parse_values(v, f"--vary {name}") if isinstance(v, str) else \
-            np.atleast_1d(np.asarray(v, dtype=float))
+        vals = _decimal_values(v, parse_values(v, f"--vary {name}")) if isinstance(v, str) \
+            else np.atleast_1d(np.asarray(v, dtype=float))
         if vals.size < 1 or not np.all(np.isfinite(vals)):
             raise ValueError(f"--vary {name}: need finite values, got {v!r}")
         if np.unique(vals).size != vals.size:
             raise ValueError(f"--vary {name}: values must be distinct")
         out[name] = np.sort(vals)
     return out
+
+
+def _decimal_values(text, vals) -> np.ndarray:
+    """The values of 'start:stop:step' as the user wrote them: start + i step in decimal, each
+    then the float nearest to it (float(Decimal)), so that 1.1:1.2:0.02 gives 1.14 itself, not
+    1.1 + 2 * 0.02 = 1.1400000000000001, and ds.sel(mach=1.14) finds it.  vals: parse_values'
+    (which checked the text and gives the count)."""
+    from decimal import Decimal, InvalidOperation
+
+    parts = str(text).strip().split(":")
+    if len(parts) != 3:
+        return vals                        # a list: float(text) of each is the user's value
+    try:
+        start, _, step = (Decimal(x.strip()) for x in parts)
+    except InvalidOperation:
+        return vals
+    return np.array([float(start + step * i) for i in range(vals.size)])
 
 
 def design_values(case, params) -> dict:
@@ -255,10 +272,17 @@ def to_dataset(result: MapResult, ks, params, disc):
              "institution": "detune_sim", "source": "detune_sim study map (k-method, paper eq. 8)",
              "references": "README 'Studies'", "case": result.case,
              "k_range": [float(ks[0]), float(ks[-1])], "k_points": int(ks.size),
-             "design_point": str(result.design), "parameters_fixed": str(params.as_dict()),
-             "discretisation": str(disc.__dict__),
+             "design_point": _json(result.design), "parameters_fixed": _json(params.as_dict()),
+             "discretisation": _json(disc.__dict__),
              "history": "created by detune-sim study map"}
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _json(d) -> str:
+    """An attribute holding a mapping: JSON text (netCDF/Zarr attributes are flat)."""
+    import json
+    return json.dumps(d, sort_keys=True, default=lambda v: v.tolist() if hasattr(v, "tolist")
+                      else str(v))
 
 
 def print_summary(result, file=sys.stdout):
