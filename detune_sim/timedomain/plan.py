@@ -25,8 +25,8 @@ import sys
 
 import numpy as np
 
-from ..aero.tables import warn_unreadable, clear_cache, group_crossings, read_npz, save_npz, \
-    source_fingerprint
+from ..aero.tables import clear_cache, group_crossings, read_npz, save_npz, source_fingerprint, \
+    warn_unreadable
 from ..errors import BadNumbers
 from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
     fit_rotor, sample_points
