@@ -799,9 +799,9 @@ def main(argv=None):
             print(f"detune-sim {args.command}: error: {exc}", file=sys.stderr)
             return EXIT_IO
         raise
-    except KeyboardInterrupt:
-        print(f"detune-sim {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:    # errors.Interrupted says what is kept, and its signal
+        print(f"detune-sim {args.command}: {exc or 'interrupted'}", file=sys.stderr)
+        return getattr(exc, "exit_status", 130)
 
 
 if __name__ == "__main__":

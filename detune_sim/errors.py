@@ -68,6 +68,19 @@ class ClusterLost(DetuneSimError):
     exit_status = EXIT_CLUSTER_LOST
 
 
+class Interrupted(KeyboardInterrupt):
+    """Stopped by SIGINT / SIGTERM (a KeyboardInterrupt still, for callers that catch one);
+    the message says what is kept.  Exit 128 + signum."""
+
+    def __init__(self, message="interrupted", signum=2):
+        super().__init__(message)
+        self.signum = signum
+
+    @property
+    def exit_status(self) -> int:
+        return EXIT_SIGNAL_BASE + self.signum
+
+
 EXIT_STATUSES = {
     EXIT_OK: "done",
     EXIT_FAILURE: "unexpected error (a bug: please report the traceback)",

@@ -44,20 +44,38 @@ def _common(p, k_default="0.9:1.3:0.01"):
 
 def _quiet_dask():
     """The command line says what went wrong in one line of its own (a lost scheduler: exit 6,
-    errors.ClusterLost); distributed's client-side log of the same (reconnect attempts, their
-    tracebacks: 80 lines for a lost scheduler) is only noise there.  In this process, and in
-    the worker processes of a local cluster (which read it from the environment)."""
+    errors.ClusterLost); distributed's log of the same is only noise there (a lost scheduler:
+    80 lines of reconnect tracebacks; a study stopped mid-way: the local scheduler's CRITICAL
+    'Closed comm ... while trying to write' for every pending task).  Silenced in this process
+    and, through the environment, in the local cluster's worker processes -- unless the user
+    set DASK_LOGGING__DISTRIBUTED."""
     import logging
     import os
 
-    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "critical")
+    if "DASK_LOGGING__DISTRIBUTED" in os.environ:
+        return
+    os.environ["DASK_LOGGING__DISTRIBUTED"] = "critical"
     names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
     for name in ["distributed"] + names:         # distributed's config sets some children's own
-        logging.getLogger(name).setLevel(logging.CRITICAL)
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def _terminate_like_interrupt():
+    """SIGTERM stops a study as Ctrl-C does (the cluster closed, what is kept said, exit 143):
+    the default action killed the process with the local cluster's semaphores leaked."""
+    import signal
+
+    from ..errors import Interrupted
+
+    def handler(signum, frame):
+        raise Interrupted("interrupted (SIGTERM)", signum)
+    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        signal.signal(signal.SIGTERM, handler)
 
 
 def _run_kw(args):
     _quiet_dask()
+    _terminate_like_interrupt()
     return dict(case=args.case, k=args.k, out=args.out, resume=args.resume, scheduler=args.scheduler,
                 workers=None if args.workers is None else _number(args.workers, "--workers", int),
                 params=params_for(args.defaults),

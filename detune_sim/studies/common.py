@@ -67,7 +67,14 @@ def disc_for(cells, periods) -> Discretisation:
 
 
 def stopped(exc, kept: int, total: int, what: str, out):
-    """The one line of a study stopped by a lost cluster (ClusterLost) or a failed write
-    (IOFault), of the same class: what happened, what is kept, that --resume continues."""
-    return type(exc)(f"{exc}; {kept} of {total} {what} are kept in {out}; run the same command "
-                     f"with --resume to continue")
+    """The one line of a study stopped by a lost cluster (ClusterLost), a failed write
+    (IOFault) or a signal (KeyboardInterrupt: errors.Interrupted), of the same class: what
+    happened, what is kept, that --resume continues."""
+    from ..errors import Interrupted
+    tail = f"{kept} of {total} {what} are kept in {out}; run the same command with --resume " \
+           f"to continue"
+    if isinstance(exc, KeyboardInterrupt):
+        import signal
+        signum = getattr(exc, "signum", signal.SIGINT)
+        return Interrupted(f"interrupted ({signal.Signals(signum).name}); {tail}", signum)
+    return type(exc)(f"{exc}; {tail}")

@@ -212,7 +212,7 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
             if on_point:
                 on_point(n_done, int(np.prod(shape)))
         k_solves = tables.computed
-    except (ClusterLost, IOFault) as exc:
+    except (ClusterLost, IOFault, KeyboardInterrupt) as exc:
         raise stopped(exc, n_done, int(np.prod(shape)), "points", out) from None
     finally:
         if own:

@@ -185,7 +185,7 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
             n_done += 1
             if on_block:
                 on_block(n_done, len(todo))
-    except (ClusterLost, IOFault) as exc:
+    except (ClusterLost, IOFault, KeyboardInterrupt) as exc:
         raise stopped(exc, n_done, len(todo), "blocks", out) from None
     finally:
         if own:

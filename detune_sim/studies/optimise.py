@@ -247,7 +247,7 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
             t = tables.table(c)
             r = least_damping(t, st.inertia, st.freq_ratio[None], st.damping)
             curves[n] = (float(r.damping[0]), t.k_paper, r.curve[0])
-    except (ClusterLost, IOFault) as exc:
+    except (ClusterLost, IOFault, KeyboardInterrupt) as exc:
         kept = sum((runs_path / f"spacing-{i:02d}.json").exists() for i in range(len(spacings)))
         raise stopped(exc, kept, len(spacings), "spacing levels", out) from None
     finally:
