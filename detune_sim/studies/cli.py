@@ -1,7 +1,10 @@
 """``detune-sim study mistuning|map|optimise`` (registered by detune_sim/cli.py via add_parser).
 
-Bad input raises ValueError / FileExistsError with one line naming the option; detune_sim/cli.py
-prints it and exits with status 2.  Every check runs before the cluster starts.
+Every fault ends in one line and the exit status of its class (errors.py; detune_sim/cli.py
+prints it): bad input -- an option, --out that cannot be written, a --scheduler where no Dask
+scheduler answers -- 2, checked before the cluster starts; a computation that failed 4; a write
+that failed 5 and a lost scheduler 6, both saying how many results are kept and that --resume
+continues; SIGINT / SIGTERM 130 / 143, the same.
 """
 import json
 
@@ -91,13 +94,20 @@ def _case(kw):
     return kw
 
 
+EPILOG = ("exit status: 0 done; 2 bad input (an option, --out, --scheduler; nothing done); "
+          "4 a computation failed; 5 a write failed; 6 the Dask scheduler was lost (5 and 6: the "
+          "results written are kept, --resume continues); 130 / 143 stopped by SIGINT / SIGTERM "
+          "(the same); 1 an unexpected error (a bug: the traceback is printed)")
+
+
 def add_parser(sub):
     study = sub.add_parser("study", help="studies at scale on Dask: mistuning, map, optimise",
                            description="Random mistuning, stability maps and detuning optimisation "
-                                       "on a Dask cluster (README 'Studies').")
+                                       "on a Dask cluster (README 'Studies').", epilog=EPILOG)
     ssub = study.add_subparsers(dest="study", required=True)
 
-    p = ssub.add_parser("mistuning", help="Monte-Carlo random blade-frequency mistuning")
+    p = ssub.add_parser("mistuning",
+                        help="Monte-Carlo random blade-frequency mistuning", epilog=EPILOG)
     _common(p)
     p.add_argument("--sigma", default="0.005,0.01,0.02,0.04",
                    help="frequency mistuning std(s), fractions of the reference frequency, in [0, 0.3)")
@@ -106,13 +116,15 @@ def add_parser(sub):
     p.add_argument("--block", help="samples per task (default: ~0.3 s of work)")
     p.set_defaults(func=cmd_mistuning)
 
-    p = ssub.add_parser("map", help="stability map over one or two parameters")
+    p = ssub.add_parser("map",
+                        help="stability map over one or two parameters", epilog=EPILOG)
     _common(p)
     p.add_argument("--vary", default="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02",
                    help="name=values[,name=values]: mach, stagger, gap, x0, spacing, freq, mu, g")
     p.set_defaults(func=cmd_map)
 
-    p = ssub.add_parser("optimise", help="intentional detuning pattern that stabilises best")
+    p = ssub.add_parser("optimise",
+                        help="intentional detuning pattern that stabilises best", epilog=EPILOG)
     _common(p)
     p.add_argument("--pattern", default="alternate", help="alternate, abc or free")
     p.add_argument("--max-detuning", default="0.1", help="bound on the spread max f - min f, (0, 0.5]")
