@@ -67,11 +67,15 @@ class Runner:
         try:
             if "dashboard" not in self.client.scheduler_info(n_workers=0).get("services", {}):
                 return None
+            link = self.client.dashboard_link
             if self.cluster is not None:
-                served = _has_bokeh()
-            else:
-                served = self.client.run_on_scheduler(_has_bokeh)
-            return self.client.dashboard_link if served else None
+                return link if _has_bokeh() else None
+            # a scheduler elsewhere: its own bokeh decides; without it, distributed serves
+            # MissingBokeh ('Dask needs bokeh... for the dashboard') at /status
+            import urllib.request
+            with urllib.request.urlopen(link, timeout=2.0) as page:
+                body = page.read(4096)
+            return None if b"for the dashboard" in body else link
         except Exception:                  # noqa: BLE001 (cosmetic: never fail a study on it)
             return None
 
