@@ -84,13 +84,53 @@ class Interrupted(KeyboardInterrupt):
 EXIT_STATUSES = {
     EXIT_OK: "done",
     EXIT_FAILURE: "unexpected error (a bug: please report the traceback)",
-    EXIT_BAD_INPUT: "bad input: an option, parameter or rotor file out of range (nothing done)",
+    EXIT_BAD_INPUT: "bad input: an option, parameter, rotor file, output place or --scheduler "
+                    "address out of range or unusable; checked before any work, nothing done",
     EXIT_ANALYSIS: "run: simulation and files complete, an analysis step failed (warnings[])",
-    EXIT_COMPUTATION: "a computation failed (the message says which)",
-    EXIT_IO: "an I/O fault (disk full, unwritable file); what was written before stays valid",
-    EXIT_CLUSTER_LOST: "study: the Dask scheduler was lost; the blocks written are kept, "
-                       "--resume continues",
-    130: "stopped by SIGINT (Ctrl-C); files kept and valid",
-    141: "output pipe closed (SIGPIPE)",
-    143: "stopped by SIGTERM; files kept and valid",
+    EXIT_COMPUTATION: "a computation failed (non-finite aerodynamics, an iteration that did not "
+                      "converge, linear algebra): the message says which",
+    EXIT_IO: "an I/O fault (disk full, unwritable file); what was written before stays valid "
+             "(study: --resume continues)",
+    EXIT_CLUSTER_LOST: "study: the Dask scheduler was lost (or every worker, or a task's workers "
+                       "kept dying); the results written are kept, --resume continues",
+    130: "stopped by SIGINT (Ctrl-C); files kept and valid (study: --resume continues)",
+    141: "output pipe closed (SIGPIPE): the output was piped into a program that stopped "
+         "reading, e.g. head",
+    143: "stopped by SIGTERM; files kept and valid (study: --resume continues)",
 }
+
+# the statuses each command can end with (README 'Exit status'; markdown_table renders it)
+COMMAND_STATUSES = {
+    "detune-sim aero": (0, 1, 2, 4, 130, 141, 143),
+    "detune-sim reproduce": (0, 1, 2, 4, 5, 130, 141, 143),
+    "detune-sim calibrate": (0, 1, 2, 4, 5, 130, 141, 143),
+    "detune-sim run": (0, 1, 2, 3, 4, 5, 130, 141, 143),
+    "detune-sim replay": (0, 1, 2, 5, 130, 141, 143),
+    "detune-sim logs": (0, 1, 2, 130, 141, 143),
+    "detune-sim cache": (0, 1, 2, 5, 130, 141, 143),
+    "detune-sim study mistuning / map / optimise": (0, 1, 2, 4, 5, 6, 130, 141, 143),
+    "detune-sim ros list / echo": (0, 1, 2, 130, 141, 143),
+    "detune-rotor-node, detune-monitor-node (python -m ros_node)": (0, 1, 2),
+    "python -m ros_node.replay_ros": (0, 1, 2),
+}
+
+COMMAND_NOTES = {
+    "detune-sim ros list / echo": "2 also: no such topic, or no message within --timeout; "
+                                  "Ctrl-C stops echo with 0",
+    "detune-rotor-node, detune-monitor-node (python -m ros_node)":
+        "0 also on Ctrl-C / SIGTERM (a clean stop); 2: bad start-up parameters or option",
+    "python -m ros_node.replay_ros": "2: the log cannot be replayed",
+}
+
+
+def markdown_table() -> str:
+    """The README's exit-status tables: what each status means, and which command gives which."""
+    codes = sorted(EXIT_STATUSES)
+    lines = ["| status | meaning |", "|---:|---|"]
+    lines += [f"| {c} | {EXIT_STATUSES[c]} |" for c in codes]
+    lines += ["", "| command | " + " | ".join(str(c) for c in codes) + " | notes |",
+              "|---|" + "|".join(":-:" for _ in codes) + "|---|"]
+    for cmd, have in COMMAND_STATUSES.items():
+        marks = " | ".join("x" if c in have else "" for c in codes)
+        lines.append(f"| `{cmd}` | {marks} | {COMMAND_NOTES.get(cmd, '')} |")
+    return "\n".join(lines)

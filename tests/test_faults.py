@@ -693,3 +693,16 @@ def test_every_error_class_has_a_documented_status():
     assert len({errors.BadInput.exit_status, errors.ComputationFailed.exit_status,
                 errors.IOFault.exit_status, errors.ClusterLost.exit_status}) == 4
     assert issubclass(errors.NotConverged, RuntimeError) and issubclass(errors.BadNumbers, ValueError)
+
+
+def test_exit_status_table_covers_every_command_and_status():
+    table = errors.markdown_table()
+    for status, meaning in errors.EXIT_STATUSES.items():
+        assert f"| {status} | {meaning} |" in table
+    for command in ("aero", "reproduce", "calibrate", "run", "replay", "logs", "cache", "study",
+                    "ros", "detune-rotor-node", "detune-monitor-node", "replay_ros"):
+        assert command in table, command
+    for have in errors.COMMAND_STATUSES.values():
+        assert set(have) <= set(errors.EXIT_STATUSES)
+    header = table.split("\n\n")[1].splitlines()[0]
+    assert all(row.count("|") == header.count("|") for row in table.split("\n\n")[1].splitlines())
