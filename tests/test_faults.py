@@ -276,6 +276,29 @@ class _Silent:
             c.close()
 
 
+class _Blackhole:
+    """A port whose connects time out, like an address nothing routes to (10.255.255.1): a
+    listener that never accepts, its accept queue full, so the kernel drops further SYNs."""
+
+    def __init__(self):
+        self.sock = socket.create_server(("127.0.0.1", 0), backlog=0)
+        self.port = self.sock.getsockname()[1]
+        self.held = []
+        for _ in range(3):
+            c = socket.socket()
+            c.settimeout(0.5)
+            try:
+                c.connect(("127.0.0.1", self.port))
+                self.held.append(c)
+            except OSError:
+                c.close()
+
+    def close(self):
+        for c in self.held:
+            c.close()
+        self.sock.close()
+
+
 @pytest.fixture
 def not_schedulers(cluster, tmp_path):
     """Addresses with something else than a Dask scheduler behind them."""
@@ -284,7 +307,7 @@ def not_schedulers(cluster, tmp_path):
     web = subprocess.Popen([PY, "-m", "http.server", str(_free_port()), "--bind", "127.0.0.1",
                             "--directory", str(tmp_path / "www")], stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True)
-    silent = _Silent()
+    silent, hole = _Silent(), _Blackhole()
     try:
         web_port = int(web.stdout.readline().split(" port ")[1].split()[0])
         yield {
@@ -299,15 +322,19 @@ def not_schedulers(cluster, tmp_path):
                             "connection refused: nothing listens there"),
             "worker": (c.worker_address(), "is a Dask worker, not a scheduler",
                        f"its scheduler is {c.address}"),
+            "no answer": (f"tcp://127.0.0.1:{hole.port}", "cannot reach the Dask scheduler",
+                          "no answer within 5 s"),
             "unknown host": ("tcp://no-such-host.invalid:8786", "cannot reach the Dask scheduler",
-                             "unknown host no-such-host.invalid"),
+                             ("unknown host no-such-host.invalid", "no answer within 5 s")),
         }
     finally:
+        hole.close()
         silent.close()
         _stop(web)
 
 
-NOT_SCHEDULERS = ["dashboard", "http.server", "silent", "closed port", "worker", "unknown host"]
+NOT_SCHEDULERS = ["dashboard", "http.server", "silent", "closed port", "no answer", "worker",
+                  "unknown host"]
 
 
 @pytest.mark.parametrize("what", NOT_SCHEDULERS)
@@ -318,19 +345,20 @@ def test_scheduler_that_is_not_one(what, not_schedulers, tmp_path):
     from detune_sim.studies.cluster import CONNECT_TIMEOUT_S, connect
 
     address, said, also = not_schedulers[what]
+    also = (also,) if isinstance(also, str) else also      # any of these (DNS may be slow)
     t = time.monotonic()
     with pytest.raises(errors.BadInput) as info:
         connect(address, quiet=True)
     in_process = time.monotonic() - t
     assert in_process < CONNECT_TIMEOUT_S + 1.0, in_process
-    assert said in str(info.value) and also in str(info.value)
+    assert said in str(info.value) and any(a in str(info.value) for a in also)
     out = tmp_path / "never"
     r = _cli("study", "map", "--vary", "mach=1.12,1.15", "--k", "0.9:1.0:0.05", *COARSE,
              "--no-plot", "--scheduler", address, "--out", out, timeout=120)
     assert r.returncode == errors.EXIT_BAD_INPUT == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("detune-sim study: error: --scheduler: "), r.stderr
-    assert said in lines[0] and also in lines[0]
+    assert said in lines[0] and any(a in lines[0] for a in also)
     assert not out.exists()
     print(f"{what}: connect() {in_process:.2f} s, command {r.elapsed:.2f} s: {lines[0]}")
 
