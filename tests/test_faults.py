@@ -363,6 +363,23 @@ def test_scheduler_that_is_not_one(what, not_schedulers, tmp_path):
     print(f"{what}: connect() {in_process:.2f} s, command {r.elapsed:.2f} s: {lines[0]}")
 
 
+def test_client_connect_is_bounded_even_past_the_probe(not_schedulers, tmp_path):
+    """With the probe (cluster.identify) out of the way, distributed's Client meets the HTTP
+    server itself: its handshake read has no timeout, yet the connect ends within the bound,
+    exit 2, one line, and the half-built client leaves no traceback behind."""
+    address = not_schedulers["http.server"][0]
+    patch = "import detune_sim.studies.cluster as c\nc.identify = lambda *a: None"
+    t = time.monotonic()
+    r = _cli_patched(patch, "study", "map", "--vary", "mach=1.12,1.15", "--k", "0.9:1.0:0.05",
+                     *COARSE, "--no-plot", "--scheduler", address, "--out", tmp_path / "x")
+    elapsed = time.monotonic() - t
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip().splitlines() == [
+        f"detune-sim study: error: --scheduler: cannot reach the Dask scheduler at {address} "
+        "(no answer to the Dask handshake within 5 s)"], r.stderr
+    assert elapsed < 30, elapsed
+
+
 # ================================================================== 4. scheduler / workers lost
 
 MISTUNING = ["study", "mistuning", "--case", "1", "--k", K, "--sigma", "0.01,0.02", "--seed", "5",

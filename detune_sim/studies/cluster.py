@@ -555,25 +555,31 @@ def _ask_identity(address, deadline):
 
 
 def _client(address, deadline) -> "Client":
-    """Client(address) within what is left of the deadline (at least 1 s); a Client whose
-    constructor failed is closed at once (its __del__ would wait 10 s and print a traceback)."""
+    """Client(address), bounded by the deadline too (at least 1 s more): its constructor
+    repeats distributed's unbounded handshake read, so it runs in a daemon thread and is left
+    behind, marked closed, if the deadline passes.  A Client whose constructor failed is closed
+    at once and marked closed (its __del__ would wait 10 s and print a traceback)."""
     client = Client.__new__(Client)
-    try:
-        client.__init__(address, timeout=max(1.0, deadline - time.monotonic()),
-                        set_as_default=False)
-    except Exception as exc:
-        _discard(client)
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    end = max(deadline, time.monotonic() + 1.0)
+    done = _bounded(lambda: client.__init__(address, timeout=max(1.0, end - time.monotonic()),
+                                            set_as_default=False), end)
+    if done is _TIMEOUT or isinstance(done, BaseException):
+        _discard(client, wait=done is not _TIMEOUT)
+        reason = (f"no answer to the Dask handshake within {CONNECT_TIMEOUT_S:g} s"
+                  if done is _TIMEOUT else
+                  str(done).strip().splitlines()[0] if str(done).strip() else type(done).__name__)
         raise BadInput(f"--scheduler: cannot reach the Dask scheduler at {address} "
-                       f"({first})") from None
+                       f"({reason})") from None
     return client
 
 
-def _discard(client):
-    """Close a half-built or lost Client quickly and make its __del__ a no-op."""
-    with contextlib.suppress(Exception):
-        if getattr(client, "status", "closed") not in ("closed", "newly-created"):
-            client.close(timeout=1)
+def _discard(client, wait=True):
+    """Close a half-built or lost Client quickly (wait: up to 1 s) and make its __del__ a
+    no-op."""
+    if wait:
+        with contextlib.suppress(Exception):
+            if getattr(client, "status", "closed") not in ("closed", "newly-created"):
+                client.close(timeout=1)
     with contextlib.suppress(Exception):
         client.status = "closed"
 
