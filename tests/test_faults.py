@@ -487,6 +487,30 @@ def test_scheduler_killed_mid_map_then_resume(cluster, tmp_path):
         assert np.array_equal(a[name].values, b[name].values, equal_nan=True), name
 
 
+def test_scheduler_killed_mid_optimise(cluster, tmp_path):
+    """optimise keeps a spacing level once its search is done: a lost scheduler mid-search says
+    that none is kept yet, exit 6, one line."""
+    c = cluster(workers=1)
+    out = tmp_path / "o"
+    proc = _popen("study", "optimise", "--pattern", "free", "--popsize", "10", "--maxiter",
+                  "5000", "--k", "0.9:1.1:0.05", *COARSE, "--no-plot", "--cache", "none",
+                  "--out", out, "--scheduler", c.address)
+    try:
+        first = proc.stderr.readline()
+        time.sleep(3.0)                                    # the search under way
+        assert proc.poll() is None, proc.communicate()
+        c.scheduler.send_signal(signal.SIGKILL)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        _stop(proc)
+    assert first.startswith(f"# Dask scheduler {c.address}")
+    assert proc.returncode == 6, err
+    assert _error_lines(err) == [
+        f"detune-sim study: error: lost the connection to the Dask scheduler at {c.address}; "
+        f"0 of 1 spacing levels are kept in {out}; run the same command with --resume to "
+        "continue"], err
+
+
 def test_killed_worker_study_finishes_on_the_others(cluster, tmp_path):
     """kill -9 of one of two workers mid-study: its tasks run again on the other; exit 0, no
     noise, the same samples as an uninterrupted run."""
