@@ -49,18 +49,21 @@ def _quiet_dask():
     """The command line says what went wrong in one line of its own (a lost scheduler: exit 6,
     errors.ClusterLost); distributed's log of the same is only noise there (a lost scheduler:
     80 lines of reconnect tracebacks; a study stopped mid-way: the local scheduler's CRITICAL
-    'Closed comm ... while trying to write' for every pending task).  Silenced in this process
-    and, through the environment, in the local cluster's worker processes -- unless the user
-    set DASK_LOGGING__DISTRIBUTED."""
+    'Closed comm ... while trying to write' for every pending task; tornado's 'Exception in
+    callback' of an interrupted gather).  Silenced in this process and, through the
+    environment, in the local cluster's worker processes -- unless the user set
+    DASK_LOGGING__DISTRIBUTED to a level of their own."""
     import logging
     import os
 
-    if "DASK_LOGGING__DISTRIBUTED" in os.environ:
+    if os.environ.get("DASK_LOGGING__DISTRIBUTED", "critical").lower() != "critical":
         return
     os.environ["DASK_LOGGING__DISTRIBUTED"] = "critical"
     names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
-    for name in ["distributed"] + names:         # distributed's config sets some children's own
-        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    # tornado.application: the scheduler killed during a result's gather fails distributed's
+    # as_completed callback (CommClosedError), which tornado logs with its traceback (measured)
+    for name in ["distributed", "tornado.application"] + names:   # (distributed's config sets
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)    # some children's own level)
 
 
 def _terminate_like_interrupt():

@@ -175,11 +175,7 @@ class Runner:
             where = self.address or "of the local cluster"
             raise ClusterLost(f"lost the connection to the Dask scheduler {where}") from None
         where = self.address or "of the local cluster"
-        try:
-            workers = self.client.scheduler_info(n_workers=0).get("n_workers", 1)
-        except Exception:                          # noqa: BLE001 (only for the wording)
-            workers = 1
-        if not workers:                            # the data scattered to them went too
+        if not self._worker_count(default=1):                            # the data scattered to them went too
             raise ClusterLost(f"every Dask worker of the scheduler {where} went away, and "
                               f"the data the study had sent them with them") from None
         raise ClusterLost(f"a task was cancelled on the Dask scheduler {where} (reason: "
@@ -205,9 +201,8 @@ class Runner:
         """Every WATCH_S while waiting: the client still connected, some worker there."""
         if self.client.status != "running":
             self._lost_by(None)
-        try:
-            n = self.client.scheduler_info(n_workers=0).get("n_workers", 1)
-        except Exception:                          # noqa: BLE001 (the next look will tell)
+        n = self._worker_count(default=None)
+        if n is None:                              # no answer now: the next look will tell
             return
         now = time.monotonic()
         if n:
@@ -221,6 +216,16 @@ class Runner:
                   f"{self.address or 'of the local cluster'}: waiting for one "
                   "(Ctrl-C stops: the results written are kept, --resume continues)",
                   file=sys.stderr, flush=True)
+
+    def _worker_count(self, default):
+        """The scheduler's worker count, asked with a 2 s bound (a stalled scheduler's reply
+        has no timeout); `default` without an answer."""
+        info = _bounded(lambda: self.client.scheduler_info(n_workers=0),
+                        time.monotonic() + 2.0)
+        try:
+            return int(info["n_workers"])
+        except (TypeError, KeyError, ValueError):  # _TIMEOUT, an exception, another reply
+            return default
 
     def __enter__(self):
         return self
