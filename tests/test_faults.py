@@ -151,6 +151,53 @@ def test_corrupt_cache_file_is_recomputed_and_replaced(kind, which, good_run_cac
         assert r.returncode == 0 and str(victim) not in r.stderr, r.stderr
 
 
+def test_cache_readers_survive_fuzzing(good_run_cache, good_study_cache, tmp_path):
+    """Truncations, byte flips (dense over the zip headers and the central directory) and
+    random garbles of a tables file and a fit file: the readers (RotorAero._read, plan._load_fit)
+    never raise, and give either nothing or exactly the stored content."""
+    from detune_sim.aero.cascade import Discretisation
+    from detune_sim.aero.tables import RotorAero
+    from detune_sim.cases import CALIBRATED, build
+    from detune_sim.timedomain import plan
+
+    cascade, structure = build(1, CALIBRATED)
+    (table,) = good_study_cache[0].glob("aero-*.npz")
+    (fit,) = good_run_cache[0].glob("fit-*.npz")
+    aero = RotorAero(cascade, 12, Discretisation(cells=20, periods=20), cache_dir=tmp_path)
+    assert aero.path.name == table.name                   # the study's own table
+    good_table = RotorAero(cascade, 12, aero.disc, cache_dir=table.parent)._read()
+    good_fit = plan._load_fit(fit, structure).as_json()
+    rng = np.random.default_rng(11)
+    for src, dst, read, good in (
+            (table, aero.path, aero._read, good_table),
+            (fit, tmp_path / fit.name, lambda: plan._load_fit(tmp_path / fit.name, structure),
+             good_fit)):
+        data = src.read_bytes()
+        n = len(data)
+        variants = [data[:m] for m in {0, 1, 4, 30, 100, n - 1, n - 22, *rng.integers(0, n, 40)}]
+        for pos in [*range(0, 300, 3), *range(n - 600, n, 3), *rng.integers(0, n, 60)]:
+            b = bytearray(data)
+            b[pos] ^= 0xFF
+            variants.append(bytes(b))
+        for _ in range(40):
+            b = np.frombuffer(data, np.uint8).copy()
+            where = rng.integers(0, n, rng.choice([1, 10, 100]))
+            b[where] = rng.integers(0, 256, where.size)
+            variants.append(b.tobytes())
+        for v in variants:
+            dst.write_bytes(v)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                got = read()                              # never raises
+            if got is None or got == {}:
+                continue
+            if dst == aero.path:
+                assert got.keys() == good.keys() and all(np.array_equal(got[k], good[k])
+                                                         for k in good)
+            else:
+                assert got.as_json() == good
+
+
 STUDY_SMALL = ["study", "mistuning", "--case", "1", "--k", K, "--sigma", "0.01", "--samples",
                "40", "--block", "20", "--seed", "3", "--scheduler", "synchronous", "--no-plot",
                "--json"] + COARSE
