@@ -1,7 +1,10 @@
 """``detune-sim study mistuning|map|optimise`` (registered by detune_sim/cli.py via add_parser).
 
-Bad input raises ValueError / FileExistsError with one line naming the option; detune_sim/cli.py
-prints it and exits with status 2.  Every check runs before the cluster starts.
+Every fault ends in one line and the exit status of its class (errors.py; detune_sim/cli.py
+prints it): bad input -- an option, --out that cannot be written, a --scheduler where no Dask
+scheduler answers -- 2, checked before the cluster starts; a computation that failed 4; a write
+that failed 5 and a lost scheduler 6, both saying how many results are kept and that --resume
+continues; SIGINT / SIGTERM 130 / 143, the same.
 """
 import json
 
@@ -42,7 +45,43 @@ def _common(p, k_default="0.9:1.3:0.01"):
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
 
 
+def _quiet_dask():
+    """The command line says what went wrong in one line of its own (a lost scheduler: exit 6,
+    errors.ClusterLost); distributed's log of the same is only noise there (a lost scheduler:
+    80 lines of reconnect tracebacks; a study stopped mid-way: the local scheduler's CRITICAL
+    'Closed comm ... while trying to write' for every pending task; tornado's 'Exception in
+    callback' of an interrupted gather).  Silenced in this process and, through the
+    environment, in the local cluster's worker processes -- unless the user set
+    DASK_LOGGING__DISTRIBUTED to a level of their own."""
+    import logging
+    import os
+
+    if os.environ.get("DASK_LOGGING__DISTRIBUTED", "critical").lower() != "critical":
+        return
+    os.environ["DASK_LOGGING__DISTRIBUTED"] = "critical"
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] == "distributed"]
+    # tornado.application: the scheduler killed during a result's gather fails distributed's
+    # as_completed callback (CommClosedError), which tornado logs with its traceback (measured)
+    for name in ["distributed", "tornado.application"] + names:   # (distributed's config sets
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)    # some children's own level)
+
+
+def _terminate_like_interrupt():
+    """SIGTERM stops a study as Ctrl-C does (the cluster closed, what is kept said, exit 143):
+    the default action killed the process with the local cluster's semaphores leaked."""
+    import signal
+
+    from ..errors import Interrupted
+
+    def handler(signum, frame):
+        raise Interrupted("interrupted (SIGTERM)", signum)
+    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
+        signal.signal(signal.SIGTERM, handler)
+
+
 def _run_kw(args):
+    _quiet_dask()
+    _terminate_like_interrupt()
     return dict(case=args.case, k=args.k, out=args.out, resume=args.resume, scheduler=args.scheduler,
                 workers=None if args.workers is None else _number(args.workers, "--workers", int),
                 params=params_for(args.defaults),
@@ -58,13 +97,20 @@ def _case(kw):
     return kw
 
 
+EPILOG = ("exit status: 0 done; 2 bad input (an option, --out, --scheduler; nothing done); "
+          "4 a computation failed; 5 a write failed; 6 the Dask scheduler was lost (5 and 6: the "
+          "results written are kept, --resume continues); 130 / 143 stopped by SIGINT / SIGTERM "
+          "(the same); 1 an unexpected error (a bug: the traceback is printed)")
+
+
 def add_parser(sub):
     study = sub.add_parser("study", help="studies at scale on Dask: mistuning, map, optimise",
                            description="Random mistuning, stability maps and detuning optimisation "
-                                       "on a Dask cluster (README 'Studies').")
+                                       "on a Dask cluster (README 'Studies').", epilog=EPILOG)
     ssub = study.add_subparsers(dest="study", required=True)
 
-    p = ssub.add_parser("mistuning", help="Monte-Carlo random blade-frequency mistuning")
+    p = ssub.add_parser("mistuning",
+                        help="Monte-Carlo random blade-frequency mistuning", epilog=EPILOG)
     _common(p)
     p.add_argument("--sigma", default="0.005,0.01,0.02,0.04",
                    help="frequency mistuning std(s), fractions of the reference frequency, in [0, 0.3)")
@@ -73,13 +119,15 @@ def add_parser(sub):
     p.add_argument("--block", help="samples per task (default: ~0.3 s of work)")
     p.set_defaults(func=cmd_mistuning)
 
-    p = ssub.add_parser("map", help="stability map over one or two parameters")
+    p = ssub.add_parser("map",
+                        help="stability map over one or two parameters", epilog=EPILOG)
     _common(p)
     p.add_argument("--vary", default="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02",
                    help="name=values[,name=values]: mach, stagger, gap, x0, spacing, freq, mu, g")
     p.set_defaults(func=cmd_map)
 
-    p = ssub.add_parser("optimise", help="intentional detuning pattern that stabilises best")
+    p = ssub.add_parser("optimise",
+                        help="intentional detuning pattern that stabilises best", epilog=EPILOG)
     _common(p)
     p.add_argument("--pattern", default="alternate", help="alternate, abc or free")
     p.add_argument("--max-detuning", default="0.1", help="bound on the spread max f - min f, (0, 0.5]")

@@ -23,9 +23,10 @@ from ..cases import CALIBRATED, CASES, FREQ_DETUNING, N_BLADES, SPACING_DETUNING
 from ..ranges import parse_values
 from ..rotor import RotorStructure
 from .cluster import start_study, task_id
-from .common import DEFAULT_OUT, check_case, k_grid, k_values
+from ..errors import ClusterLost, IOFault
+from .common import DEFAULT_OUT, check_case, k_grid, k_values, stopped
 from .kernel import boundaries, least_damping
-from .store import GridStore
+from .store import GridStore, io_fault, write_text
 from .tables import Tables
 
 N_BOUNDARIES = 4
@@ -97,14 +98,31 @@ def parse_vary(vary) -> dict:
     for name, v in items.items():
         if name not in PARAMETERS:
             raise ValueError(f"--vary: unknown parameter '{name}' (one of {', '.join(PARAMETERS)})")
-        vals = parse_values(v, f"--vary {name}") if isinstance(v, str) else \
-            np.atleast_1d(np.asarray(v, dtype=float))
+        vals = _decimal_values(v, parse_values(v, f"--vary {name}")) if isinstance(v, str) \
+            else np.atleast_1d(np.asarray(v, dtype=float))
         if vals.size < 1 or not np.all(np.isfinite(vals)):
             raise ValueError(f"--vary {name}: need finite values, got {v!r}")
         if np.unique(vals).size != vals.size:
             raise ValueError(f"--vary {name}: values must be distinct")
         out[name] = np.sort(vals)
     return out
+
+
+def _decimal_values(text, vals) -> np.ndarray:
+    """The values of 'start:stop:step' as the user wrote them: start + i step in decimal, each
+    then the float nearest to it (float(Decimal)), so that 1.1:1.2:0.02 gives 1.14 itself, not
+    1.1 + 2 * 0.02 = 1.1400000000000001, and ds.sel(mach=1.14) finds it.  vals: parse_values'
+    (which checked the text and gives the count)."""
+    from decimal import Decimal, InvalidOperation
+
+    parts = str(text).strip().split(":")
+    if len(parts) != 3:
+        return vals                        # a list: float(text) of each is the user's value
+    try:
+        start, _, step = (Decimal(x.strip()) for x in parts)
+    except InvalidOperation:
+        return vals
+    return np.array([float(start + step * i) for i in range(vals.size)])
 
 
 def design_values(case, params) -> dict:
@@ -172,6 +190,7 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     done = store.done()
     todo = {c: idx for c, idx in groups.items() if not all(done[i] for i in idx)}
     computed = 0
+    n_done = int(done.sum())
     try:
         tables = Tables(runner, N_BLADES, disc, lambda c: k_grid(c, ks, params.k_scale, N_BLADES),
                         params.k_scale, cache_dir)
@@ -181,7 +200,6 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
                               name="map-geometry")
             futures.append(f)
             which[task_id(f)] = cascade
-        n_done = int(done.sum())
         for f, res in runner.as_completed(futures):
             cascade = which[task_id(f)]
             chunks = tables.chunk_futures(cascade)
@@ -194,6 +212,8 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
             if on_point:
                 on_point(n_done, int(np.prod(shape)))
         k_solves = tables.computed
+    except (ClusterLost, IOFault, KeyboardInterrupt) as exc:
+        raise stopped(exc, n_done, int(np.prod(shape)), "points", out) from None
     finally:
         if own:
             runner.close()
@@ -204,15 +224,23 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
                        tables_computed=k_solves, cluster=runner.description)
     result.dataset = to_dataset(result, ks, params, disc)
     path = out / "map.zarr"
-    result.dataset.to_zarr(path, mode="w", consolidated=False)
+    with io_fault(f"writing {path}", f"the points are kept in {out / 'points.zarr'}; "
+                                     "--resume writes it again"):
+        # consolidated: one metadata read on open (xarray warns on every open otherwise); in
+        # Zarr 3 that is zarr-python's extension (it says so in a warning: not for users)
+        import warnings
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "Consolidated metadata is currently not part",
+                                    UserWarning)
+            result.dataset.to_zarr(path, mode="w", consolidated=True)
     result.files.append(path)
     import json
-    summary = out / "summary.json"
-    summary.write_text(json.dumps(result.as_json(), indent=1, default=float))
-    result.files.append(summary)
+    result.files.append(write_text(out / "summary.json",
+                                   json.dumps(result.as_json(), indent=1, default=float)))
     if plot:
         from .plots import map_figure
-        result.files.append(map_figure(result, out / "map.png"))
+        with io_fault(f"writing {out / 'map.png'}"):
+            result.files.append(map_figure(result, out / "map.png"))
     return result
 
 
@@ -244,10 +272,17 @@ def to_dataset(result: MapResult, ks, params, disc):
              "institution": "detune_sim", "source": "detune_sim study map (k-method, paper eq. 8)",
              "references": "README 'Studies'", "case": result.case,
              "k_range": [float(ks[0]), float(ks[-1])], "k_points": int(ks.size),
-             "design_point": str(result.design), "parameters_fixed": str(params.as_dict()),
-             "discretisation": str(disc.__dict__),
+             "design_point": _json(result.design), "parameters_fixed": _json(params.as_dict()),
+             "discretisation": _json(disc.__dict__),
              "history": "created by detune-sim study map"}
     return xr.Dataset(data, coords=coords, attrs=attrs)
+
+
+def _json(d) -> str:
+    """An attribute holding a mapping: JSON text (netCDF/Zarr attributes are flat)."""
+    import json
+    return json.dumps(d, sort_keys=True, default=lambda v: v.tolist() if hasattr(v, "tolist")
+                      else str(v))
 
 
 def print_summary(result, file=sys.stdout):
