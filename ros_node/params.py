@@ -70,11 +70,14 @@ def base_rotor(rotor_file: str, case: int) -> Rotor:
 def _alternate(freq: np.ndarray):
     """(detuning, high) if freq is the alternate pattern (or tuned: 0), else None."""
     n = freq.size
+    if n % 2:
+        return None
     for high in ("odd", "even"):
-        hi = freq[1] if high == "odd" else freq[0]
-        if n % 2 == 0 and np.array_equal(RotorStructure.alternate(
-                n, 2.0 * (hi - 1.0), high).freq_ratio, freq):
-            return float(round(2.0 * (hi - 1.0), 12)), high
+        detuning = 2.0 * ((freq[1] if high == "odd" else freq[0]) - 1.0)
+        if not 0.0 <= detuning < 2.0:          # that set is the softer one: not this pattern
+            continue
+        if np.array_equal(RotorStructure.alternate(n, detuning, high).freq_ratio, freq):
+            return float(round(detuning, 12)), high
     return None
 
 
