@@ -8,7 +8,7 @@ $(STAMP): pyproject.toml constraints.txt
 	test -x $(VENV)/bin/python || $(PY) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip==26.3
 	# [btt] (bladesight, for one cross-check test): +19 s, +500 MB (llvmlite 173, polars 176)
-	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[ros,test,studies,btt]'
+	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[ros,test,studies,btt,foxglove]'
 	# bytecode now: an editable install has none, and with PYTHONDONTWRITEBYTECODE set every
 	# command would compile the package again (50-60 ms of `detune-sim aero`, measured)
 	$(VENV)/bin/python -m compileall -q detune_sim ros_node

@@ -512,8 +512,66 @@ def _run_parser(sub):
     p.add_argument("--periods", type=int, default=40,
                    help="aerodynamic tables: periods summed before the far-field tail")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the run live to Foxglove (ws://HOST:PORT; HOST 127.0.0.1 unless "
+                        "given, PORT 0: any free one): the MCAP's topics and bytes, every message")
+    p.add_argument("--foxglove-rate", type=float, default=FOXGLOVE_RATE_HZ, metavar="HZ",
+                   help="live messages per second at most (the run waits for the view)")
+    p.add_argument("--foxglove-wait", type=float, default=FOXGLOVE_WAIT_S, metavar="S",
+                   help="seconds to wait for a Foxglove client before simulating, and for it to "
+                        "disconnect after the run ('inf': no limit, 0: none)")
     _cache_option(p)
     p.set_defaults(func=cmd_run)
+
+
+FOXGLOVE_RATE_HZ = 2000.0
+FOXGLOVE_WAIT_S = 60.0
+
+
+def _foxglove_view(args):
+    """The live Foxglove view asked for (checked before any work), or None."""
+    if args.foxglove is None:
+        return None
+    import importlib.util
+
+    from .telemetry.foxglove_live import (INSTALL_HINT, LiveView, check_address,
+                                          exposure_line, parse_address)
+    from .telemetry.mcap_writer import TOPIC_CONFIG, TOPIC_DAMPING_EIG
+    if not (np.isfinite(args.foxglove_rate) and args.foxglove_rate > 0):
+        raise ValueError(f"--foxglove-rate must be > 0, got {args.foxglove_rate}")
+    if not args.foxglove_wait >= 0:
+        raise ValueError(f"--foxglove-wait must be >= 0 (inf: no limit), got {args.foxglove_wait}")
+    host, port = parse_address(args.foxglove)
+    if importlib.util.find_spec("foxglove") is None:
+        raise ValueError(f"--foxglove {INSTALL_HINT}")
+    check_address(host, port)
+    line = exposure_line(host, port)
+    if line:
+        print(line, file=sys.stderr)
+
+    def say(text):
+        print(text, file=sys.stderr, flush=True)
+    return LiveView(host, port, rate_hz=args.foxglove_rate, say=say,
+                    latched=(TOPIC_CONFIG, TOPIC_DAMPING_EIG))
+
+
+def _foxglove_done(live, args, guard, linger=True):
+    """After the summary: say what was sent, serve until the client leaves, stop."""
+    try:
+        if live.server is None:
+            return
+        r = live.report()
+        topics = ", ".join(f"{t} {n}" for t, n in r["messages"].items())
+        lost = (f"; a client fell behind and lost messages ({r['lost_warnings']} warning(s) "
+                "of the server, the MCAP has them all)" if r["lost_warnings"] else "")
+        print(f"foxglove: {r['total']} messages sent live ({topics}){lost}", file=sys.stderr)
+        if linger and live.subscribers() and args.foxglove_wait > 0:
+            print(f"foxglove: run finished; serving {live.url} until the client disconnects "
+                  f"(at most {args.foxglove_wait:g} s; Ctrl-C ends it)", file=sys.stderr,
+                  flush=True)
+            live.wait_until_alone(args.foxglove_wait, lambda: guard.stopped)
+    finally:
+        live.stop()
 
 
 def _cache_option(p):
@@ -630,10 +688,19 @@ def _run(args, guard):
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
                     disc=Discretisation(cells=args.cells, periods=args.periods),
                     cache=_cache_dir(args.cache))
+    live = _foxglove_view(args)
     progress = _RunProgress(not args.quiet and sys.stderr.isatty(), rotor.n_blades, args.dt)
-    result = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
-                    setup_progress=progress.setup, max_size=max_size)
+    try:
+        result = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
+                        setup_progress=progress.setup, max_size=max_size, foxglove=live,
+                        foxglove_wait=args.foxglove_wait)
+    except BaseException:
+        if live is not None:
+            live.stop()
+        raise
     out = result.as_json()
+    if live is not None:
+        out["foxglove"] = live.report()
     span = out["span_tau"]
     for w in out["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
@@ -645,6 +712,8 @@ def _run(args, guard):
         print(json.dumps(out, default=float))
     else:
         _print_run(cfg, result)
+    if live is not None:
+        _foxglove_done(live, args, guard, linger=not out["interrupted"])
     if out["interrupted"]:
         # everything is closed and flushed: skip the interpreter's slow teardown (worker and
         # Rerun threads), so that the process ends well within a second of the signal

@@ -24,7 +24,7 @@ from detune_sim.telemetry import (TOPICS, DampingThresholds, TelemetryFileError,
 from detune_sim.telemetry.mcap_writer import blade_names
 from detune_sim.telemetry.rerun_log import open_recording
 from detune_sim.telemetry.ros2_schemas import (DIAGNOSTIC_ARRAY, FLOAT64_MULTI_ARRAY,
-                                               JOINT_STATE, SEPARATOR, QosProfile,
+                                               JOINT_STATE, SEPARATOR, STRING, QosProfile,
                                                decode_joint_states, full_definition,
                                                modal_labels, parse_qos_yaml, qos_yaml)
 
@@ -85,7 +85,8 @@ def _load_share(name: str) -> str:
 
 # ---------------------------------------------------------------- schemas and CDR
 
-@pytest.mark.parametrize("schema", [JOINT_STATE, FLOAT64_MULTI_ARRAY, DIAGNOSTIC_ARRAY])
+@pytest.mark.parametrize("schema", [JOINT_STATE, FLOAT64_MULTI_ARRAY, DIAGNOSTIC_ARRAY,
+                                    STRING])
 def test_schema_text_is_the_installed_jazzy_definition(schema):
     assert schema.definition == full_definition(schema.name, load=_load_share)
     hashes = json.loads((SHARE / f"{schema.name}.json").read_text())["type_hashes"]

@@ -1,5 +1,6 @@
-"""Where a streaming run's samples go: PREFIX.parts/, PREFIX.mcap and PREFIX.rrd behind one
-interface, opened and closed together (``Sinks``, an ExitStack).
+"""Where a streaming run's samples go: PREFIX.parts/, PREFIX.mcap and PREFIX.rrd, and a live
+Foxglove view when asked, behind one interface, opened and closed together (``Sinks``, an
+ExitStack).
 
 Every sink takes ``start(RunStart)`` once (parameters, the model's modes), ``states(Block)`` per
 simulated block (dimensional: seconds, rad/s, the moment unit), ``identified(t, labels, d, f)``
@@ -12,7 +13,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..telemetry.mcap_writer import TelemetryWriter, assess_damping
+from ..telemetry.mcap_writer import (CONFIG_TOPIC, FRAME_ID, TOPIC_BLADES, TOPIC_CONFIG,
+                                     TOPIC_DAMPING, TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS, TOPICS,
+                                     TelemetryWriter, assess_damping, blade_names,
+                                     channel_metadata, config_json, damping_message,
+                                     diagnostics_message, to_ns)
+from ..telemetry.ros2_schemas import JointStateEncoder, encode_string
 from .parts import PartsWriter
 
 MCAP_ZSTD_LEVEL = 1         # zstd level 1: the ratio of level 3 (1.93) at ~1/5 of its time
@@ -62,6 +68,11 @@ class RunEnd:
         return {"modes": self.result["modes"], "verdict": self.result["verdict"]}
 
 
+def rotor_config(run: RunStart) -> str:
+    """The run's /rotor_config text (JSON): what was run, as the ROS node latches its own."""
+    return config_json({"source": "detune-sim run", "params": run.params})
+
+
 class PartsSink:
     def __init__(self, path, overwrite, part_samples):
         self.path, self.overwrite, self.part_samples = path, overwrite, part_samples
@@ -103,7 +114,8 @@ class McapSink:
         self.writer = TelemetryWriter(self.path, run.n_blades, moment_unit=run.moment_unit,
                                       params=run.params, overwrite=self.overwrite,
                                       handle_signals=False, compression="zstd",
-                                      compression_level=MCAP_ZSTD_LEVEL, chunk_size=MCAP_CHUNK)
+                                      compression_level=MCAP_ZSTD_LEVEL, chunk_size=MCAP_CHUNK,
+                                      rotor_config=rotor_config(run))
         self.eig, self.eig_status = run.eig, assess_damping("eigen", *run.eig)
         self.writer.write_damping(0.0, *run.eig, eig=True)
         self.writer.write_diagnostics(0.0, [self.eig_status])
@@ -136,6 +148,61 @@ class McapSink:
     def close(self):
         if self.writer is not None:
             self.writer.close()
+
+
+class FoxgloveSink:
+    """The live Foxglove view (telemetry.foxglove_live.LiveView, owned by the caller, started
+    here after the set-up): every message of the MCAP, the same topics, schemas, bytes and log
+    times, in the same order per topic.  The run starts once a client subscribes to
+    /blade_states (or ``wait_s`` pass); ``stopped()`` (a signal) ends that wait and the pacing."""
+
+    path = None
+
+    def __init__(self, live, wait_s: float, stopped=lambda: False):
+        self.live, self.wait_s, self.stopped = live, wait_s, stopped
+        self.encoder = self.eig = self.eig_status = None
+        self.waited = None                  # True: a client was there at the start
+
+    def start(self, run: RunStart):
+        self.encoder = JointStateEncoder(blade_names(run.n_blades), FRAME_ID)
+        channels = [(t.name, t.schema, channel_metadata(t, run.moment_unit))
+                    for t in (*TOPICS.values(), CONFIG_TOPIC)]
+        self.live.start(channels)
+        self.live.say(f"foxglove: {self.live.url} (Foxglove: Open connection > Foxglove "
+                      "WebSocket); the run starts when a client subscribes to /blade_states"
+                      + (f" or in {self.wait_s:g} s" if self.wait_s < float("inf") else ""))
+        self.waited = self.live.wait_for_client(TOPIC_BLADES, self.wait_s, self.stopped)
+        if not self.waited and not self.stopped():
+            self.live.say(f"foxglove: no client within {self.wait_s:g} s; running (a client "
+                          "that connects later sees the run from then on)")
+        self.eig, self.eig_status = run.eig, assess_damping("eigen", *run.eig)
+        self.live.log(TOPIC_CONFIG, encode_string(rotor_config(run)), 0)
+        self.live.log(TOPIC_DAMPING_EIG, damping_message(*run.eig), 0)
+        self.live.log(TOPIC_DIAGNOSTICS, diagnostics_message(0, [self.eig_status]), 0)
+
+    def states(self, b: Block):
+        t_ns = to_ns(b.time_s)
+        block = self.encoder.encode(t_ns, b.angle, b.velocity, b.moment)
+        self.live.log_many(TOPIC_BLADES, block, self.encoder.size, t_ns, self.stopped)
+
+    def identified(self, t, labels, d, f):
+        t_ns = int(to_ns(t)[0])
+        self.live.log(TOPIC_DAMPING, damping_message(labels, d, f), t_ns)
+        self.live.log(TOPIC_DIAGNOSTICS, diagnostics_message(
+            t_ns, [assess_damping("identified", labels, d, f), self.eig_status]), t_ns)
+
+    def flush(self):
+        pass
+
+    def finish(self, end: RunEnd):
+        self.live.log(TOPIC_DAMPING_EIG, damping_message(*self.eig), int(to_ns(end.end_s)[0]))
+
+    @property
+    def bytes(self) -> int:
+        return 0
+
+    def close(self):
+        pass                                # the caller stops the server (after its summary)
 
 
 class RerunSink:
@@ -196,11 +263,12 @@ class RerunSink:
 class Sinks:
     """The run's sinks, opened in order and closed in reverse by one ExitStack."""
 
-    def __init__(self, paths: dict, overwrite: bool, part_samples: int):
+    def __init__(self, paths: dict, overwrite: bool, part_samples: int, foxglove=None):
         self.parts = PartsSink(paths["parts"], overwrite, part_samples)
         self.mcap = McapSink(paths["mcap"], overwrite)
         self.rerun = RerunSink(paths["rrd"], overwrite)
-        self.all = (self.parts, self.mcap, self.rerun)
+        self.foxglove = foxglove            # a FoxgloveSink, only when asked
+        self.all = (self.parts, self.mcap, self.rerun) + ((foxglove,) if foxglove else ())
         self.files = []
         self._stack = ExitStack()
 
@@ -220,10 +288,13 @@ class Sinks:
         for sink in self.all:
             self._stack.callback(sink.close)
             sink.start(run)
-            self.files.append(sink.path)
+            if sink.path is not None:
+                self.files.append(sink.path)
 
     def states(self, b: Block):
         self.mcap.states(b)
+        if self.foxglove is not None:
+            self.foxglove.states(b)
         self.rerun.states(b)
         if self.parts.states(b):
             for sink in self.all:

@@ -20,7 +20,7 @@ from .outputs import STREAM_FORMATS, check_outputs, check_space, estimate_size
 from .parts import PART_SAMPLES
 from .setup import Setup, prepare
 from .signals import RunInterrupted, SignalGuard
-from .sinks import (RERUN_SAMPLES_PER_PERIOD, Block, RunEnd, RunStart, Sinks,
+from .sinks import (RERUN_SAMPLES_PER_PERIOD, Block, FoxgloveSink, RunEnd, RunStart, Sinks,
                     rerun_decimation)
 from .summary import RunResult, locus_json, mode_summaries, references, verdict
 
@@ -30,11 +30,14 @@ ID_SPAN_TAU = 500.0         # the summary's identification: the first ID_SPAN_TA
 
 def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None = None,
            progress=None, setup_progress=None, block_steps=BLOCK_STEPS,
-           part_samples=PART_SAMPLES, max_size=None, setup: Setup | None = None) -> RunResult:
+           part_samples=PART_SAMPLES, max_size=None, setup: Setup | None = None,
+           foxglove=None, foxglove_wait: float = float("inf")) -> RunResult:
     """Simulate cfg and write PREFIX.parts/, PREFIX.mcap and PREFIX.rrd block by block.
 
     progress(tau, tau_total, bytes_written) after each block; setup_progress(done, total) per
-    aerodynamic table sample."""
+    aerodynamic table sample.  foxglove: a telemetry.foxglove_live.LiveView to serve live
+    (started after the set-up, left running for the caller to stop); the simulation starts
+    when a client subscribes to /blade_states or after foxglove_wait s."""
     guard = guard or SignalGuard()
     paths = check_outputs(prefix, overwrite, STREAM_FORMATS)
     n_total = int(round(cfg.duration / cfg.dt))
@@ -44,7 +47,9 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     sim = setup.sim
     n_steps = int(round(cfg.duration / sim.dt_tau))
     start = run_start(cfg, setup, n_steps)
-    sinks, ident = Sinks(paths, overwrite, part_samples), None
+    live = None if foxglove is None else FoxgloveSink(foxglove, foxglove_wait,
+                                                       lambda: guard.stopped)
+    sinks, ident = Sinks(paths, overwrite, part_samples, live), None
     try:
         with guard.deferred():
             sinks.start(start)

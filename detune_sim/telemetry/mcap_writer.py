@@ -12,6 +12,9 @@ metadata ``offered_qos_profiles`` plus ``topic_type_hash``):
   (latched): the model eigenvalues, at the first and last state time.
 * /diagnostics, diagnostic_msgs/msg/DiagnosticArray, reliable/volatile/keep_last 10:
   OK/WARN/ERROR from the least damping against ``DampingThresholds``.
+* /rotor_config, std_msgs/msg/String, reliable/transient_local/keep_last 1 (latched), only when
+  the writer is given ``rotor_config`` (registered after the others: their ids are unchanged):
+  one message at t = 0, JSON of what was run (``config_json``), as the ROS node latches it.
 
 Float64MultiArray carries the modal numbers because it is the standard ROS message a user can
 plot as-is (Foxglove / PlotJuggler: ``/modal_damping/data[j]``) and a monitor can read without
@@ -56,14 +59,16 @@ from mcap.records import (Channel, ChunkIndex, DataEnd, Footer, Header, Metadata
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 
 from .ros2_schemas import (DIAGNOSTIC_ARRAY, ERROR, FLOAT64_MULTI_ARRAY, JOINT_STATE, OK, STALE,
-                           WARN, DiagnosticStatus, JointStateEncoder, QosProfile, Ros2Schema,
-                           encode_diagnostic_array, encode_float64_multiarray, modal_layout,
-                           once_per_rev_layout, qos_yaml, tip_timing_layout)
+                           STRING, WARN, DiagnosticStatus, JointStateEncoder, QosProfile,
+                           Ros2Schema, encode_diagnostic_array, encode_float64_multiarray,
+                           encode_string, modal_layout, once_per_rev_layout, qos_yaml,
+                           tip_timing_layout)
 
 TOPIC_BLADES = "/blade_states"
 TOPIC_DAMPING = "/modal_damping"
 TOPIC_DAMPING_EIG = "/modal_damping_eig"
 TOPIC_DIAGNOSTICS = "/diagnostics"
+TOPIC_CONFIG = "/rotor_config"
 TOPIC_TT_ONCE_PER_REV = "/tip_timing/once_per_rev"
 TOPIC_TT_TOA = "/tip_timing/toa"
 TOPIC_TT_DEFLECTION = "/tip_timing/deflection"
@@ -91,6 +96,7 @@ TOPICS = {
     TOPIC_DAMPING_EIG: Topic(TOPIC_DAMPING_EIG, FLOAT64_MULTI_ARRAY, LATCHED_QOS),
     TOPIC_DIAGNOSTICS: Topic(TOPIC_DIAGNOSTICS, DIAGNOSTIC_ARRAY, STREAM_QOS),
 }
+CONFIG_TOPIC = Topic(TOPIC_CONFIG, STRING, LATCHED_QOS)
 TIP_TIMING_TOPICS = {
     name: Topic(name, FLOAT64_MULTI_ARRAY, STREAM_QOS)
     for name in (TOPIC_TT_ONCE_PER_REV, TOPIC_TT_TOA, TOPIC_TT_DEFLECTION)}
@@ -119,6 +125,36 @@ def to_ns(time_s) -> np.ndarray:
     if not np.all(np.isfinite(t)) or np.any(t < 0):
         raise ValueError("times must be finite and >= 0 s (MCAP times are unsigned)")
     return np.rint(t * 1e9).astype(np.int64)
+
+
+def channel_metadata(topic: Topic, moment_unit: str, extra: dict | None = None) -> dict:
+    """A channel's metadata (MCAP and the live Foxglove view alike): offered QoS, type hash,
+    the moment unit of /blade_states."""
+    metadata = {"offered_qos_profiles": qos_yaml([topic.qos]),
+                "topic_type_hash": topic.schema.type_hash}
+    if topic.name == TOPIC_BLADES:
+        metadata["effort_unit"] = moment_unit
+    metadata.update(extra or {})
+    return metadata
+
+
+def damping_message(labels, damping, frequency) -> bytes:
+    """A /modal_damping (or /modal_damping_eig) message: d and omega/omega_0 per mode."""
+    d = np.asarray(damping, dtype=float).ravel()
+    f = np.asarray(frequency, dtype=float).ravel()
+    if not len(labels) == d.size == f.size:
+        raise ValueError("labels, damping and frequency must have the same length")
+    return encode_float64_multiarray(modal_layout(labels), np.concatenate([d, f]))
+
+
+def diagnostics_message(t_ns: int, statuses) -> bytes:
+    """A /diagnostics message of ``statuses`` stamped t_ns."""
+    return encode_diagnostic_array(t_ns, FRAME_ID, statuses)
+
+
+def config_json(config: dict) -> str:
+    """The /rotor_config text: JSON (NaN as null)."""
+    return json.dumps(_jsonable(config), allow_nan=False)
 
 
 def metadata_strings(values: dict) -> dict:
@@ -507,7 +543,8 @@ class TelemetryWriter:
                  overwrite: bool = False, compression: str = "zstd",
                  compression_level: int = ZSTD_LEVEL, chunk_size: int = 1 << 20,
                  thresholds: DampingThresholds = DampingThresholds(),
-                 handle_signals: bool = True, tip_timing: dict | None = None):
+                 handle_signals: bool = True, tip_timing: dict | None = None,
+                 rotor_config: str | None = None):
         if compression not in COMPRESSION:
             raise ValueError(f"compression must be one of {sorted(COMPRESSION)}")
         if compression == "zstd" and not -7 <= compression_level <= 22:
@@ -532,6 +569,9 @@ class TelemetryWriter:
         self._tip_timing = None
         if tip_timing is not None:
             self._start_tip_timing(tip_timing)
+        if rotor_config is not None:
+            self._channels[TOPIC_CONFIG] = self._register(CONFIG_TOPIC, moment_unit)
+            self._sequence[TOPIC_CONFIG] = 0
         self._last_state_ns = -1
         self._records = None                 # reused Message-record buffer (_state_records)
         self.message_count = 0
@@ -540,6 +580,8 @@ class TelemetryWriter:
         if tip_timing is not None:
             self._writer.add_metadata(METADATA_TIP_TIMING, metadata_strings(tip_timing))
         self._signals = _SignalFinisher(self.close) if handle_signals else None
+        if rotor_config is not None:
+            self._add(TOPIC_CONFIG, 0, encode_string(rotor_config))
 
     def _register(self, topic: Topic, moment_unit: str, extra: dict | None = None) -> int:
         schema_id = self._schema_ids.get(topic.schema.name) if extra is not None else None
@@ -547,12 +589,8 @@ class TelemetryWriter:
             schema_id = self._writer.register_schema(topic.schema.name, "ros2msg",
                                                      topic.schema.definition.encode())
             self._schema_ids.setdefault(topic.schema.name, schema_id)
-        metadata = {"offered_qos_profiles": qos_yaml([topic.qos]),
-                    "topic_type_hash": topic.schema.type_hash}
-        if topic.name == TOPIC_BLADES:
-            metadata["effort_unit"] = moment_unit
-        metadata.update(extra or {})
-        return self._writer.register_channel(topic.name, "cdr", schema_id, metadata)
+        return self._writer.register_channel(topic.name, "cdr", schema_id,
+                                             channel_metadata(topic, moment_unit, extra))
 
     def _start_tip_timing(self, tip_timing: dict):
         """Register the tip-timing channels (after the others: their ids are unchanged)."""
@@ -627,11 +665,7 @@ class TelemetryWriter:
 
     def write_damping(self, time_s: float, labels, damping, frequency, *, eig: bool = False):
         """Modal damping d and frequency per mode on /modal_damping (or /modal_damping_eig)."""
-        d = np.asarray(damping, dtype=float).ravel()
-        f = np.asarray(frequency, dtype=float).ravel()
-        if not len(labels) == d.size == f.size:
-            raise ValueError("labels, damping and frequency must have the same length")
-        data = encode_float64_multiarray(modal_layout(labels), np.concatenate([d, f]))
+        data = damping_message(labels, damping, frequency)
         with self._writing():
             self._add(TOPIC_DAMPING_EIG if eig else TOPIC_DAMPING, int(to_ns(time_s)[0]), data)
 
@@ -639,7 +673,7 @@ class TelemetryWriter:
         """A DiagnosticArray of ``statuses`` (see ``assess_damping``) on /diagnostics."""
         t_ns = int(to_ns(time_s)[0])
         with self._writing():
-            self._add(TOPIC_DIAGNOSTICS, t_ns, encode_diagnostic_array(t_ns, FRAME_ID, statuses))
+            self._add(TOPIC_DIAGNOSTICS, t_ns, diagnostics_message(t_ns, statuses))
 
     def write_tip_timing(self, once_per_rev_s, toa_s, deflection_um, first_revolution: int = 0):
         """Revolutions of tip-timing data: pulses (R + 1,) s, arrival times and deflections

@@ -150,6 +150,14 @@ string hardware_id
 KeyValue[] values
 
 """,
+    "std_msgs/String": """\
+# This was originally provided as an example message.
+# It is deprecated as of Foxy
+# It is recommended to create your own semantically meaningful message.
+# However if you would like to continue using this please use the equivalent in example_msgs.
+
+string data
+""",
     "diagnostic_msgs/DiagnosticArray": """\
 # This message is used to send diagnostic information about the state of the robot.
 std_msgs/Header header # for timestamp
@@ -217,6 +225,9 @@ FLOAT64_MULTI_ARRAY = Ros2Schema(
 DIAGNOSTIC_ARRAY = Ros2Schema(
     "diagnostic_msgs/msg/DiagnosticArray",
     "RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e")
+STRING = Ros2Schema(
+    "std_msgs/msg/String",
+    "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18")
 
 
 # ---------------------------------------------------------------- QoS (rosbag2 metadata v9)
@@ -406,6 +417,13 @@ def decode_joint_states(datas, decode):
             out.append(values if len(values) == n else [np.nan] * n)
     return (np.asarray(t_ns, np.int64), names, *[np.asarray(a, float).reshape(-1, n)
                                                   for a in arrays])
+
+
+def encode_string(text: str) -> bytes:
+    """std_msgs/msg/String."""
+    cdr = CdrWriter()
+    cdr.string(text)
+    return bytes(cdr.buf)
 
 
 def encode_float64_multiarray(dims, data) -> bytes:
