@@ -1060,7 +1060,8 @@ def build_parser():
 DELEGATED = {
     "study": ("detune_sim.studies.cli", "studies",
               "distributed studies on Dask: mistuning, stability maps, detuning optimisation"),
-    "ros": ("ros_node.inspect", "ros", "inspect live ROS 2 topics: list, echo TOPIC"),
+    "ros": ("ros_node.inspect", "ros", "the live ROS 2 graph without the ros2 CLI: list, echo "
+            "TOPIC, param get|set NODE NAME [VALUE], call SERVICE [true|false]"),
     "btt": ("detune_sim.tiptiming.cli", "btt", "blade tip timing: flutter from virtual probes"),
 }
 

@@ -29,9 +29,15 @@ the first after the action):
   ~/pause  std_srvs/srv/SetBool  data=true pauses (nothing is published: no stamp after T
                                  until resumed), false resumes
 
+Foxglove (``foxglove_port``, start-up only; 0: off): the same topics, bytes and stamps served
+live over the Foxglove WebSocket protocol on ``foxglove_host`` (127.0.0.1 unless given), so
+Foxglove connects to ws://HOST:PORT without ROS (telemetry.foxglove_live; latched topics are
+sent again to a late subscriber).
+
 Parameters: params.DESCRIPTIONS, and ``qos`` (read only, set at start-up: reliable |
-sensor_data, common.BLADE_QOS_HELP).  A bad value is rejected with its reason and the node runs
-on; a bad start-up value stops it with exit status 2.
+sensor_data, common.BLADE_QOS_HELP), ``foxglove_port``, ``foxglove_host`` (read only).  A bad
+value is rejected with its reason and the node runs on; a bad start-up value stops it with exit
+status 2.
 Changing ``case`` also sets the detunings to that case's values unless they are set with it.
 A model change is planned in worker processes while the node keeps publishing the old model; the
 blade angles and rates carry over to the new one.
@@ -52,19 +58,24 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
-from detune_sim.telemetry.mcap_writer import (FRAME_ID, HARDWARE_ID, TOPIC_BLADES,
-                                              TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS,
-                                              assess_damping, blade_names)
+from detune_sim.telemetry.mcap_writer import (CONFIG_TOPIC, FRAME_ID, HARDWARE_ID,
+                                              TOPIC_BLADES, TOPIC_CONFIG, TOPIC_DAMPING_EIG,
+                                              TOPIC_DIAGNOSTICS, TOPICS, assess_damping,
+                                              blade_names, channel_metadata)
 from detune_sim.telemetry.ros2_schemas import (ERROR, OK, WARN, DiagnosticStatus,
                                                JointStateEncoder, encode_diagnostic_array,
-                                               encode_float64_multiarray, modal_layout)
+                                               encode_float64_multiarray, encode_string,
+                                               modal_layout)
 
 from .common import BLADE_QOS, BLADE_QOS_HELP, CLOCK_QOS, LATCHED, STREAM, run, startup_line
 from .model import LiveRotor, Planner, model_spec
 from .params import DESCRIPTIONS, RotorParams, base_rotor, case_defaults, rotor_defaults
 
 NODE_NAME = "detune_rotor"
-TOPIC_CONFIG = "/rotor_config"
+FOXGLOVE_PORT_HELP = ("serve the topics live to Foxglove on this port (ws://HOST:PORT, no ROS "
+                      "needed; 0: off); start-up only")
+FOXGLOVE_HOST_HELP = ("address the Foxglove server binds (127.0.0.1: this machine only; "
+                      "0.0.0.0: anyone who can reach the port sees the data); start-up only")
 DIAGNOSTICS_PERIOD_S = 1.0
 KEEP_UP = 0.9            # WARN below this fraction of the requested publish rate
 MAX_ANGLE_RAD = 1.0      # a fluttering rotor past this (far outside the linear model) is reset
@@ -80,6 +91,7 @@ class RotorNode(Node):
             description=BLADE_QOS_HELP, read_only=True)).value
         if self.qos not in BLADE_QOS:
             raise ValueError(f"qos must be one of {' | '.join(BLADE_QOS)}, got {self.qos!r}")
+        self.foxglove = self._foxglove_view()
         spec = model_spec(params)
         self.get_logger().info(f"planning {spec.rotor.name} ({params.aero_model} aerodynamics)")
         while (fit := planner.fit(spec, timeout=0.5)) is None:
@@ -105,12 +117,48 @@ class RotorNode(Node):
         self.timer = self.create_timer(1.0 / params.publish_rate_hz, self._tick)
         self.create_timer(DIAGNOSTICS_PERIOD_S, self._diagnose)
         self._restart_schedule()
+        if self.foxglove is not None:
+            self._start_foxglove()
         self._publish_model()
         startup_line(self, [f"{TOPIC_BLADES} ({self.qos})", TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS,
-                            TOPIC_CONFIG] + (["/clock"] if params.publish_clock else []),
+                            TOPIC_CONFIG] + (["/clock"] if params.publish_clock else [])
+                     + ([f"Foxglove {self.foxglove.url}"] if self.foxglove is not None else []),
                      f"publishing {params.publish_rate_hz:g} Hz at real-time factor "
                      f"{params.real_time_factor:g} ({self.live.spec.rotor.name}, fit error "
                      f"{fit.max_error:.2g}, {self.live.sim.model.n_states} states)")
+
+    # ------------------------------------------------------------------ Foxglove
+
+    def _foxglove_view(self):
+        """The live Foxglove view asked for by foxglove_port (checked now: exit 2), or None."""
+        port = self.declare_parameter("foxglove_port", 0, ParameterDescriptor(
+            description=FOXGLOVE_PORT_HELP, read_only=True)).value
+        host = self.declare_parameter("foxglove_host", "127.0.0.1", ParameterDescriptor(
+            description=FOXGLOVE_HOST_HELP, read_only=True)).value
+        if port == 0:
+            return None
+        from detune_sim.telemetry.foxglove_live import LiveView, check_address, exposure_line
+        check_address(host, port, "foxglove_port")
+        line = exposure_line(host, port)
+        if line:
+            self.get_logger().warn(line)
+        return LiveView(host, port, name=NODE_NAME, latched=(TOPIC_CONFIG, TOPIC_DAMPING_EIG))
+
+    def _start_foxglove(self) -> None:
+        topics = [TOPICS[TOPIC_BLADES], TOPICS[TOPIC_DAMPING_EIG], TOPICS[TOPIC_DIAGNOSTICS],
+                  CONFIG_TOPIC]
+        self.foxglove.start([(t.name, t.schema, channel_metadata(t, "C_M")) for t in topics])
+
+    def _send(self, publisher, topic: str, data: bytes, t_ns: int) -> None:
+        """One message to ROS and, when served, to Foxglove: the same bytes and stamp."""
+        publisher.publish(data)
+        if self.foxglove is not None:
+            self.foxglove.log(topic, data, t_ns)
+
+    def destroy_node(self):
+        if getattr(self, "foxglove", None) is not None:
+            self.foxglove.stop()
+        return super().destroy_node()
 
     # ------------------------------------------------------------------ parameters
 
@@ -223,8 +271,8 @@ class RotorNode(Node):
             self.live.reset()
         self.sim_time_s += self.live.sample_s
         t_ns = self._stamp_ns()
-        self.pub_states.publish(self.encoder.encode([t_ns], sample.angle, sample.velocity,
-                                                    sample.moment))
+        self._send(self.pub_states, TOPIC_BLADES,
+                   self.encoder.encode([t_ns], sample.angle, sample.velocity, sample.moment), t_ns)
         if self.live.params.publish_clock:
             sec, nanosec = divmod(t_ns, 1_000_000_000)
             self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
@@ -238,13 +286,15 @@ class RotorNode(Node):
         self._publish_eig()
         config = {"node": self.get_fully_qualified_name(), "params": self.live.params.as_dict(),
                   "model": self.live.describe()}
-        self.pub_config.publish(String(data=json.dumps(config)))
+        self._send(self.pub_config, TOPIC_CONFIG, encode_string(json.dumps(config)),
+                   self._stamp_ns())
 
     def _publish_eig(self) -> None:
         modes = self.live.modes
         labels = [m.label for m in modes]
         data = [m.damping for m in modes] + [m.frequency for m in modes]
-        self.pub_eig.publish(encode_float64_multiarray(modal_layout(labels), data))
+        self._send(self.pub_eig, TOPIC_DAMPING_EIG,
+                   encode_float64_multiarray(modal_layout(labels), data), self._stamp_ns())
 
     def _restart_window(self) -> None:
         self._window = {"start": time.perf_counter(), "samples": 0, "busy_s": 0.0}
@@ -258,7 +308,8 @@ class RotorNode(Node):
         statuses = [assess_damping("eigen", [m.label for m in modes], [m.damping for m in modes],
                                    [m.frequency for m in modes]),
                     self._real_time_status(), self._model_status()]
-        self.pub_diag.publish(encode_diagnostic_array(self._stamp_ns(), FRAME_ID, statuses))
+        self._send(self.pub_diag, TOPIC_DIAGNOSTICS,
+                   encode_diagnostic_array(self._stamp_ns(), FRAME_ID, statuses), self._stamp_ns())
         self._publish_eig()
         self._restart_window()
 
@@ -302,7 +353,9 @@ def main(args=None) -> int:
                     "/blade_states, /modal_damping_eig, /diagnostics, /rotor_config, /clock).",
                     {**{f.name: (getattr(defaults, f.name), DESCRIPTIONS[f.name])
                         for f in fields(RotorParams)},
-                     "qos": ("reliable", BLADE_QOS_HELP + "; start-up only")}, args)
+                     "qos": ("reliable", BLADE_QOS_HELP + "; start-up only"),
+                     "foxglove_port": (0, FOXGLOVE_PORT_HELP),
+                     "foxglove_host": ("127.0.0.1", FOXGLOVE_HOST_HELP)}, args)
     if code is not None:
         return code
     planner = Planner()

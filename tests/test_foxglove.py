@@ -181,3 +181,98 @@ def test_latched_topics_reach_a_late_client():
         assert live.counts == {"/rotor_config": 1, "/diagnostics": 1}
     finally:
         live.stop()
+
+
+# ---------------------------------------------------------------- the shipped layout
+
+LAYOUT = ROOT / "docs" / "foxglove" / "detune_sim.json"
+# the top-level keys of the layouts Foxglove's "Export layout" writes (the exports in
+# foxglove-sdk's python/foxglove-sdk-examples/*/foxglove/*_layout.json), which "Import from
+# file" reads
+EXPORT_KEYS = {"configById", "globalVariables", "userNodes", "playbackConfig", "layout"}
+SPLIT_KEYS = {"first", "second", "direction", "splitPercentage"}
+TITLE = "foxglovePanelTitle"           # a panel's own title, in every panel's config
+
+
+def _config_classes():
+    """Exported panel type -> its config class in foxglove.layouts (Foxglove's own layout schema,
+    generated and shipped with the SDK we pin), and the classes of nested lists."""
+    import foxglove.layouts as fl
+    return {"Plot": (fl.PlotConfig, {"paths": fl.PlotSeries}),
+            "DiagnosticSummary": (fl.DiagnosticsSummaryConfig, {}),
+            "DiagnosticStatusPanel": (fl.DiagnosticsDetailConfig, {}),
+            "RawMessages": (fl.RawMessagesConfig, {})}
+
+
+def _snake(name):
+    return "".join(f"_{c.lower()}" if c.isupper() else c for c in name)
+
+
+def _typed(cls, values: dict, nested: dict):
+    """An instance of the schema class from camelCase values: unknown keys and values outside a
+    Literal fail; its own serialisation must give the values back."""
+    import dataclasses
+    import typing
+    hints = typing.get_type_hints(cls)
+    known = {f.name for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in values.items():
+        name = _snake(key)
+        assert name in known, f"{cls.__name__} has no {key}"
+        choices = [a for arg in typing.get_args(hints[name]) if typing.get_origin(arg) is
+                   typing.Literal for a in typing.get_args(arg)]
+        if typing.get_origin(hints[name]) is typing.Literal:
+            choices = list(typing.get_args(hints[name]))
+        if choices and isinstance(value, str):
+            assert value in choices, f"{cls.__name__}.{key} = {value!r} not in {choices}"
+        kwargs[name] = ([_typed(nested[key], v, {}) for v in value] if key in nested
+                        else value)
+    obj = cls(**kwargs)
+    assert json.loads(obj.to_json()) == values, cls.__name__
+    return obj
+
+
+def _leaves(node):
+    if isinstance(node, str):
+        return [node]
+    assert isinstance(node, dict) and set(node) <= SPLIT_KEYS and {"first", "second"} <= set(node)
+    assert node["direction"] in ("row", "column")
+    assert 0 < node.get("splitPercentage", 50) < 100
+    return _leaves(node["first"]) + _leaves(node["second"])
+
+
+def test_layout_is_a_foxglove_export_of_our_topics():
+    """docs/foxglove/detune_sim.json: the exported-layout format (its keys, a split tree whose
+    leaves are exactly the panels of configById, ids 'Type!name'), each panel's config valid in
+    Foxglove's layout schema (foxglove.layouts of the pinned SDK: keys, Literal values, a round
+    trip), every message path on a topic we publish and a field of its schema; and it is what
+    detune_sim.telemetry.foxglove_layout generates."""
+    from detune_sim.telemetry.foxglove_layout import layout_json
+    from detune_sim.telemetry.mcap_writer import CONFIG_TOPIC, TOPICS
+
+    text = LAYOUT.read_text()
+    assert text == layout_json(12)
+    data = json.loads(text)
+    assert set(data) == EXPORT_KEYS
+    leaves = _leaves(data["layout"])
+    assert sorted(leaves) == sorted(data["configById"]) and len(set(leaves)) == len(leaves)
+    classes = _config_classes()
+    schemas = {t.name: t.schema.definition for t in (*TOPICS.values(), CONFIG_TOPIC)}
+    paths = []
+    for panel_id, config in data["configById"].items():
+        kind, _, name = panel_id.partition("!")
+        assert kind in classes and name, panel_id
+        assert isinstance(config.pop(TITLE), str)
+        cls, nested = classes[kind]
+        _typed(cls, config, nested)
+        paths += [p["value"] for p in config.get("paths", [])]
+        paths += [config[k] for k in ("topicToRender", "topicPath") if k in config]
+    assert len(paths) == 12 + 25 + 3
+    for path in paths:
+        topic, _, fields = path.partition(".")
+        assert topic in schemas, path
+        for field in fields.split("."):
+            assert f" {field.split('[')[0]}" in schemas[topic], path     # a field of the type
+    series = data["configById"]["Plot!modaldamping"]["paths"]
+    zero = [s for s in series if s["value"].endswith("layout.data_offset")]
+    assert len(zero) == 1 and zero[0]["label"].startswith("d = 0")

@@ -216,8 +216,8 @@ class Probe:
 class Graph:
     """A rotor node and / or a monitor, and a probe, on a domain of their own."""
 
-    def __init__(self, rotor=ROTOR, monitor=None):
-        self.domain = new_domain()
+    def __init__(self, rotor=ROTOR, monitor=None, domain=None):
+        self.domain = new_domain() if domain is None else domain
         self.processes = Processes(self.domain)
         self.probe = None
         try:
