@@ -1004,14 +1004,45 @@ def _logs_parser(sub):
     p.set_defaults(func=cmd_logs)
 
 
-OPENERS = {".mcap": "foxglove-studio / lichtblick: open the file; ros2 bag play {p}; "
-                    "detune-sim replay {p}",
-           ".rrd": "rerun {p}", ".png": "any image viewer: {p}", ".md": "any Markdown viewer: {p}",
-           ".json": "python -m json.tool {p}", ".npz": "python -c \"import numpy; "
-                    "print(dict(numpy.load('{p}')))\"",
-           ".parts": "python -c \"from detune_sim.run import load_parts; "
-                     "d = load_parts('{p}'); print(d['meta']['status'] if 'status' in d['meta'] "
-                     "else d['meta'], {{k: v.shape for k, v in d.items() if k != 'meta'}})\""}
+def _program(name):
+    """How to reach a program from this shell: its name if PATH has it, else its path beside this
+    interpreter (the .venv's bin/, relative when below the working directory), else None."""
+    import shutil
+    here = Path(sys.executable).parent / name
+    found = shutil.which(name)
+    if found and (not here.exists() or Path(found).resolve() == here.resolve()):
+        return name
+    if here.exists():
+        try:
+            return str(here.relative_to(Path.cwd()))
+        except ValueError:
+            return str(here)
+    return name if found else None
+
+
+def openers():
+    """File suffix -> how to open it here (only programs found), and notes on the missing ones."""
+    py, rerun, ros2 = _program("python"), _program("rerun"), _program("ros2")
+    sim = _program("detune-sim") or "detune-sim"
+    mcap = [f"{sim} replay {{p}}", "Foxglove / Lichtblick: open the file (layout: "
+            "docs/foxglove/detune_sim.json)"]
+    notes = []
+    if ros2:
+        mcap.insert(1, f"{ros2} bag play {{p}}")
+    else:
+        notes.append("ros2 bag play: no ros2 on PATH (a ROS 2 Jazzy install has it; "
+                     f"`{sim} replay LOG --ros` republishes a log without it)")
+    found = {".mcap": "; ".join(mcap), ".png": "any image viewer: {p}",
+             ".md": "any Markdown viewer: {p}", ".json": f"{py} -m json.tool {{p}}",
+             ".npz": f"{py} -c \"import numpy; print(dict(numpy.load('{{p}}')))\"",
+             ".parts": f"{py} -c \"from detune_sim.run import load_parts; d = load_parts('{{p}}'); "
+                       "print(d['meta']['status'] if 'status' in d['meta'] else d['meta'], "
+                       "{{k: v.shape for k, v in d.items() if k != 'meta'}})\""}
+    if rerun:
+        found[".rrd"] = f"{rerun} {{p}}"
+    else:
+        found[".rrd"] = "Rerun's viewer (pip install rerun-sdk==0.41.0, then: rerun {p})"
+    return found, notes
 
 
 def cmd_logs(args):
@@ -1020,11 +1051,16 @@ def cmd_logs(args):
     folder = Path(args.folder)
     if not folder.is_dir():
         raise ValueError(f"folder: {folder} is not a directory")
-    files = sorted(p for p in folder.iterdir() if p.suffix in OPENERS)
+    found, notes = openers()
+    files = sorted(p for p in folder.iterdir() if p.suffix in found)
+    width = max([len(str(p)) for p in files] + [10]) + 2
     for p in files:
-        print(f"{str(p):42s} {OPENERS[p.suffix].format(p=p)}")
+        print(f"{str(p):{width}s}{found[p.suffix].format(p=p)}")
     if not files:
         print(f"no logs in {folder}")
+    elif any(p.suffix == ".mcap" for p in files):
+        for note in notes:
+            print(f"note: {note}")
     return 0
 
 
