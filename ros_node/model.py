@@ -20,11 +20,17 @@ from detune_sim.aero.tables import SWEEP_DISC, RotorAero, TableJob
 from detune_sim.conventions import Scales
 from detune_sim.rotor import Rotor
 from detune_sim.timedomain.excitation import BladeState, pluck
+from detune_sim.timedomain.integrate import BLOCK
 from detune_sim.timedomain.plan import fit_aero
 from detune_sim.timedomain.rfa import RotorFit, band_for, sample_points
 from detune_sim.timedomain.simulator import Simulator, StateBlock
 
 STEPS_PER_PERIOD = 40         # at least, per period of the stiffest blade
+# substeps per Simulator.step call: below the stepper's block, whose path computes every
+# output of whole blocks (only the sample's last step is published; measured on case 5, 304
+# states: 34 substeps in one call 4.4 ms, 14 in one call 0.62 ms, the same 34 in calls of 31
+# and 3 about 1.5 ms; the results are the same, calls in sequence being one call)
+CHUNK = BLOCK - 1
 PLUCK_RAD = 0.01              # excitation=pluck: blade 0 released from this angle
 KICK_IMPULSE = 0.2            # ~/kick: moment impulse int C_M dtau on blade 0 (~0.01 rad swing)
 SCALES = Scales()             # c = 1 m, U = 1 m/s: simulated seconds equal tau, as in the MCAP log
@@ -147,7 +153,10 @@ class LiveRotor:
     def advance(self) -> StateBlock:
         """One sample interval; returns the last step's sample (arrays (1, N))."""
         noise = self.params.noise_intensity if self.params.excitation == "noise" else 0.0
-        b = self.sim.step(self.substeps, noise_intensity=noise)
+        left = self.substeps
+        while left:
+            b = self.sim.step(min(left, CHUNK), noise_intensity=noise)
+            left -= min(left, CHUNK)
         return StateBlock(b.tau[-1:], b.angle[-1:], b.velocity[-1:] / SCALES.seconds_per_tau,
                           b.moment[-1:] * SCALES.moment_factor)
 

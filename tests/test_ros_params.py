@@ -17,3 +17,21 @@ def test_paper_case_defaults_leave_the_rotor_as_it_is(case):
     rotor = params.rotor()
     assert np.array_equal(rotor.structure.freq_ratio, paper.structure.freq_ratio)
     assert rotor.cascade == paper.cascade
+
+
+def test_live_rotor_substeps_in_chunks_give_the_one_call_sample():
+    """LiveRotor steps in calls of at most model.CHUNK (below the stepper's block): the sample
+    is the one a single call of all the substeps gives, to rounding."""
+    from ros_node.model import CHUNK, LiveRotor, Planner, model_spec
+    params = replace(RotorParams(), aero_model="synthetic", real_time_factor=1000.0).validate()
+    planner = Planner()
+    try:
+        fit = planner.fit(model_spec(params))
+    finally:
+        planner.close()
+    live, ref = LiveRotor(params, fit), LiveRotor(params, fit)
+    assert live.substeps > 2 * CHUNK
+    for _ in range(3):
+        sample = live.advance()
+        whole = ref.sim.step(ref.substeps)
+        np.testing.assert_allclose(sample.angle[0], whole.angle[-1], rtol=1e-12, atol=1e-15)
