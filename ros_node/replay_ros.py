@@ -1,7 +1,8 @@
 """Play a detune_sim MCAP log onto ROS 2 topics with its original timing (like ``ros2 bag play``).
 
 ``republish(path, rate=1.0)`` publishes every message of the log's topics (/blade_states,
-/modal_damping, /modal_damping_eig, /diagnostics) as recorded: the CDR bytes unchanged, spaced
+/modal_damping, /modal_damping_eig, /diagnostics, and /rotor_config where the log has it, as a
+run writes it) as recorded: the CDR bytes unchanged, spaced
 by their log times divided by ``rate``, with the QoS recorded in the channel metadata.  A log
 whose topics or schemas are not detune_sim's is rejected before anything is published
 (ReplayError, logged).  Standalone: ``python -m ros_node.replay_ros LOG.mcap [--rate 2]``.
@@ -16,9 +17,9 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 
-from detune_sim.telemetry.mcap_writer import TOPIC_BLADES, TOPICS
+from detune_sim.telemetry.mcap_writer import CONFIG_TOPIC, TOPIC_BLADES, TOPIC_CONFIG, TOPICS
 from detune_sim.telemetry.replay import TelemetryFileError, iter_replay, replay_summary
 
 from .common import CLOCK_QOS, to_rclpy_qos
@@ -26,7 +27,9 @@ from .common import CLOCK_QOS, to_rclpy_qos
 NODE_NAME = "detune_replay"
 MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState,
                  "std_msgs/msg/Float64MultiArray": Float64MultiArray,
-                 "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray}
+                 "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
+                 "std_msgs/msg/String": String}
+REPLAYED = {**TOPICS, TOPIC_CONFIG: CONFIG_TOPIC}     # /rotor_config too, when the log has it
 MAX_SLEEP_S = 0.1          # sleep in slices so a shutdown is noticed promptly
 
 
@@ -75,11 +78,11 @@ def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscrib
     try:
         pubs = {}
         for topic, info in summary.topics.items():
-            if topic in TOPICS:
-                qos = to_rclpy_qos(info.qos[0] if info.qos else TOPICS[topic].qos)
+            if topic in REPLAYED and info.schema_name == REPLAYED[topic].schema.name:
+                qos = to_rclpy_qos(info.qos[0] if info.qos else REPLAYED[topic].qos)
                 pubs[topic] = node.create_publisher(MESSAGE_TYPES[info.schema_name], topic, qos)
         from .common import startup_line
-        startup_line(node, [f"{t} ({_qos_name(info.qos[0] if info.qos else TOPICS[t].qos)})"
+        startup_line(node, [f"{t} ({_qos_name(info.qos[0] if info.qos else REPLAYED[t].qos)})"
                             for t, info in summary.topics.items() if t in pubs]
                      + (["/clock"] if clock else []),
                      f"replaying {path} at {rate:g}x its recorded speed")

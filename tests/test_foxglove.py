@@ -276,3 +276,31 @@ def test_layout_is_a_foxglove_export_of_our_topics():
     series = data["configById"]["Plot!modaldamping"]["paths"]
     zero = [s for s in series if s["value"].endswith("layout.data_offset")]
     assert len(zero) == 1 and zero[0]["label"].startswith("d = 0")
+
+
+def test_ctrl_c_while_waiting_for_a_client_keeps_valid_files(tmp_path):
+    """SIGINT while the server waits for its first client: the run stops at once (exit 130)
+    and the MCAP is valid, interrupted at t = 0."""
+    import signal
+    import time
+    port = free_port()
+    prefix = tmp_path / "waiting"
+    proc = _cli(["--case", "1", "--duration", "400", "--out", str(prefix), "--foxglove",
+                 str(port), "--foxglove-wait", "300"])
+    try:
+        line = ""
+        deadline = time.monotonic() + 120
+        while "foxglove: ws://" not in line and time.monotonic() < deadline:
+            line = proc.stderr.readline()
+        assert f"ws://127.0.0.1:{port}" in line, line
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err, err
+    _, recorded = _mcap_messages(prefix.with_suffix(".mcap"))
+    assert len(recorded["/blade_states"]) == 1 and len(recorded["/rotor_config"]) == 1
