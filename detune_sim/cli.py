@@ -512,8 +512,66 @@ def _run_parser(sub):
     p.add_argument("--periods", type=int, default=40,
                    help="aerodynamic tables: periods summed before the far-field tail")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--foxglove", metavar="[HOST:]PORT",
+                   help="serve the run live to Foxglove (ws://HOST:PORT; HOST 127.0.0.1 unless "
+                        "given, PORT 0: any free one): the MCAP's topics and bytes, every message")
+    p.add_argument("--foxglove-rate", type=float, default=FOXGLOVE_RATE_HZ, metavar="HZ",
+                   help="live messages per second at most (the run waits for the view)")
+    p.add_argument("--foxglove-wait", type=float, default=FOXGLOVE_WAIT_S, metavar="S",
+                   help="seconds to wait for a Foxglove client before simulating, and for it to "
+                        "disconnect after the run ('inf': no limit, 0: none)")
     _cache_option(p)
     p.set_defaults(func=cmd_run)
+
+
+FOXGLOVE_RATE_HZ = 2000.0
+FOXGLOVE_WAIT_S = 60.0
+
+
+def _foxglove_view(args):
+    """The live Foxglove view asked for (checked before any work), or None."""
+    if args.foxglove is None:
+        return None
+    import importlib.util
+
+    from .telemetry.foxglove_live import (INSTALL_HINT, LiveView, check_address,
+                                          exposure_line, parse_address)
+    from .telemetry.mcap_writer import TOPIC_CONFIG, TOPIC_DAMPING_EIG
+    if not (np.isfinite(args.foxglove_rate) and args.foxglove_rate > 0):
+        raise ValueError(f"--foxglove-rate must be > 0, got {args.foxglove_rate}")
+    if not args.foxglove_wait >= 0:
+        raise ValueError(f"--foxglove-wait must be >= 0 (inf: no limit), got {args.foxglove_wait}")
+    host, port = parse_address(args.foxglove)
+    if importlib.util.find_spec("foxglove") is None:
+        raise ValueError(f"--foxglove {INSTALL_HINT}")
+    check_address(host, port)
+    line = exposure_line(host, port)
+    if line:
+        print(line, file=sys.stderr)
+
+    def say(text):
+        print(text, file=sys.stderr, flush=True)
+    return LiveView(host, port, rate_hz=args.foxglove_rate, say=say,
+                    latched=(TOPIC_CONFIG, TOPIC_DAMPING_EIG))
+
+
+def _foxglove_done(live, args, guard, linger=True):
+    """After the summary: say what was sent, serve until the client leaves, stop."""
+    try:
+        if live.server is None:
+            return
+        r = live.report()
+        topics = ", ".join(f"{t} {n}" for t, n in r["messages"].items())
+        lost = (f"; a client fell behind and lost messages ({r['lost_warnings']} warning(s) "
+                "of the server, the MCAP has them all)" if r["lost_warnings"] else "")
+        print(f"foxglove: {r['total']} messages sent live ({topics}){lost}", file=sys.stderr)
+        if linger and live.subscribers() and args.foxglove_wait > 0:
+            print(f"foxglove: run finished; serving {live.url} until the client disconnects "
+                  f"(at most {args.foxglove_wait:g} s; Ctrl-C ends it)", file=sys.stderr,
+                  flush=True)
+            live.wait_until_alone(args.foxglove_wait, lambda: guard.stopped)
+    finally:
+        live.stop()
 
 
 def _cache_option(p):
@@ -662,10 +720,19 @@ def _run(args, guard):
     cfg = RunConfig(rotor, args.k, args.duration, args.dt, args.excitation, args.blade,
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
                     disc=Discretisation(cells=args.cells, periods=args.periods), cache=cache)
+    live = _foxglove_view(args)
     progress = _RunProgress(not args.quiet and sys.stderr.isatty(), rotor.n_blades, args.dt)
-    result = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
-                    setup_progress=progress.setup, max_size=max_size)
+    try:
+        result = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
+                        setup_progress=progress.setup, max_size=max_size, foxglove=live,
+                        foxglove_wait=args.foxglove_wait)
+    except BaseException:
+        if live is not None:
+            live.stop()
+        raise
     out = result.as_json()
+    if live is not None:
+        out["foxglove"] = live.report()
     span = out["span_tau"]
     for w in out["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
@@ -681,6 +748,8 @@ def _run(args, guard):
         print(json.dumps(out, default=float))
     elif not out["io_fault"]:
         _print_run(cfg, result)
+    if live is not None:
+        _foxglove_done(live, args, guard, linger=not out["interrupted"])
     if out["io_fault"]:
         from .errors import EXIT_IO
         sys.stdout.flush()
@@ -999,14 +1068,45 @@ def _logs_parser(sub):
     p.set_defaults(func=cmd_logs)
 
 
-OPENERS = {".mcap": "foxglove-studio / lichtblick: open the file; ros2 bag play {p}; "
-                    "detune-sim replay {p}",
-           ".rrd": "rerun {p}", ".png": "any image viewer: {p}", ".md": "any Markdown viewer: {p}",
-           ".json": "python -m json.tool {p}", ".npz": "python -c \"import numpy; "
-                    "print(dict(numpy.load('{p}')))\"",
-           ".parts": "python -c \"from detune_sim.run import load_parts; "
-                     "d = load_parts('{p}'); print(d['meta']['status'] if 'status' in d['meta'] "
-                     "else d['meta'], {{k: v.shape for k, v in d.items() if k != 'meta'}})\""}
+def _program(name):
+    """How to reach a program from this shell: its name if PATH has it, else its path beside this
+    interpreter (the .venv's bin/, relative when below the working directory), else None."""
+    import shutil
+    here = Path(sys.executable).parent / name
+    found = shutil.which(name)
+    if found and (not here.exists() or Path(found).resolve() == here.resolve()):
+        return name
+    if here.exists():
+        try:
+            return str(here.relative_to(Path.cwd()))
+        except ValueError:
+            return str(here)
+    return name if found else None
+
+
+def openers():
+    """File suffix -> how to open it here (only programs found), and notes on the missing ones."""
+    py, rerun, ros2 = _program("python"), _program("rerun"), _program("ros2")
+    sim = _program("detune-sim") or "detune-sim"
+    mcap = [f"{sim} replay {{p}}", "Foxglove / Lichtblick: open the file (layout: "
+            "docs/foxglove/detune_sim.json)"]
+    notes = []
+    if ros2:
+        mcap.insert(1, f"{ros2} bag play {{p}}")
+    else:
+        notes.append("ros2 bag play: no ros2 on PATH (a ROS 2 Jazzy install has it; "
+                     f"`{sim} replay LOG --ros` republishes a log without it)")
+    found = {".mcap": "; ".join(mcap), ".png": "any image viewer: {p}",
+             ".md": "any Markdown viewer: {p}", ".json": f"{py} -m json.tool {{p}}",
+             ".npz": f"{py} -c \"import numpy; print(dict(numpy.load('{{p}}')))\"",
+             ".parts": f"{py} -c \"from detune_sim.run import load_parts; d = load_parts('{{p}}'); "
+                       "print(d['meta']['status'] if 'status' in d['meta'] else d['meta'], "
+                       "{{k: v.shape for k, v in d.items() if k != 'meta'}})\""}
+    if rerun:
+        found[".rrd"] = f"{rerun} {{p}}"
+    else:
+        found[".rrd"] = "Rerun's viewer (pip install rerun-sdk==0.41.0, then: rerun {p})"
+    return found, notes
 
 
 def cmd_logs(args):
@@ -1015,12 +1115,16 @@ def cmd_logs(args):
     folder = Path(args.folder)
     if not folder.is_dir():
         raise ValueError(f"folder: {folder} is not a directory")
-    files = sorted(p for p in folder.iterdir() if p.suffix in OPENERS)
-    width = max((len(str(p)) for p in files), default=0)      # one column, however long a name
+    found, notes = openers()
+    files = sorted(p for p in folder.iterdir() if p.suffix in found)
+    width = max([len(str(p)) for p in files] + [10]) + 2
     for p in files:
-        print(f"{str(p):<{width}}  {OPENERS[p.suffix].format(p=p)}")
+        print(f"{str(p):{width}s}{found[p.suffix].format(p=p)}")
     if not files:
         print(f"no logs in {folder}")
+    elif any(p.suffix == ".mcap" for p in files):
+        for note in notes:
+            print(f"note: {note}")
     return 0
 
 
@@ -1057,7 +1161,8 @@ def build_parser():
 DELEGATED = {
     "study": ("detune_sim.studies.cli", "studies",
               "distributed studies on Dask: mistuning, stability maps, detuning optimisation"),
-    "ros": ("ros_node.inspect", "ros", "inspect live ROS 2 topics: list, echo TOPIC"),
+    "ros": ("ros_node.inspect", "ros", "the live ROS 2 graph without the ros2 CLI: list, echo "
+            "TOPIC, param get|set NODE NAME [VALUE], call SERVICE [true|false]"),
     "btt": ("detune_sim.tiptiming.cli", "btt", "blade tip timing: flutter from virtual probes"),
 }
 
