@@ -5,7 +5,7 @@ monitor (synthetic aerodynamics, so they start at once) on a ROS domain of their
 changes a node (parameters, services, shutdown) starts its own nodes on a domain of its own.
 Every process a test starts is stopped by its pid at teardown, whatever happened.  Each probe
 (the test's own node) spins in a background thread, so nothing queues up while a test waits on
-something else (an inspector subprocess, a replay).  Domains: 10 per run, from 1 + 10 (pid % 9),
+something else (an inspector subprocess, a replay).  Domains: 12 per run, from 1 + 12 (pid % 7),
 all below 101 (Linux: higher ids reach the ephemeral ports); traffic stays on localhost.
 """
 import itertools
@@ -41,7 +41,7 @@ from ros_node.common import SENSOR_QUEUE  # noqa: E402
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[1]
-FIRST_DOMAIN = 1 + 10 * (os.getpid() % 9)
+FIRST_DOMAIN = 1 + 12 * (os.getpid() % 7)     # 1..84 (test_ros_cli: 91-98)
 _domains = itertools.count(FIRST_DOMAIN)
 RATE_HZ, RTF = 100.0, 50.0           # 0.5 s simulated per message
 SAMPLE_S = RTF / RATE_HZ
@@ -56,7 +56,7 @@ RCL_LOCK = threading.Lock()
 
 def new_domain() -> int:
     domain = next(_domains)
-    assert domain < FIRST_DOMAIN + 10, "more ROS domains than this module reserves"
+    assert domain < FIRST_DOMAIN + 12, "more ROS domains than this module reserves"
     return domain
 
 
@@ -583,3 +583,18 @@ def test_sensor_data_qos_parameter(processes):
     assert wait_until(lambda: "/blade_states (sensor_data)" in output(rotor), 10)
     code, err = stop(rotor, signal.SIGINT, timeout=30.0)
     assert code == 0 and "Traceback" not in err, err
+
+
+def test_rotor_file_parameter(graph, tmp_path):
+    """-p rotor_file:=FILE: the node simulates the file's rotor (24 blades), its other
+    parameters still override (mass_ratio)."""
+    rotor = tmp_path / "fan.toml"
+    rotor.write_text((ROOT / "detune_sim" / "rotors" / "template.toml").read_text())
+    g = graph(rotor=ROTOR + (f"rotor_file:={rotor}", "mass_ratio:=180.0"))
+    config = g.probe.config()
+    assert config["model"]["n_blades"] == 24 and config["params"]["rotor_file"] == str(rotor)
+    assert config["model"]["rotor"]["name"] == "fan section at 90 % span"
+    assert set(config["model"]["structure"]["mass_ratio"]) == {180.0}
+    assert len(g.probe.got["states"][-1][1].name) == 24
+    (result,) = g.probe.set(rotor_file=str(tmp_path / "missing.toml"))
+    assert not result.successful and "missing.toml: no such file" in result.reason

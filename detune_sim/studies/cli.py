@@ -24,7 +24,9 @@ def _number(text, name, kind):
 
 
 def _common(p, k_default="0.9:1.3:0.01"):
-    p.add_argument("--case", default="1", help="paper case 1-5 (geometry, structure)")
+    p.add_argument("--rotor", metavar="ROTOR.toml",
+                   help="the rotor the study perturbs (a rotor file; default: --case)")
+    p.add_argument("--case", default=None, help="paper case 1-5 (geometry, structure; default 1)")
     p.add_argument("--k", default=k_default, help="k range start:stop:step or list (paper's k); "
                    "the rotor's acoustic-resonance crossings are added")
     p.add_argument("--out", help="output folder (default logs/studies/<study>-case<N>...)")
@@ -82,7 +84,15 @@ def _terminate_like_interrupt():
 def _run_kw(args):
     _quiet_dask()
     _terminate_like_interrupt()
-    return dict(case=args.case, k=args.k, out=args.out, resume=args.resume, scheduler=args.scheduler,
+    rotor = None
+    if args.rotor is not None:
+        from ..errors import BadInput
+        from ..rotor import Rotor
+        if args.case is not None or args.defaults:
+            raise BadInput("--rotor: give a rotor file or --case N (with --defaults), not both")
+        rotor = Rotor.from_toml(args.rotor)
+    return dict(case="1" if args.case is None else args.case, rotor=rotor, k=args.k,
+                out=args.out, resume=args.resume, scheduler=args.scheduler,
                 workers=None if args.workers is None else _number(args.workers, "--workers", int),
                 params=params_for(args.defaults),
                 disc=disc_for(_number(args.cells, "--cells", int), _number(args.periods, "--periods", int)),

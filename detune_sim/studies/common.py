@@ -78,3 +78,36 @@ def stopped(exc, kept: int, total: int, what: str, out):
         signum = getattr(exc, "signum", signal.SIGINT)
         return Interrupted(f"interrupted ({signal.Signals(signum).name}); {tail}", signum)
     return type(exc)(f"{exc}; {tail}")
+
+
+def study_rotor(rotor, case, params):
+    """(rotor, label, case): the study's base rotor (a rotor.Rotor, e.g. from --rotor FILE) or
+    paper case `case` with `params`; label names it (and the default output folder: case<N> or
+    the file's name); case is the paper case's number, or None."""
+    if rotor is not None:
+        from ..rotor import Rotor
+        if not isinstance(rotor, Rotor):
+            raise ValueError(f"rotor must be a detune_sim Rotor, got {type(rotor).__name__}")
+        n = rotor.paper_case()
+        if n is not None:
+            return rotor, f"case{n}", n
+        stem = Path(rotor.source).stem if rotor.source else rotor.name
+        return rotor, "".join(c if c.isalnum() or c in "-_" else "-" for c in stem)[:40], None
+    from ..cases import paper_rotor
+    n = check_case(case)
+    return paper_rotor(n, params), f"case{n}", n
+
+
+def alternate_pattern(freq) -> tuple | None:
+    """(detuning, high) when the frequencies are the alternate pattern 1 +- delta/2 (tuned:
+    (0, 'odd')), else None."""
+    f = np.asarray(freq, dtype=float)
+    if np.all(f == f[0]):
+        return (float(2 * (f[0] - 1.0)), "odd") if f[0] == 1.0 else None
+    if f.size % 2 or not (np.all(f[0::2] == f[0]) and np.all(f[1::2] == f[1])):
+        return None
+    high = "odd" if f[1] > f[0] else "even"
+    hi, lo = max(f[0], f[1]), min(f[0], f[1])
+    if not np.isclose(hi - 1.0, 1.0 - lo, rtol=0, atol=1e-12):
+        return None
+    return float(round(hi - lo, 12)), high

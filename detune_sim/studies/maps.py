@@ -1,10 +1,11 @@
-"""Stability map of a paper case over one or two parameters (``study map``).
+"""Stability map of a rotor (a paper case or ``--rotor FILE``) over one or two parameters
+(``study map``).
 
 Parameters (``--vary name=values[,name=values]``, values 'start:stop:step' or 'a,b,c'):
 geometry and flow -- mach, stagger (deg), gap (chords), x0 (elastic axis, chords from the LE),
 spacing (alternate spacing detuning d); structure -- freq (alternate frequency detuning delta,
-high set as the case's), mu (mass ratio), g (structural damping).  The others keep the case's
-values.  Per point: the least damping over the k range (k-method, kernel.py), its k, the dominant
+high set as the rotor's), mu (mass ratio), g (structural damping).  The others keep the rotor's
+values (per blade where the file gives them per blade).  Per point: the least damping over the k range (k-method, kernel.py), its k, the dominant
 IBPA of that critical mode, and the flutter boundary k's (zero crossings of the least-stable d(k),
 linear between grid points).  Points sharing a geometry share one table (computed once, as tasks,
 kept in the on-disk cache); one task evaluates all the structures of a geometry.  Results go to a
@@ -19,12 +20,12 @@ import sys
 import numpy as np
 
 from ..aero.tables import SWEEP_DISC
-from ..cases import CALIBRATED, CASES, FREQ_DETUNING, N_BLADES, SPACING_DETUNING, build
+from ..cases import CALIBRATED
 from ..ranges import parse_values
 from ..rotor import RotorStructure
 from .cluster import start_study, task_id
 from ..errors import ClusterLost, IOFault
-from .common import DEFAULT_OUT, check_case, k_grid, k_values, stopped
+from .common import DEFAULT_OUT, alternate_pattern, k_grid, k_values, stopped, study_rotor
 from .kernel import boundaries, least_damping
 from .store import GridStore, io_fault, write_text
 from .tables import Tables
@@ -47,7 +48,7 @@ PARAMETERS = {
 
 @dataclass
 class MapResult:
-    case: int
+    case: int | None                # the paper case, None for a rotor file
     names: tuple
     values: tuple                   # coordinate arrays
     least_damping: np.ndarray       # shape of the grid
@@ -58,6 +59,11 @@ class MapResult:
     dataset: object = None          # xarray.Dataset
     out: Path | None = None
     files: list = field(default_factory=list)
+    rotor: str = ""                 # the base rotor's name
+
+    @property
+    def label(self) -> str:
+        return f"case {self.case}" if self.case is not None else self.rotor
     points_computed: int = 0
     points_reused: int = 0
     tables_computed: int = 0        # k solves (not found in the on-disk cache)
@@ -65,7 +71,8 @@ class MapResult:
 
     def as_json(self):
         d = self.least_damping
-        return {"study": "map", "case": self.case, "parameters": list(self.names),
+        return {"study": "map", "case": self.case, "rotor": self.rotor,
+                "parameters": list(self.names),
                 "shape": list(d.shape), "design_point": self.design,
                 "least_damping": {"min": float(np.nanmin(d)), "max": float(np.nanmax(d))},
                 "unstable_fraction": float(np.mean(d > 0)),
@@ -125,28 +132,38 @@ def _decimal_values(text, vals) -> np.ndarray:
     return np.array([float(start + step * i) for i in range(vals.size)])
 
 
-def design_values(case, params) -> dict:
-    c = CASES[case]
-    return {"mach": params.mach, "stagger": params.stagger_deg, "gap": params.gap, "x0": params.x0,
-            "spacing": SPACING_DETUNING if c.spacing else 0.0,
-            "freq": FREQ_DETUNING if c.frequency else 0.0, "mu": params.mass_ratio,
-            "g": params.damping_g}
+def _one(a) -> float:
+    """A per-blade array's single value (its mean if the blades differ)."""
+    return float(a[0]) if np.all(a == a[0]) else float(np.mean(a))
 
 
-def point_model(case, params, point: dict):
-    """(Cascade, RotorStructure) of the case with the point's parameter values."""
-    c = CASES[case]
-    v = {**design_values(case, params), **point}
-    cascade, _ = build(case, params)
-    sign = 1.0 if params.narrow == "above-even" else -1.0
-    cascade = replace(cascade, mach=float(v["mach"]), stagger_deg=float(v["stagger"]),
-                      gap=float(v["gap"]), x0=float(v["x0"]), spacing_detuning=sign * float(v["spacing"]))
-    if v["freq"] != 0.0:
-        structure = RotorStructure.alternate(N_BLADES, float(v["freq"]), c.high, float(v["mu"]),
-                                             params.r_alpha, float(v["g"]))
-    else:
-        structure = RotorStructure.tuned(N_BLADES, float(v["mu"]), params.r_alpha, float(v["g"]))
-    return cascade, structure
+def design_values(rotor) -> dict:
+    """The rotor's value of each parameter (freq: its alternate detuning, NaN if its
+    frequencies are no alternate pattern)."""
+    c, st = rotor.cascade, rotor.structure
+    alt = alternate_pattern(st.freq_ratio)
+    return {"mach": c.mach, "stagger": c.stagger_deg, "gap": c.gap, "x0": c.x0,
+            "spacing": abs(c.spacing_detuning), "freq": np.nan if alt is None else alt[0],
+            "mu": _one(st.mass_ratio), "g": _one(st.damping)}
+
+
+def point_model(rotor, point: dict):
+    """(Cascade, RotorStructure) of the rotor with the point's parameter values; what the point
+    does not vary stays the rotor's own (per blade where it is)."""
+    c, st, n = rotor.cascade, rotor.structure, rotor.n_blades
+    v = {**design_values(rotor), **point}
+    sign = -1.0 if c.spacing_detuning < 0 else 1.0
+    cascade = replace(c, mach=float(v["mach"]), stagger_deg=float(v["stagger"]),
+                      gap=float(v["gap"]), x0=float(v["x0"]),
+                      spacing_detuning=sign * float(v["spacing"]))
+    freq = st.freq_ratio
+    if "freq" in point:
+        alt = alternate_pattern(freq)
+        high = alt[1] if alt is not None and alt[0] > 0 else "odd"
+        freq = RotorStructure.alternate(n, float(point["freq"]), high).freq_ratio
+    mass = np.full(n, float(point["mu"])) if "mu" in point else st.mass_ratio
+    damping = np.full(n, float(point["g"])) if "g" in point else st.damping
+    return cascade, RotorStructure(mass, st.r_alpha, freq, damping)
 
 
 def evaluate_geometry(table, structures) -> list:
@@ -161,9 +178,12 @@ def evaluate_geometry(table, structures) -> list:
 
 def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01", out=None,
               resume=False, scheduler=None, workers=None, params=CALIBRATED, disc=SWEEP_DISC,
-              plot=True, runner=None, on_point=None, cache_dir="default", progress=None) -> MapResult:
-    """Stability map (module docstring); results under `out` (default logs/studies/map-case<N>)."""
-    case = check_case(case)
+              plot=True, runner=None, on_point=None, cache_dir="default", progress=None,
+              rotor=None) -> MapResult:
+    """Stability map of `rotor` (default paper case `case` with `params`; module docstring);
+    results under `out` (default logs/studies/map-<case<N> or the rotor file's name>)."""
+    rotor, tag, case = study_rotor(rotor, case, params)
+    n = rotor.n_blades
     ks = k_values(k)
     axes = parse_vary(vary)
     names = tuple(axes)
@@ -174,15 +194,15 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     for index in product(*(range(n) for n in shape)):
         point = {n: float(axes[n][i]) for n, i in zip(names, index)}
         try:
-            cascade, structure = point_model(case, params, point)
+            cascade, structure = point_model(rotor, point)
         except ValueError as exc:
             where = ", ".join(f"{n} = {v:g}" for n, v in point.items())
             raise ValueError(f"--vary: {where} is outside the model: {exc}") from None
         models[index] = (cascade, structure)
         groups.setdefault(cascade, []).append(index)
-    out = Path(out) if out is not None else DEFAULT_OUT / f"map-case{case}"
-    config = {"study": "map", "case": case, "vary": {n: axes[n] for n in names}, "k": ks,
-              "params": params.as_dict(), "disc": disc.__dict__}
+    out = Path(out) if out is not None else DEFAULT_OUT / f"map-{tag}"
+    config = {"study": "map", "rotor": rotor.as_dict(), "vary": {n: axes[n] for n in names},
+              "k": ks, "disc": disc.__dict__}
     runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
     store = GridStore(out / "points.zarr", shape,
                       {"least_damping": ((), "f8"), "least_k": ((), "f8"),
@@ -192,8 +212,7 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     computed = 0
     n_done = int(done.sum())
     try:
-        tables = Tables(runner, N_BLADES, disc, lambda c: k_grid(c, ks, params.k_scale, N_BLADES),
-                        params.k_scale, cache_dir)
+        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir)
         futures, which = [], {}
         for cascade, idx in todo.items():
             f = runner.submit(evaluate_geometry, tables.future(cascade), [models[i][1] for i in idx],
@@ -219,10 +238,11 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
             runner.close()
     result = MapResult(case, names, tuple(axes[n] for n in names), store.read("least_damping"),
                        store.read("least_k"), store.read("critical_ibpa"), store.read("boundary_k"),
-                       {n: float(design_values(case, params)[n]) for n in names}, out=out,
+                       {p: float(design_values(rotor)[p]) for p in names}, out=out,
                        points_computed=computed, points_reused=int(np.prod(shape)) - computed,
                        tables_computed=k_solves, cluster=runner.description)
-    result.dataset = to_dataset(result, ks, params, disc)
+    result.rotor = rotor.name
+    result.dataset = to_dataset(result, ks, rotor, disc)
     path = out / "map.zarr"
     with io_fault(f"writing {path}", f"the points are kept in {out / 'points.zarr'}; "
                                      "--resume writes it again"):
@@ -244,7 +264,7 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     return result
 
 
-def to_dataset(result: MapResult, ks, params, disc):
+def to_dataset(result: MapResult, ks, rotor, disc):
     """xarray Dataset: dimensions named after the parameters, CF-style attributes."""
     import xarray as xr
 
@@ -268,11 +288,11 @@ def to_dataset(result: MapResult, ks, params, disc):
             "long_name": "reduced frequencies (paper's k) where the least-stable d crosses 0",
             "units": nondim, "comment": "NaN: no further crossing; linear between grid points"}),
     }
-    attrs = {"Conventions": "CF-1.10", "title": f"stability map of paper case {result.case}",
+    attrs = {"Conventions": "CF-1.10", "title": f"stability map of {result.label}",
              "institution": "detune_sim", "source": "detune_sim study map (k-method, paper eq. 8)",
              "references": "README 'Studies'", "case": result.case,
              "k_range": [float(ks[0]), float(ks[-1])], "k_points": int(ks.size),
-             "design_point": _json(result.design), "parameters_fixed": _json(params.as_dict()),
+             "design_point": _json(result.design), "parameters_fixed": _json(rotor.as_dict()),
              "discretisation": _json(disc.__dict__),
              "history": "created by detune-sim study map"}
     return xr.Dataset(data, coords=coords, attrs=attrs)
@@ -287,7 +307,7 @@ def _json(d) -> str:
 
 def print_summary(result, file=sys.stdout):
     d = result.least_damping
-    print(f"# case {result.case}: map over {' x '.join(f'{n} ({v.size})' for n, v in zip(result.names, result.values))}; "
+    print(f"# {result.label}: map over {' x '.join(f'{n} ({v.size})' for n, v in zip(result.names, result.values))}; "
           f"least damping {np.nanmin(d):+.3e} .. {np.nanmax(d):+.3e}, unstable at {np.mean(d > 0):.0%} "
           f"of the points", file=file)
     print(f"# {result.points_computed} point(s) computed, {result.points_reused} reused, "

@@ -1,4 +1,5 @@
-"""Monte-Carlo random blade-frequency mistuning of a paper case (``study mistuning``).
+"""Monte-Carlo random blade-frequency mistuning of a rotor (``study mistuning``): a paper case or
+``--rotor FILE``.
 
 Sample j of sigma index i: blade frequencies f = f_case + sigma z, z ~ N(0, 1) per blade (additive,
 on top of the case's own detuning; for the tuned case this is rotor.random_mistuning(12, sigma,
@@ -19,11 +20,14 @@ import sys
 import numpy as np
 
 from ..aero.tables import SWEEP_DISC
-from ..cases import CALIBRATED, N_BLADES, build
+from dataclasses import replace
+
+from ..cases import CALIBRATED
+from ..rotor import RotorStructure
 from .cluster import start_study, task_id
 from ..errors import ClusterLost, IOFault
-from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values, \
-    stopped
+from .common import DEFAULT_OUT, check_float, check_int, k_grid, k_values, stopped, \
+    study_rotor
 from .kernel import least_damping
 from .store import BlockStore, io_fault, write_text
 from .tables import Tables
@@ -60,7 +64,7 @@ class SigmaSummary:
 
 @dataclass
 class MistuningResult:
-    case: int
+    case: int | None                # the paper case, None for a rotor file
     sigma: tuple
     samples: object                 # pandas DataFrame, one row per sample
     summary: list                   # SigmaSummary per sigma
@@ -74,9 +78,15 @@ class MistuningResult:
     blocks_reused: int = 0
     cluster: str = ""
     k_solves: int = 0               # aerodynamic k solves computed (not found in the disk cache)
+    rotor: str = ""                 # the base rotor's name
+
+    @property
+    def label(self) -> str:
+        return f"case {self.case}" if self.case is not None else self.rotor
 
     def as_json(self):
-        return {"study": "mistuning", "case": self.case, "sigma": list(self.sigma),
+        return {"study": "mistuning", "case": self.case, "rotor": self.rotor,
+                "sigma": list(self.sigma),
                 "samples_per_sigma": int(self.summary[0].n) if self.summary else 0,
                 "case_least_damping": self.case_damping, "case_least_k": self.case_k,
                 "tuned_least_damping": self.tuned_damping,
@@ -140,31 +150,35 @@ def _check_sigma(sigma) -> tuple:
 def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), samples=2000, seed=1,
                     out=None, resume=False, scheduler=None, workers=None, block=None,
                     params=CALIBRATED, disc=SWEEP_DISC, plot=True, runner=None, on_block=None,
-                    cache_dir="default", progress=None) -> MistuningResult:
-    """Monte-Carlo mistuning study of paper case `case` (module docstring); results under `out`
-    (default logs/studies/mistuning-case<N>), persisted block by block; `resume` continues an
+                    cache_dir="default", progress=None, rotor=None) -> MistuningResult:
+    """Monte-Carlo mistuning study of `rotor` (a Rotor; default paper case `case` with `params`;
+    module docstring); results under `out` (default logs/studies/mistuning-<case<N> or the
+    rotor file's name>), persisted block by block; `resume` continues an
     interrupted study.  runner: an existing cluster.Runner (else ``connect(scheduler, workers)``).
     on_block(done, total): called after each persisted block."""
-    case = check_case(case)
+    rotor, tag, case = study_rotor(rotor, case, params)
+    n = rotor.n_blades
     ks = k_values(k)
     sigmas = _check_sigma(sigma)
     samples = check_int("--samples", samples, 1, 10 ** 8)
     seed = check_int("--seed", seed, 0, 2 ** 63 - 1)
-    cascade, structure = build(case, params)
-    tuned_cascade, tuned = build(1, params)
-    grid = k_grid(cascade, ks, params.k_scale, N_BLADES)
+    cascade, structure = rotor.cascade, rotor.structure
+    # the reference: the same rotor tuned, uniformly spaced (paper cases: case 1)
+    tuned_cascade = replace(cascade, spacing_detuning=0.0)
+    tuned = RotorStructure(structure.mass_ratio, structure.r_alpha, np.ones(n),
+                           structure.damping)
+    grid = k_grid(cascade, ks, 1.0, n)
     block = auto_block(grid.size) if block is None else check_int("--block", block, 1, 10 ** 6)
-    out = Path(out) if out is not None else DEFAULT_OUT / f"mistuning-case{case}"
-    config = {"study": "mistuning", "case": case, "k": ks, "sigma": sigmas, "samples": samples,
-              "seed": seed, "block": block, "params": params.as_dict(), "disc": disc.__dict__}
+    out = Path(out) if out is not None else DEFAULT_OUT / f"mistuning-{tag}"
+    config = {"study": "mistuning", "rotor": rotor.as_dict(), "k": ks, "sigma": sigmas,
+              "samples": samples, "seed": seed, "block": block, "disc": disc.__dict__}
     runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
     store = BlockStore(out / "samples")
     todo = [(i, b) for i in range(len(sigmas)) for b in range(-(-samples // block))]
     done = store.done()
     n_done = sum(t in done for t in todo)
     try:
-        tables = Tables(runner, N_BLADES, disc,
-                        lambda c: k_grid(c, ks, params.k_scale, N_BLADES), params.k_scale, cache_dir)
+        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir)
         table = tables.table(cascade)
         base = least_damping(table, structure.inertia, structure.freq_ratio[None], structure.damping)
         t_table = tables.table(tuned_cascade)
@@ -194,7 +208,8 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
     summary = summarise(frame, sigmas)
     result = MistuningResult(case, sigmas, frame, summary, float(base.damping[0]), float(base.k[0]),
                              float(t_res.damping[0]), grid, out, [out / "samples"],
-                             len(missing), len(todo) - len(missing), runner.description, tables.computed)
+                             len(missing), len(todo) - len(missing), runner.description, tables.computed,
+                             rotor.name)
     result.files.append(_write_summary(result))
     if plot:
         from .plots import mistuning_figure
@@ -237,8 +252,8 @@ def _write_summary(result) -> Path:
 
 
 def print_summary(result, file=sys.stdout):
-    print(f"# case {result.case}: least damping d (> 0 unstable) over k = {result.k[0]:g}..{result.k[-1]:g} "
-          f"({result.k.size} points); case {result.case_damping:+.3e} at k = {result.case_k:.3f}, "
+    print(f"# {result.label}: least damping d (> 0 unstable) over k = {result.k[0]:g}..{result.k[-1]:g} "
+          f"({result.k.size} points); the rotor {result.case_damping:+.3e} at k = {result.case_k:.3f}, "
           f"tuned {result.tuned_damping:+.3e}", file=file)
     print(f"{'sigma':>8} {'n':>7} {'P(flutter)':>11} {'95% CI':>17} {'p5':>11} {'median':>11} "
           f"{'p95':>11}", file=file)

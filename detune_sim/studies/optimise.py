@@ -25,12 +25,12 @@ import numpy as np
 from scipy.optimize import differential_evolution
 
 from ..aero.tables import SWEEP_DISC
-from ..cases import CALIBRATED, CASES, N_BLADES, SPACING_DETUNING, build
+from ..cases import CALIBRATED, CASES, paper_rotor
 from ..ranges import parse_values
 from .cluster import check_workers, start_study
 from ..errors import ClusterLost, IOFault
-from .common import DEFAULT_OUT, check_case, check_float, check_int, k_grid, k_values, \
-    stopped
+from .common import DEFAULT_OUT, check_float, check_int, k_grid, k_values, stopped, \
+    study_rotor
 from .kernel import least_damping
 from .mistuning import SAMPLE_COST_S, TARGET_TASK_S, sample_frequencies, sample_seeds
 from .store import io_fault, open_study, write_text
@@ -42,23 +42,23 @@ ROBUST_QUANTILE = 95.0
 POLISH_TOL = 1e-4           # final compass step, as a fraction of max_detuning
 
 
-def n_parameters(pattern):
-    return {"alternate": 1, "abc": 3, "free": N_BLADES}[pattern]
+def n_parameters(pattern, n_blades=12):
+    return {"alternate": 1, "abc": 3, "free": n_blades}[pattern]
 
 
-def bounds(pattern, max_detuning):
+def bounds(pattern, max_detuning, n_blades=12):
     m = max_detuning if pattern == "alternate" else max_detuning / 2
-    return [(-m, m)] * n_parameters(pattern)
+    return [(-m, m)] * n_parameters(pattern, n_blades)
 
 
-def frequencies(pattern, x) -> np.ndarray:
+def frequencies(pattern, x, n_blades=12) -> np.ndarray:
     """(C, N) blade frequency ratios of candidates x (C, n_parameters)."""
     x = np.atleast_2d(np.asarray(x, dtype=float))
     if pattern == "alternate":
-        sign = np.where(np.arange(N_BLADES) % 2 == 1, 1.0, -1.0)
+        sign = np.where(np.arange(n_blades) % 2 == 1, 1.0, -1.0)
         return 1.0 + 0.5 * x[:, :1] * sign
     levels = x - x.mean(axis=1, keepdims=True)
-    return 1.0 + (levels[:, np.arange(N_BLADES) % 3] if pattern == "abc" else levels)
+    return 1.0 + (levels[:, np.arange(n_blades) % 3] if pattern == "abc" else levels)
 
 
 def evaluate_candidates(table, inertia, g, freq, z, robust) -> np.ndarray:
@@ -81,7 +81,7 @@ class SpacingRun:
 
 @dataclass
 class OptimiseResult:
-    case: int
+    case: int | None                # the paper case, None for a rotor file
     pattern: str
     max_detuning: float
     robust: float
@@ -92,14 +92,20 @@ class OptimiseResult:
     least_damping: float            # the best pattern's own least damping (no random part)
     k: np.ndarray
     curve: np.ndarray               # its least-stable d over k
-    cases: dict                     # paper case -> (least damping, curve)
+    cases: dict                     # paper case (or "rotor") -> (least damping, curve)
     runs: list                      # SpacingRun per spacing level
     out: Path | None = None
     files: list = field(default_factory=list)
     cluster: str = ""
+    rotor: str = ""                 # the base rotor's name
+
+    @property
+    def label(self) -> str:
+        return f"case {self.case}" if self.case is not None else self.rotor
 
     def as_json(self):
-        return {"study": "optimise", "case": self.case, "pattern": self.pattern,
+        return {"study": "optimise", "case": self.case, "rotor": self.rotor,
+                "pattern": self.pattern,
                 "max_detuning": self.max_detuning, "robust": self.robust,
                 "best": {"spacing_detuning": self.spacing, "parameters": self.x.tolist(),
                          "freq_ratio": self.freq.tolist(), "objective": self.objective,
@@ -124,7 +130,7 @@ class Objective:
         self.evaluations = 0
 
     def batch(self, candidates) -> np.ndarray:
-        freq = frequencies(self.pattern, candidates)
+        freq = frequencies(self.pattern, candidates, self.structure.n_blades)
         futures = [self.runner.submit(evaluate_candidates, self.table, self.structure.inertia,
                                       self.structure.damping, freq[i:i + self.block], self.z, self.robust,
                                       name="optimise-candidates")
@@ -161,9 +167,9 @@ def compass_polish(objective, x, fx, lo, hi, step, tol):
     return x, fx
 
 
-def _check_spacing(spacing, case) -> tuple:
+def _check_spacing(spacing, rotor) -> tuple:
     if spacing is None:
-        return (SPACING_DETUNING if CASES[case].spacing else 0.0,)
+        return (abs(rotor.cascade.spacing_detuning),)
     vals = parse_values(spacing, "--spacing") if isinstance(spacing, str) else np.atleast_1d(spacing)
     if vals.size > 20:
         raise ValueError(f"--spacing takes at most 20 levels, got {vals.size}")
@@ -175,43 +181,51 @@ def _check_spacing(spacing, case) -> tuple:
 def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, spacing=None,
                    k="0.9:1.3:0.01", seed=1, popsize=15, maxiter=60, robust_samples=100, out=None,
                    resume=False, scheduler=None, workers=None, params=CALIBRATED, disc=SWEEP_DISC,
-                   plot=True, runner=None, cache_dir="default", progress=None) -> OptimiseResult:
-    """Detuning optimisation (module docstring); results under `out` (default
-    logs/studies/optimise-case<N>-<pattern>).  The structure (mass ratio, r_alpha, g) and the
-    geometry are the case's; its own frequency detuning is replaced by the pattern."""
-    case = check_case(case)
+                   plot=True, runner=None, cache_dir="default", progress=None,
+                   rotor=None) -> OptimiseResult:
+    """Detuning optimisation of `rotor` (default paper case `case` with `params`; module
+    docstring); results under `out` (default logs/studies/optimise-<case<N> or the rotor file's
+    name>-<pattern>).  The structure (mass ratio, r_alpha, g) and the geometry are the rotor's;
+    its own frequencies are replaced by the pattern.  The best pattern is compared with the
+    paper's five cases (a paper rotor) or with the rotor as it is (a rotor file)."""
+    rotor, tag, case = study_rotor(rotor, case, params)
+    n = rotor.n_blades
+    if pattern == "alternate" and n % 2:
+        raise ValueError(f"--pattern alternate needs an even blade count, the rotor has {n}")
     if pattern not in PATTERNS:
         raise ValueError(f"--pattern must be one of {', '.join(PATTERNS)}, got {pattern!r}")
     max_detuning = check_float("--max-detuning", max_detuning, 0.0, MAX_DETUNING, lo_open=True,
                                hi_open=False)
     robust = check_float("--robust", robust, 0.0, 0.3)
-    spacings = _check_spacing(spacing, case)
+    spacings = _check_spacing(spacing, rotor)
     ks = k_values(k)
     seed = check_int("--seed", seed, 0, 2 ** 63 - 1)
     popsize = check_int("--popsize", popsize, 2, 1000)
     maxiter = check_int("--maxiter", maxiter, 1, 100000)
     robust_samples = check_int("--robust-samples", robust_samples, 2, 100000)
-    out = Path(out) if out is not None else DEFAULT_OUT / f"optimise-case{case}-{pattern}"
-    config = {"study": "optimise", "case": case, "pattern": pattern, "max_detuning": max_detuning,
-              "robust": robust, "spacing": spacings, "k": ks, "seed": seed, "popsize": popsize,
-              "maxiter": maxiter, "robust_samples": robust_samples, "params": params.as_dict(),
-              "disc": disc.__dict__}
+    out = Path(out) if out is not None else DEFAULT_OUT / f"optimise-{tag}-{pattern}"
+    config = {"study": "optimise", "rotor": rotor.as_dict(), "pattern": pattern,
+              "max_detuning": max_detuning, "robust": robust, "spacing": spacings, "k": ks,
+              "seed": seed, "popsize": popsize, "maxiter": maxiter,
+              "robust_samples": robust_samples, "disc": disc.__dict__}
     open_study(out, config, resume, create=False)          # before any expensive work
     check_workers(workers)
-    base_cascade, structure = build(case, params)
-    sign = 1.0 if params.narrow == "above-even" else -1.0
+    base_cascade, structure = rotor.cascade, rotor.structure
+    sign = -1.0 if base_cascade.spacing_detuning < 0 else 1.0
     cascades = [_with_spacing(base_cascade, sign * s) for s in spacings]
     z = None
     if robust > 0:
-        z = sample_frequencies(np.zeros(N_BLADES), 1.0, sample_seeds(seed, 0, range(robust_samples)))
+        z = sample_frequencies(np.zeros(n), 1.0, sample_seeds(seed, 0, range(robust_samples)))
     runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
     runs_path = out / "runs"
     try:
         with io_fault(f"making {runs_path}"):
             runs_path.mkdir(exist_ok=True)
-        tables = Tables(runner, N_BLADES, disc, lambda c: k_grid(c, ks, params.k_scale, N_BLADES),
-                        params.k_scale, cache_dir)
-        paper = {n: build(n, params) for n in sorted(CASES)}
+        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir)
+        # what the best pattern is compared with: the paper's cases, or the rotor as it is
+        paper = ({c: (r.cascade, r.structure) for c in sorted(CASES)
+                  for r in [paper_rotor(c, params)]} if case is not None else
+                 {"rotor": (rotor.cascade, rotor.structure)})
         for c, _ in paper.values():
             tables.request(c)
         runs = []
@@ -225,7 +239,7 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
             shared = runner.scatter(table)
             history = []
             obj = Objective(runner, shared, structure, pattern, z, robust, table.k.size, history)
-            b = bounds(pattern, max_detuning)
+            b = bounds(pattern, max_detuning, n)
             de = differential_evolution(obj, b, popsize=popsize, maxiter=maxiter, rng=seed,
                                         polish=False, vectorized=True, updating="deferred",
                                         init="latinhypercube")
@@ -240,13 +254,13 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
             runs.append(run)
         best = min(runs, key=lambda r: r.objective)
         table = tables.table(cascades[runs.index(best)])
-        freq = frequencies(pattern, best.x)
+        freq = frequencies(pattern, best.x, n)
         own_d = least_damping(table, structure.inertia, freq, structure.damping)
         curves = {}
-        for n, (c, st) in paper.items():
+        for name, (c, st) in paper.items():
             t = tables.table(c)
             r = least_damping(t, st.inertia, st.freq_ratio[None], st.damping)
-            curves[n] = (float(r.damping[0]), t.k_paper, r.curve[0])
+            curves[name] = (float(r.damping[0]), t.k_paper, r.curve[0])
     except (ClusterLost, IOFault, KeyboardInterrupt) as exc:
         kept = sum((runs_path / f"spacing-{i:02d}.json").exists() for i in range(len(spacings)))
         raise stopped(exc, kept, len(spacings), "spacing levels", out) from None
@@ -255,7 +269,7 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
             runner.close()
     result = OptimiseResult(case, pattern, max_detuning, robust, best.spacing, best.x, freq[0],
                             best.objective, float(own_d.damping[0]), table.k_paper, own_d.curve[0],
-                            curves, runs, out, cluster=runner.description)
+                            curves, runs, out, cluster=runner.description, rotor=rotor.name)
     hist = out / "convergence.json"
     write_text(hist, json.dumps([{"spacing_detuning": r.spacing, "history": r.history}
                                  for r in runs], indent=1, default=float))
@@ -275,12 +289,13 @@ def _with_spacing(cascade, d):
 
 
 def print_summary(result, file=sys.stdout):
-    print(f"# case {result.case}, pattern {result.pattern}, spread <= {result.max_detuning:g}"
+    print(f"# {result.label}, pattern {result.pattern}, spread <= {result.max_detuning:g}"
           + (f", robust to sigma = {result.robust:g}" if result.robust else ""), file=file)
     print(f"best: spacing detuning {result.spacing:g}, objective {result.objective:+.4e}, "
           f"least damping {result.least_damping:+.4e}", file=file)
     print("freq ratio: " + " ".join(f"{f:.4f}" for f in result.freq), file=file)
-    print("paper cases: " + ", ".join(f"{n}: {v[0]:+.3e}" for n, v in result.cases.items()), file=file)
+    print(("paper cases: " if result.case is not None else "compared with: ")
+          + ", ".join(f"{n}: {v[0]:+.3e}" for n, v in result.cases.items()), file=file)
     print(f"# {sum(r.evaluations for r in result.runs)} evaluations; {result.cluster}", file=file)
     for p in result.files:
         print(f"written: {p}", file=file)

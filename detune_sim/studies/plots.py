@@ -62,15 +62,16 @@ def mistuning_figure(result, path) -> Path:
     ax.errorbar(s, f * q[50.0][:, 0], yerr=[f * pos(q[50.0][:, 0] - q[50.0][:, 1]),
                                             f * pos(q[50.0][:, 2] - q[50.0][:, 0])],
                 fmt="none", ecolor="tab:blue", capsize=3)
-    what = "= tuned rotor" if result.case == 1 else "(its own detuning, no random part)"
+    tuned = result.case_damping == result.tuned_damping      # the rotor is its own reference
+    what = "= tuned rotor" if tuned else "(its own detuning, no random part)"
     ax.axhline(f * result.case_damping, color="tab:green", ls="--",
-               label=f"case {result.case} {what}: d = {result.case_damping:+.2e}")
-    if result.case != 1:
+               label=f"{result.label} {what}: d = {result.case_damping:+.2e}")
+    if not tuned:
         ax.axhline(f * result.tuned_damping, color="tab:red", ls=":",
-                   label=f"tuned rotor (case 1): d = {result.tuned_damping:+.2e}")
+                   label=f"the same rotor tuned: d = {result.tuned_damping:+.2e}")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_ylabel(f"least damping d{unit} over k")
-    ax.set_title(f"Random mistuning of case {result.case}: {result.summary[0].n} samples per sigma, "
+    ax.set_title(f"Random mistuning of {result.label}: {result.summary[0].n} samples per sigma, "
                  f"k = {result.k[0]:g}..{result.k[-1]:g}", fontsize=10)
     ax.grid(alpha=0.3)
     shade_unstable(ax)
@@ -124,7 +125,7 @@ def map_figure(result, path) -> Path:
         (name,), (x,) = result.names, result.values
         ax.plot(x, f * d, "o-", color="tab:blue", ms=3, label="least damping d over k")
         ax.axhline(0.0, color="k", lw=0.8)
-        ax.axvline(design[name], color="tab:red", ls="--", label=f"paper case {result.case}: {name} = {design[name]:g}")
+        ax.axvline(design[name], color="tab:red", ls="--", label=f"{result.label}: {name} = {design[name]:g}")
         ax.set_xlabel(_label(name))
         ax.set_ylabel(f"least damping d{unit}")
         ax.grid(alpha=0.3)
@@ -147,12 +148,12 @@ def map_figure(result, path) -> Path:
             cs = ax.contour(x, y, d.T, levels=[0.0], colors="k", linewidths=1.5)
             ax.clabel(cs, fmt={0.0: "d = 0"}, fontsize=8)
         ax.plot(design[nx], design[ny], marker="*", ms=16, color="gold", mec="k",
-                label=f"paper case {result.case} design point ({nx} = {design[nx]:g}, {ny} = {design[ny]:g})",
+                label=f"{result.label} design point ({nx} = {design[nx]:g}, {ny} = {design[ny]:g})",
                 ls="none")
         ax.set_xlabel(_label(nx))
         ax.set_ylabel(_label(ny))
         ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), frameon=False)
-    ax.set_title(f"Stability map of case {result.case} (k-method, least damping over the k range)",
+    ax.set_title(f"Stability map of {result.label} (k-method, least damping over the k range)",
                  fontsize=10)
     path = Path(path)
     fig.savefig(path, dpi=120)
@@ -177,7 +178,8 @@ def optimise_figure(result, path) -> Path:
     for (n, (d, k, curve)), col, (ls, marker) in zip(result.cases.items(), colours, styles):
         ax.plot(k, f * np.asarray(curve), color=col, lw=1.4, ls=ls, zorder=3, marker=marker,
                 ms=3.5, markevery=max(1, len(k) // 12),
-                label=f"case {n}: {CASES[n].title} (worst {d:+.2e})")
+                label=(f"case {n}: {CASES[n].title}" if n in CASES else f"{result.label} as it is")
+                + f" (worst {d:+.2e})")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("reduced frequency k (paper's)")
     ax.set_ylabel(f"least-stable d{unit}")
@@ -185,7 +187,7 @@ def optimise_figure(result, path) -> Path:
     shade_unstable(ax)
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.11), frameon=False, ncol=2)
     extra = f", robust to sigma = {result.robust:g}" if result.robust else ""
-    ax.set_title(f"Optimised detuning for case {result.case}: {result.pattern}, spread <= "
+    ax.set_title(f"Optimised detuning for {result.label}: {result.pattern}, spread <= "
                  f"{result.max_detuning:g}, spacing detuning {result.spacing:g}{extra}", fontsize=9.5)
     j = np.arange(result.freq.size)
     axf.bar(j, result.freq - 1.0, color=np.where(j % 2, "tab:blue", "tab:cyan"))
