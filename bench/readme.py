@@ -410,7 +410,15 @@ def ros_node_speed():
     return "\n".join(rows)
 
 
+def exit_statuses():
+    """Rendered from detune_sim.errors (the exit statuses the commands return)."""
+    sys.path.insert(0, str(ROOT))
+    from detune_sim import errors
+    return errors.markdown_table() + "\n\nGenerated from `detune_sim/errors.py` by `python -m bench.readme`."
+
+
 RENDERERS = {"paper-comparison": paper_comparison,
+             "exit-statuses": exit_statuses,
              "rotor-verification": rotor_verification,
              "rotors-speed": rotors_speed,
              "ros-node-speed": ros_node_speed,

@@ -105,18 +105,26 @@ COMMAND_STATUSES = {
     "detune-sim reproduce": (0, 1, 2, 4, 5, 130, 141, 143),
     "detune-sim calibrate": (0, 1, 2, 4, 5, 130, 141, 143),
     "detune-sim run": (0, 1, 2, 3, 4, 5, 130, 141, 143),
+    "detune-sim rotor new / check": (0, 1, 2, 5, 130, 141, 143),
+    "detune-sim stability": (0, 1, 2, 4, 5, 130, 141, 143),
     "detune-sim replay": (0, 1, 2, 5, 130, 141, 143),
+    "detune-sim repair": (0, 1, 2, 5, 130, 141, 143),
+    "detune-sim btt analyse": (0, 1, 2, 4, 5, 130, 141, 143),
     "detune-sim logs": (0, 1, 2, 130, 141, 143),
     "detune-sim cache": (0, 1, 2, 5, 130, 141, 143),
     "detune-sim study mistuning / map / optimise": (0, 1, 2, 4, 5, 6, 130, 141, 143),
-    "detune-sim ros list / echo": (0, 1, 2, 130, 141, 143),
+    "detune-sim ros list / echo / param / call": (0, 1, 2, 130, 141, 143),
     "detune-rotor-node, detune-monitor-node (python -m ros_node)": (0, 1, 2),
-    "python -m ros_node.replay_ros": (0, 1, 2),
+    "python -m ros_node.replay_ros": (0, 1, 2, 130, 143),
 }
 
 COMMAND_NOTES = {
-    "detune-sim ros list / echo": "2 also: no such topic, or no message within --timeout; "
-                                  "Ctrl-C stops echo with 0",
+    "detune-sim ros list / echo / param / call": "2 also: no such topic, node or service, a "
+                                                "value the node rejects (its reason), or no "
+                                                "answer within --timeout; Ctrl-C stops echo "
+                                                "with 0",
+    "detune-sim btt analyse": "4: no verdict from the probe data (the estimates are printed)",
+    "detune-sim replay": "130 / 143: replay --ros stopped by SIGINT / SIGTERM",
     "detune-rotor-node, detune-monitor-node (python -m ros_node)":
         "0 also on Ctrl-C / SIGTERM (a clean stop); 2: bad start-up parameters or option",
     "python -m ros_node.replay_ros": "2: the log cannot be replayed",

@@ -815,8 +815,10 @@ def test_exit_status_table_covers_every_command_and_status():
     table = errors.markdown_table()
     for status, meaning in errors.EXIT_STATUSES.items():
         assert f"| {status} | {meaning} |" in table
-    for command in ("aero", "reproduce", "calibrate", "run", "replay", "logs", "cache", "study",
-                    "ros", "detune-rotor-node", "detune-monitor-node", "replay_ros"):
+    from detune_sim import cli
+    sub = next(a for a in cli.build_parser()._actions if a.dest == "command")
+    commands = [f"`detune-sim {c}" for c in sub.choices]          # every subcommand has a row
+    for command in commands + ["detune-rotor-node", "detune-monitor-node", "replay_ros"]:
         assert command in table, command
     for have in errors.COMMAND_STATUSES.values():
         assert set(have) <= set(errors.EXIT_STATUSES)
