@@ -13,7 +13,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import textwrap
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results" / "rotors.json"
@@ -65,20 +64,7 @@ def _peak_rss_24(cache) -> float:
     """MB: the largest resident set of `detune-sim run` (24 blades, 400 tau) and its workers."""
     with tempfile.TemporaryDirectory(prefix="detune_bench_rotors_") as work:
         rotor = Path(work) / "fan.toml"
-        rotor.write_text(textwrap.dedent("""\
-            name = "fan"
-            blades = 24
-            [flow]
-            mach = 1.3
-            [cascade]
-            stagger_deg = 60.0
-            gap = 0.75
-            elastic_axis = 0.4
-            [structure]
-            mass_ratio = 150.0
-            r_alpha = 0.5774
-            damping_g = 0.002
-            """))
+        rotor.write_text((ROOT / "detune_sim" / "rotors" / "template.toml").read_text())
         wrapper = (
             "import resource, subprocess, sys\n"
             f"subprocess.run([sys.executable, '-m', 'detune_sim.cli', 'run', {str(rotor)!r}, "

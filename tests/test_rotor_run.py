@@ -15,20 +15,7 @@ from mcap.reader import make_reader
 from detune_sim.run import load_parts
 
 ROOT = Path(__file__).resolve().parents[1]
-FAN = """name = "fan section at 90 % span"
-blades = 24
-[flow]
-mach = 1.3
-[cascade]
-stagger_deg = 60.0
-gap = 0.75
-elastic_axis = 0.4
-[structure]
-mass_ratio = 150.0
-r_alpha = 0.5774
-damping_g = 0.002
-pattern = "tuned"
-"""
+FAN = ROOT / "detune_sim" / "rotors" / "template.toml"    # the 24-blade fan of the issue
 PEAK_RSS_MB = 600           # the issue's bound for a 24-blade 400-tau run (main and workers)
 
 
@@ -39,7 +26,7 @@ def cache(tmp_path_factory):
 
 def test_24_blade_rotor_file_through_run(tmp_path, cache):
     rotor = tmp_path / "fan.toml"
-    rotor.write_text(FAN)
+    rotor.write_text(FAN.read_text())
     out = tmp_path / "fan"
     # the run is the child of a small wrapper whose RUSAGE_CHILDREN is this run's alone (the
     # largest resident set of the CLI and its worker processes)

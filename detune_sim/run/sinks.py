@@ -160,10 +160,7 @@ class McapSink:
 
     @property
     def bytes(self) -> int:
-        try:
-            return self.path.stat().st_size
-        except OSError:
-            return 0
+        return _size(self.path)
 
     def close(self):
         if self.writer is not None:
@@ -263,10 +260,7 @@ class RerunSink:
 
     @property
     def bytes(self) -> int:
-        try:
-            return self.path.stat().st_size
-        except OSError:
-            return 0
+        return _size(self.path)
 
     def close(self):
         if self.feed is not None:
@@ -354,6 +348,14 @@ class Sinks:
     @property
     def bytes(self) -> int:
         return sum(s.bytes for s in self.all)
+
+
+def _size(path) -> int:
+    """Bytes of the file at path so far (0 before it exists)."""
+    try:
+        return path.stat().st_size
+    except OSError:
+        return 0
 
 
 @contextmanager
