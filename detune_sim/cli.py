@@ -696,6 +696,11 @@ def _out_prefix(text):
     if not str(text).strip():
         raise BadInput("--out: expected a file prefix such as logs/run, got ''")
     path = Path(text)
+    try:
+        path.exists()
+    except OSError as e:                       # e.g. a parent this user may not enter
+        raise BadInput(f"--out: cannot reach {text} ({e.strerror}); choose a prefix in a "
+                       "folder this user can write") from None
     if path.exists() and not (path.is_file() or path.is_dir()) or \
             Path(os.path.realpath(path.parent)) == Path("/dev"):
         raise BadInput(f"--out: {text} is a device, not a file prefix (the run writes "

@@ -118,9 +118,21 @@ def test_privileged_port_refused_for_a_non_root_user(tmp_path):
     """`detune-sim run --foxglove 80` in a child of this process whose effective uid is nobody's
     (65534; the tests run as root, and /root, where the interpreter lives, is closed to nobody,
     so the child is forked with everything imported rather than started afresh)."""
+    import shutil
+    import tempfile
+
     import detune_sim.cli as cli
     import detune_sim.run  # noqa: F401 - what `run` imports before its checks
-    log = tmp_path / "stderr"
+    out = Path(tempfile.mkdtemp(prefix="detune-fox-", dir="/tmp"))   # nobody may enter it
+    os.chmod(out, 0o777)                                    # (pytest's tmp_path is root's only)
+    try:
+        _privileged_port_child(cli, tmp_path / "stderr", out)
+        assert sorted(p.name for p in out.iterdir()) == []              # nothing written
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def _privileged_port_child(cli, log, out):
     pid = os.fork()
     if pid == 0:                                            # the child: never returns
         code = 99
@@ -128,7 +140,7 @@ def test_privileged_port_refused_for_a_non_root_user(tmp_path):
             sys.stderr = open(log, "w")                     # (pytest captures sys.stderr)
             if os.geteuid() == 0:
                 os.seteuid(65534)
-            code = cli.main(["run", "--case", "1", "--out", str(tmp_path / "x"),
+            code = cli.main(["run", "--case", "1", "--out", str(out / "x"),
                              "--foxglove", "80"])
         finally:
             sys.stderr.flush()
@@ -137,7 +149,6 @@ def test_privileged_port_refused_for_a_non_root_user(tmp_path):
     err = log.read_text()
     assert os.waitstatus_to_exitcode(status) == 2 and err.count("\n") == 1, err
     assert "--foxglove: port 80 is privileged (below 1024) and this process is not root" in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["stderr"]     # nothing else written
 
 
 @pytest.mark.parametrize("value, words", [("eighty", "expected [HOST:]PORT"),

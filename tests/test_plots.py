@@ -248,7 +248,7 @@ def test_mistuning_figure_layout(tmp_path, checked_saves):
     summary = [NS(sigma=s, n=200, p_flutter=p, p_flutter_ci=(max(0, p - .1), min(1, p + .1)),
                   quantiles=quantiles(-1e-3 + 2e-2 * s))
                for s, p in ((0.005, 0.1), (0.01, 0.3), (0.02, 0.6), (0.04, 0.9))]
-    result = NS(case=4, summary=summary, case_damping=-1.5e-3, tuned_damping=2e-3,
+    result = NS(case=4, label="case 4", summary=summary, case_damping=-1.5e-3, tuned_damping=2e-3,
                 k=np.array([0.9, 1.3]))
     mistuning_figure(result, tmp_path / "mistuning.png")
     assert "mistuning.png" in checked_saves

@@ -381,7 +381,8 @@ def test_logs_columns_stay_aligned_for_long_names(tmp_path, capsys):
     for name in ("a.rrd", "case5_k1.0_pluck_mach1.15_a_rather_long_name_for_a_run.mcap", "b.png"):
         (tmp_path / name).write_bytes(b"x")
     assert main(["logs", str(tmp_path)]) == 0
-    lines = capsys.readouterr().out.splitlines()
+    lines = [line for line in capsys.readouterr().out.splitlines()
+             if line.startswith(str(tmp_path))]          # (the notes on missing programs follow)
     assert len(lines) == 3
     openers = {len(line) - len(line.split("  ", 1)[1].lstrip()) for line in lines}
     assert len(openers) == 1, lines
