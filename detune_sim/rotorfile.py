@@ -16,6 +16,14 @@ the key and its valid range.  Keys (``SCHEMA``)::
                  damping_g = 0.0         # >= 0: one value, or one per blade
                  frequencies = [...]     # omega_alpha_j / omega_0 > 0, one per blade; or
                  pattern = "tuned" | "alternate" (detuning, high) | "random" (std, seed)
+                 model = "torsion" (default) | "bending-torsion", which adds:
+                 x_alpha = 0.0           # centre of gravity aft of the elastic axis on the
+                                         # semichord, |x_alpha| < r_alpha: one, or one per blade
+                 bending_frequencies     # omega_h_j / omega_0 > 0: one value, or one per blade
+                 bending_pattern = "tuned" | "alternate" (bending_detuning, bending_high) |
+                                   "random" (bending_std, bending_seed): the one value times
+                                   1 +- detuning / 2, or 1 + std N(0, 1)
+                 damping_g_bending = 0.0 # g_h >= 0: one value, or one per blade
     [scales]     chord_m, speed_m_s, density_kg_m3    # optional: seconds, N m/m
     [operating]  k               # optional: the default reduced frequency omega_0 c / U
 """
@@ -30,11 +38,13 @@ import numpy as np
 from .conventions import Scales
 from .errors import BadInput
 from .geometry import Cascade
-from .rotor import Rotor, RotorStructure, random_mistuning
+from .rotor import (BENDING_TORSION, TORSION, BendingTorsionStructure, Rotor, RotorStructure,
+                    random_mistuning)
 
 MAX_BLADES = 128
 NARROW = ("above-even", "above-odd")
 PATTERNS = ("tuned", "alternate", "random")
+MODELS = (TORSION, BENDING_TORSION)
 SCHEMA = {                                     # table -> key -> what it holds (for messages)
     "": {"name": "a string", "blades": f"an integer in [2, {MAX_BLADES}]"},
     "flow": {"mach": "a number > 1 (relative inlet Mach number)"},
@@ -51,7 +61,17 @@ SCHEMA = {                                     # table -> key -> what it holds (
                   "detuning": "a number in [0, 2) (pattern alternate)",
                   "high": "one of odd, even (pattern alternate)",
                   "std": "a number in [0, 0.3) (pattern random)",
-                  "seed": "an integer >= 0 (pattern random)"},
+                  "seed": "an integer >= 0 (pattern random)",
+                  "model": "one of torsion, bending-torsion",
+                  "x_alpha": "a number with |x_alpha| < r_alpha (centre of gravity aft of the "
+                             "elastic axis, on the semichord), or one per blade",
+                  "bending_frequencies": "a number > 0 (omega_h / omega_0), or one per blade",
+                  "bending_pattern": "one of tuned, alternate, random",
+                  "bending_detuning": "a number in [0, 2) (bending_pattern alternate)",
+                  "bending_high": "one of odd, even (bending_pattern alternate)",
+                  "bending_std": "a number in [0, 0.3) (bending_pattern random)",
+                  "bending_seed": "an integer >= 0 (bending_pattern random)",
+                  "damping_g_bending": "a number >= 0, or one per blade (g_h)"},
     "scales": {"chord_m": "a number > 0 (m)", "speed_m_s": "a number > 0 (m/s)",
                "density_kg_m3": "a number > 0 (kg/m^3)"},
     "operating": {"k": "a number in (0, 10] (reduced frequency omega_0 c / U)"},
@@ -59,6 +79,9 @@ SCHEMA = {                                     # table -> key -> what it holds (
 REQUIRED = {"": ("blades",), "flow": ("mach",), "cascade": ("stagger_deg", "gap", "elastic_axis"),
             "structure": ("mass_ratio", "r_alpha")}
 PATTERN_KEYS = {"alternate": ("detuning", "high"), "random": ("std", "seed"), "tuned": ()}
+BENDING_KEYS = ("x_alpha", "bending_frequencies", "bending_pattern", "bending_detuning",
+                "bending_high", "bending_std", "bending_seed", "damping_g_bending")
+BENDING_PATTERN_KEYS = {p: tuple(f"bending_{k}" for k in keys) for p, keys in PATTERN_KEYS.items()}
 
 
 class _File:
@@ -239,7 +262,64 @@ def _structure(f, s, n) -> RotorStructure:
         std = _number(f, "structure", "std", s["std"], 0.0, 0.3)
         seed = _integer(f, "structure", "seed", s.get("seed", 0), 0, 2 ** 63 - 1)
         freq = random_mistuning(n, std, seed).freq_ratio
-    return RotorStructure(mass, r_alpha, freq, g)
+    model = _choice(f, "structure", "model", s.get("model", TORSION), MODELS)
+    if model == TORSION:
+        for key in BENDING_KEYS:
+            if key in s:
+                raise f.error("structure", key, f"belongs to model = \"{BENDING_TORSION}\" "
+                                                f"(the file's model is torsion)")
+        return RotorStructure(mass, r_alpha, freq, g)
+    return _bending(f, s, n, mass, r_alpha, freq, g)
+
+
+def _bending(f, s, n, mass, r_alpha, freq, g) -> BendingTorsionStructure:
+    """The bending part of a model = "bending-torsion" [structure]."""
+    if "bending_frequencies" not in s:
+        raise f.error("structure", "model", f"bending-torsion needs bending_frequencies = "
+                                            f"({SCHEMA['structure']['bending_frequencies']})")
+    x_alpha = _per_blade(f, "structure", "x_alpha", s.get("x_alpha", 0.0), n)
+    bad = np.flatnonzero(np.abs(x_alpha) >= r_alpha)
+    if bad.size:
+        j = int(bad[0])
+        raise f.error("structure", "x_alpha", f"must have |x_alpha| < r_alpha (a positive "
+                                              f"definite mass matrix), got {float(x_alpha[j])!r} "
+                                              f"with r_alpha {float(r_alpha[j])!r} on blade {j}")
+    g_h = _per_blade(f, "structure", "damping_g_bending", s.get("damping_g_bending", 0.0), n,
+                     lo=0.0)
+    listed = isinstance(s["bending_frequencies"], list)
+    if listed and "bending_pattern" in s:
+        raise f.error("structure", "bending_pattern", "give either bending_frequencies (one "
+                                                      "per blade) or one value and a pattern, "
+                                                      "not both")
+    base = _per_blade(f, "structure", "bending_frequencies", s["bending_frequencies"], n,
+                      lo=0.0, lo_open=True)
+    pattern = "per-blade" if listed else _choice(
+        f, "structure", "bending_pattern", s.get("bending_pattern", "tuned"), PATTERNS)
+    for key in ("bending_detuning", "bending_high", "bending_std", "bending_seed"):
+        if key in s and key not in BENDING_PATTERN_KEYS.get(pattern, ()):
+            owner = next(p for p, keys in BENDING_PATTERN_KEYS.items() if key in keys)
+            raise f.error("structure", key, f"belongs to bending_pattern = \"{owner}\", the "
+                                            f"file's bending frequencies are {pattern!r}")
+    if pattern == "alternate":
+        if n % 2:
+            raise f.error("structure", "bending_pattern", f"alternate needs an even blade "
+                                                          f"count, got blades = {n}")
+        if "bending_detuning" not in s:
+            raise f.error("structure", "bending_pattern", "alternate needs bending_detuning = "
+                                                          "(a number in [0, 2))")
+        detuning = _number(f, "structure", "bending_detuning", s["bending_detuning"], 0.0, 2.0)
+        high = _choice(f, "structure", "bending_high", s.get("bending_high", "odd"),
+                       ("odd", "even"))
+        base = base * RotorStructure.alternate(n, detuning, high).freq_ratio
+    elif pattern == "random":
+        if "bending_std" not in s:
+            raise f.error("structure", "bending_pattern", "random needs bending_std = (a number "
+                                                          "in [0, 0.3))")
+        std = _number(f, "structure", "bending_std", s["bending_std"], 0.0, 0.3)
+        seed = _integer(f, "structure", "bending_seed", s.get("bending_seed", 0), 0,
+                        2 ** 63 - 1)
+        base = base * random_mistuning(n, std, seed).freq_ratio
+    return BendingTorsionStructure(mass, r_alpha, freq, g, x_alpha, base, g_h)
 
 
 def _scales(f, s) -> Scales:
@@ -276,6 +356,10 @@ def dumps(rotor: Rotor) -> str:
              "[structure]", f"mass_ratio = {_value(st.mass_ratio)}",
              f"r_alpha = {_value(st.r_alpha)}", f"damping_g = {_value(st.damping)}"]
     lines += _frequency_lines(st.freq_ratio)
+    if st.model == BENDING_TORSION:
+        lines += [f'model = "{BENDING_TORSION}"', f"x_alpha = {_value(st.x_alpha)}",
+                  *_bending_lines(st.bending_freq_ratio),
+                  f"damping_g_bending = {_value(st.bending_damping)}"]
     scales = rotor.scales
     if scales != Scales():
         lines += ["", "[scales]", f"chord_m = {_float(scales.chord_m)}",
@@ -303,6 +387,32 @@ def _frequency_lines(freq: np.ndarray) -> list:
                     return ['pattern = "alternate"', f"detuning = {_float(detuning)}",
                             f'high = "{high}"']
     return ["frequencies = [" + ", ".join(_float(v) for v in freq) + "]"]
+
+
+def _shortest(x: float) -> list:
+    """x and its shorter decimal renderings, shortest first."""
+    return sorted({float(f"{x:.{p}g}") for p in range(1, 18)} | {float(x)},
+                  key=lambda v: len(repr(v)))
+
+
+def _bending_lines(freq: np.ndarray) -> list:
+    """The shortest description that rebuilds the bending frequencies exactly: one value, one
+    value with an alternate pattern, or the list."""
+    n = freq.size
+    if np.all(freq == freq[0]):
+        return [f"bending_frequencies = {_float(freq[0])}"]
+    if n % 2 == 0:
+        for high in ("odd", "even"):
+            hi, lo = (freq[1], freq[0]) if high == "odd" else (freq[0], freq[1])
+            for base in _shortest(0.5 * (hi + lo)):
+                for detuning in _shortest(2.0 * (hi / base - 1.0)):
+                    if 0.0 <= detuning < 2.0 and np.array_equal(
+                            base * RotorStructure.alternate(n, detuning, high).freq_ratio, freq):
+                        return [f"bending_frequencies = {_float(base)}",
+                                'bending_pattern = "alternate"',
+                                f"bending_detuning = {_float(detuning)}",
+                                f'bending_high = "{high}"']
+    return [f"bending_frequencies = {_value(freq)}"]
 
 
 # ------------------------------------------------------------------------ describing
@@ -338,6 +448,10 @@ def describe(rotor: Rotor) -> dict:
              f"  spacing {spacing}",
              f"  structure: mass ratio {spread(st.mass_ratio)}, r_alpha {spread(st.r_alpha)}, "
              f"g {spread(st.damping)}; frequencies {freq}",
+             *([f"  bending: omega_h / omega_0 {spread(st.bending_freq_ratio)}, x_alpha "
+                f"{spread(st.x_alpha)}, g_h {spread(st.bending_damping)} (model "
+                f"bending-torsion: 2 degrees of freedom per blade)"]
+               if st.model == BENDING_TORSION else []),
              f"  acoustic-resonance crossings at k = {K_RANGE[0]:g}..{K_RANGE[1]:g}: "
              + (", ".join(f"{k:.4g} ({'beta' if c.period == 2 else 'sigma'} {ph:+.4g} deg, {fam})"
                           for k, ph, fam in crossings)
