@@ -12,6 +12,10 @@ interval edges by brentq: what ``reproduce`` does for the paper's cases); the p-
 roots, which cost a continuation each, run on the grid of step ``dk_roots`` (their interval
 edges are interpolated on it: resolution dk_roots).  Intervals of the k-method are given in its
 own k (the reduced frequency of the motion, as the paper reports them) and in k_ref = k / nu.
+
+A bending-torsion rotor (rotor.BendingTorsionStructure) is solved as the 2N x 2N problem on the
+two-degree-of-freedom tables (aero.tables.RotorAero(dofs=2)); its modes are labelled by group
+and rank ('sigma=+30/1', '/2') and by their bending or torsion participation.
 """
 from dataclasses import dataclass, field
 
@@ -20,7 +24,7 @@ import numpy as np
 from .aero.resonance import resonance_crossings
 from .aero.tables import SWEEP_DISC, RotorAero, prefetch
 from .identify import label_modes, match_modes
-from .stability import k_method, k_sweep
+from .stability import k_method, k_sweep, participation
 
 WORKERS = 2
 DK_ROOTS = 0.05
@@ -41,6 +45,11 @@ class ModeRoots:
     frequency_exact: float
     exact_converged: bool
     exact_estimate: float
+    bending_share: float | None = None      # bending-torsion rotors: kinetic energy in bending
+
+    def as_json(self) -> dict:
+        return {k: v for k, v in self.__dict__.items()
+                if not (k == "bending_share" and v is None)}
 
 
 @dataclass(frozen=True)
@@ -66,7 +75,7 @@ class PointStability:
 
     def as_json(self) -> dict:
         return {"k_ref": self.k_ref, "stable": self.stable, "least_stable": self.modes[0].label,
-                "damping": self.damping, "modes": [m.__dict__ for m in self.modes]}
+                "damping": self.damping, "modes": [m.as_json() for m in self.modes]}
 
 
 @dataclass(frozen=True)
@@ -140,7 +149,8 @@ def stability(rotor, k=None, *, dk_roots: float = DK_ROOTS, disc=SWEEP_DISC, cac
               ) -> StabilityReport:
     """The stability of `rotor` at k (a number: one k_ref; (k_min, k_max, dk): a range; None:
     the rotor's operating k).  progress(done, total) per point of the roots' grid."""
-    aero = tables or RotorAero(rotor.cascade, rotor.n_blades, disc, cache_dir=cache)
+    aero = tables or RotorAero(rotor.cascade, rotor.n_blades, disc, cache_dir=cache,
+                               dofs=rotor.structure.dofs)
     if k is None or np.ndim(k) == 0:
         k_ref = rotor.k_operating if k is None else float(k)
         return StabilityReport(rotor, (point_stability(rotor, aero, k_ref, workers),))
@@ -178,12 +188,15 @@ def point_stability(rotor, aero, k_ref: float, workers: int = WORKERS) -> PointS
         rotor.cascade, rotor.n_blades, 0.5 * k_ref, 1.6 * k_ref),
         aero_many=lambda ks: aero.many(ks, workers))
     period = exact.period if exact.period in (1, 2) else 1
-    labels, _ = label_modes(exact.shapes, exact.frequency, period)
+    labels, _ = label_modes(exact.shapes, exact.frequency, period, structure.dofs)
     jk = match_modes(exact.p, exact.shapes, km.p, km.shapes)
+    shares = exact.bending_share
+    shares = [None] * exact.n_modes if shares is None else [float(b) for b in shares]
+    labels = [lab if b is None else f"{lab} ({participation(b)})" for lab, b in zip(labels, shares)]
     modes = [ModeRoots(lab, float(km.p[j].real), float(km.p[j].imag), float(pk.real),
-                       float(pk.imag), float(p.real), float(p.imag), bool(c), float(e))
-             for lab, j, pk, p, c, e in zip(labels, jk, exact.p_pk, exact.p, exact.converged,
-                                            exact.estimate)]
+                       float(pk.imag), float(p.real), float(p.imag), bool(c), float(e), b)
+             for lab, j, pk, p, c, e, b in zip(labels, jk, exact.p_pk, exact.p, exact.converged,
+                                               exact.estimate, shares)]
     modes.sort(key=lambda m: -(m.damping_exact if m.exact_converged else m.damping_pk))
     return PointStability(float(k_ref), tuple(modes))
 

@@ -56,6 +56,14 @@ and with every other sample (a different sample set); ``converged`` is estimate 
 Branch points given as resonance_crossings of a period-1 cascade (blade phases sigma, some odd
 multiples of 360/N) for a period-2 rotor are mapped to the pair phase beta = 2 sigma.
 
+Bending and torsion (rotor.BendingTorsionStructure, q = (h, alpha) motion-major, A the (2N, 2N)
+load matrix): the same equation with the mass matrix,
+    det( M_s p^2 + diag(m (2 g f p + f^2)) - c A(k) ) = 0,   m = (4 mu, mu r_alpha^2),
+reduced by the blade period to groups of D P = 2 (waves) or 4 (pair phases) degrees of freedom
+(stability.dof_group_coefficients); the windows, fits and Newton steps are those above, on the
+group's 2 x 2 or 4 x 4 matrix.  Each mode's bending_share is its kinetic-energy fraction in h
+(stability.py).
+
 Defaults from a convergence study on the cascade solver (cells=50, periods=40, case 1 at k = 1):
 the Chebyshev coefficients of C_M(sigma_r) on a half-width 0.02 window fall by ~5x per degree for
 waves without a resonance nearby (1e-14 at degree 14), by ~3x for a crossing 0.01 outside, and
@@ -68,8 +76,9 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from numpy.polynomial import chebyshev as cheb
 
-from .rotor import RotorStructure
-from .stability import AERO_FACTOR, pair_phase_coefficients, traveling_wave_coefficients
+from .rotor import RotorStructure, Structure
+from .stability import (AERO_FACTOR, _mass_solve, dof_group_coefficients, group_slots,
+                        pair_phase_coefficients, traveling_wave_coefficients)
 
 _INNER = 0.75         # Taylor targets within _INNER w of the window centre (real part)
 _RATIO = 0.25         # rho(target) / rho(own branch point) <= _RATIO on a Taylor window
@@ -107,6 +116,7 @@ class ContinuedMode:
     converged: bool
     window: tuple
     branch_point: float | None = None
+    bending_share: float | None = None
 
     @property
     def damping(self) -> float:
@@ -164,8 +174,15 @@ class ContinuedRoots:
 
     @property
     def shapes(self) -> np.ndarray:
-        """(n_blades, n_modes), unit norm, largest component real positive."""
+        """(n_dofs, n_modes), unit norm, largest component real positive."""
         return np.stack([m.shape for m in self.modes], axis=1)
+
+    @property
+    def bending_share(self) -> np.ndarray | None:
+        """(n_modes,) kinetic-energy fraction in bending; None for torsion-only structures."""
+        if self.modes and self.modes[0].bending_share is None:
+            return None
+        return self._get("bending_share")
 
     @property
     def methods(self) -> tuple:
@@ -347,11 +364,17 @@ def _repeats(x, period):
 
 
 def _structure_repeats(structure, period):
+    if structure.dofs != 1:
+        return structure.n_blades % period == 0 and structure.repeats(period)
     return all(_repeats(x, period) for x in
                (structure.inertia, structure.freq_ratio, structure.damping))
 
 
-def _reducer(period, n):
+def _reducer(period, n, dofs=1):
+    if dofs != 1:
+        if period in (1, 2):
+            return lambda a: dof_group_coefficients(a, period, dofs)
+        return lambda a: np.asarray(a, dtype=complex)[None]
     if period == 1:
         return lambda a: traveling_wave_coefficients(a)[:, None, None]
     if period == 2:
@@ -360,19 +383,19 @@ def _reducer(period, n):
 
 
 def _detect_period(structure, a0, period):
-    n = structure.n_blades
+    n, dofs = structure.n_blades, structure.dofs
     if period is not None:
         period = int(period)
         if period not in (1, 2, n) or n % period:
             raise ValueError(f"period must be 1, 2 or n_blades = {n}, got {period}")
         if not _structure_repeats(structure, period):
             raise ValueError(f"structure does not repeat every {period} blade(s)")
-        _reducer(period, n)(a0)        # ValueError if A does not repeat
+        _reducer(period, n, dofs)(a0)        # ValueError if A does not repeat
         return period
     for p in (1, 2):
         if n % p == 0 and _structure_repeats(structure, p):
             try:
-                _reducer(p, n)(a0)
+                _reducer(p, n, dofs)(a0)
                 return p
             except ValueError:
                 pass
@@ -386,8 +409,13 @@ def _group_phases(period, n):
     return np.array([np.nan])
 
 
-def _shape(period, n, group, vec):
-    if period == 1:
+def _shape(period, n, group, vec, dofs=1):
+    if dofs != 1:           # slots (d, p) of the group -> d N + P m + p, motion-major
+        width = period if period in (1, 2) else n
+        m = n // width
+        v = (np.exp(2j * np.pi * group * np.arange(m) / m)[None, :, None]
+             * vec.reshape(dofs, 1, width)).reshape(dofs * n)
+    elif period == 1:
         v = np.exp(2j * np.pi * group * np.arange(n) / n)
     elif period == 2:
         m = n // 2
@@ -461,11 +489,12 @@ PK_RELAXATION = (1.0, 0.5, 0.25, 0.1, 0.03)     # p-k frequency updates tried in
 
 def _pk_group(inertia, stiffness, g_of_k, k_ref, tol=1e-13, max_iter=200,
               relaxation=(1.0,)):
-    """p-k (stability.p_k_method's iteration, MAC tracking) for one group: (p (m,), vec (m, m))."""
+    """p-k (stability.p_k_method's iteration, MAC tracking) for one group: (p (m,), vec (m, m));
+    inertia: (m,) or the group's mass matrix (m, m)."""
     c = AERO_FACTOR / k_ref ** 2
 
     def roots(nu):
-        lam, vec = np.linalg.eig((c * g_of_k(k_ref * nu) - np.diag(stiffness)) / inertia[:, None])
+        lam, vec = np.linalg.eig(_mass_solve(inertia, c * g_of_k(k_ref * nu) - np.diag(stiffness)))
         p = np.sqrt(lam)
         return np.where(p.imag < 0.0, -p, p), vec
 
@@ -588,7 +617,7 @@ class Problem:
     k_ref: float
     period: int
     n_blades: int
-    inertia: np.ndarray          # (width,) per blade of a group
+    inertia: np.ndarray          # (width,) per blade of a group (per slot: uncoupled masses)
     freq: np.ndarray
     damp: np.ndarray
     phases: np.ndarray           # group phases (deg; NaN for the full problem)
@@ -603,14 +632,22 @@ class Problem:
     tol: float = 1e-12
     max_iter: int = 60
     fits: dict = field(default_factory=dict)
+    dofs: int = 1
+    mass_matrix: np.ndarray | None = None     # bending-torsion: the group's (width, width) M_s
 
     @property
     def width(self) -> int:
-        return self.period if self.period in (1, 2) else self.n_blades
+        """Degrees of freedom of a group: P (or N) blades times dofs."""
+        return self.dofs * (self.period if self.period in (1, 2) else self.n_blades)
 
     @property
     def n_groups(self) -> int:
-        return self.n_blades // self.width
+        return self.dofs * self.n_blades // self.width
+
+    @property
+    def mass(self) -> np.ndarray:
+        """What _pk_group takes: the inertias (torsion) or the group's mass matrix."""
+        return self.inertia if self.mass_matrix is None else self.mass_matrix
 
     @property
     def stiff_h(self) -> np.ndarray:
@@ -640,21 +677,29 @@ class Problem:
                       self.branches[mid[0]]) for mid in mids}
 
 
-def setup_problem(structure: RotorStructure, aero, k_ref: float, *, period=None,
+def setup_problem(structure: Structure, aero, k_ref: float, *, period=None,
                   branch_points=None, aero_many=None, **settings) -> Problem:
     """Stage 0: detect the period from the structure and A(k_ref), reduce, map branch points."""
-    n = structure.n_blades
+    n, dofs = structure.n_blades, structure.dofs
+    nd = structure.n_dofs
     first = np.asarray(aero_many(np.array([k_ref]))[0] if aero_many is not None else aero(k_ref),
                        dtype=complex)
-    if first.shape != (n, n):
-        raise ValueError(f"aero must return shape ({n}, {n}), got {first.shape}")
+    if first.shape != (nd, nd):
+        raise ValueError(f"aero must return shape ({nd}, {nd}), got {first.shape}")
     period = _detect_period(structure, first, period)
-    sampler = _Sampler(aero, aero_many, _reducer(period, n))
-    sampler.cache[k_ref] = _reducer(period, n)(first)
+    reduce = _reducer(period, n, dofs)
+    sampler = _Sampler(aero, aero_many, reduce)
+    sampler.cache[k_ref] = reduce(first)
     width = period if period in (1, 2) else n
-    return Problem(k_ref, period, n, structure.inertia[:width], structure.freq_ratio[:width],
-                   structure.damping[:width], _group_phases(period, n),
-                   _branch_map(branch_points, period, n), sampler, **settings)
+    if dofs == 1:
+        return Problem(k_ref, period, n, structure.inertia[:width], structure.freq_ratio[:width],
+                       structure.damping[:width], _group_phases(period, n),
+                       _branch_map(branch_points, period, n), sampler, **settings)
+    slots = group_slots(n, width, dofs)
+    return Problem(k_ref, period, n, structure.dof_mass[slots], structure.dof_freq[slots],
+                   structure.dof_damping[slots], _group_phases(period, n),
+                   _branch_map(branch_points, period, n), sampler, **settings, dofs=dofs,
+                   mass_matrix=structure.mass_matrix()[np.ix_(slots, slots)])
 
 
 def pk_seeds(problem: Problem) -> dict:
@@ -663,7 +708,7 @@ def pk_seeds(problem: Problem) -> dict:
     a_ref = problem.sampler.cache[problem.k_ref]
     pk = {}
     for g in range(problem.n_groups):
-        p0, v0 = _pk_group(problem.inertia, problem.stiff_h, lambda k, g=g: a_ref[g],
+        p0, v0 = _pk_group(problem.mass, problem.stiff_h, lambda k, g=g: a_ref[g],
                            problem.k_ref, tol=1e-10)
         for i in range(problem.width):
             pk[(g, i)] = (p0[i], v0[:, i])
@@ -717,7 +762,7 @@ def pk_on_windows(problem: Problem, pk, assign) -> dict:
         for n_try, (g_of_k, tol_pk, relax) in enumerate(tries):
             try:
                 with np.errstate(all="ignore"):
-                    p, v = _pk_group(problem.inertia, problem.stiff_h, g_of_k, problem.k_ref,
+                    p, v = _pk_group(problem.mass, problem.stiff_h, g_of_k, problem.k_ref,
                                      tol=tol_pk, relaxation=relax)
                 break
             except (np.linalg.LinAlgError, RuntimeError):
@@ -761,11 +806,17 @@ def _root(problem: Problem, f, deg, p_start):
     k_ref, c = problem.k_ref, problem.c
     inertia, damp, freq = problem.inertia, problem.damp, problem.freq
 
+    mass = problem.mass_matrix
+
     def fun(p):
         kk = -1j * k_ref * p
         val, der = f(kk, deg)
-        m = np.diag(inertia * (p * p + 2 * damp * freq * p + freq ** 2)) - c * val
-        dm = np.diag(inertia * (2 * p + 2 * damp * freq)) + 1j * c * k_ref * der
+        if mass is None:
+            m = np.diag(inertia * (p * p + 2 * damp * freq * p + freq ** 2)) - c * val
+            dm = np.diag(inertia * (2 * p + 2 * damp * freq)) + 1j * c * k_ref * der
+        else:           # M_s p^2 + diag(m (2 g f p + f^2)) - c A
+            m = mass * (p * p) + np.diag(inertia * (2 * damp * freq * p + freq ** 2)) - c * val
+            dm = 2 * p * mass + np.diag(inertia * 2 * damp * freq) + 1j * c * k_ref * der
         return m, dm
     p, ok, mat = _newton(fun, p_start, problem.tol, problem.max_iter)
     return (p if ok else complex(np.nan, np.nan)), ok, mat
@@ -831,18 +882,22 @@ def _mode(problem: Problem, mid, pk, solved: RootSolve) -> ContinuedMode:
     else:
         vec = np.linalg.svd(mat)[2][-1].conj() if np.all(np.isfinite(mat)) else \
             np.full(width, np.nan, complex)
+    bending = None
+    if problem.dofs != 1:
+        energy = problem.inertia * np.abs(vec) ** 2
+        bending = float(energy[:width // problem.dofs].sum() / energy.sum())
     return ContinuedMode(
         p=complex(p), p_pk=complex(pk[mid][0]), k=complex(-1j * problem.k_ref * p),
-        shape=_shape(problem.period, problem.n_blades, g, vec), group=g,
+        shape=_shape(problem.period, problem.n_blades, g, vec, problem.dofs), group=g,
         group_phase_deg=None if problem.period not in (1, 2) else float(problem.phases[g]),
         method=win.kind, orders=problem.orders, p_orders=solved.p_orders,
         estimate=solved.estimate, converged=solved.converged, window=win.k_range,
-        branch_point=win.centre if win.kind == "puiseux" else None)
+        branch_point=win.centre if win.kind == "puiseux" else None, bending_share=bending)
 
 
 # --------------------------------------------------------------------------- main entry
 
-def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarray], k_ref: float, *,
+def continued_roots(structure: Structure, aero: Callable[[float], np.ndarray], k_ref: float, *,
                     period: int | None = None, branch_points=None,
                     aero_many: Callable[[np.ndarray], np.ndarray] | None = None,
                     method: str = "auto", n_nodes: int = 14, half_width: float = 0.02,
@@ -851,7 +906,8 @@ def continued_roots(structure: RotorStructure, aero: Callable[[float], np.ndarra
                     max_iter: int = 60) -> ContinuedRoots:
     """Roots p of the time-domain characteristic equation at k_ref, A continued off the real axis.
 
-    aero(k) -> (N, N) complex at real k (or aero_many(ks) -> (n_k, N, N)); samples are cached.
+    aero(k) -> (N, N) complex at real k (or aero_many(ks) -> (n_k, N, N)); samples are cached;
+    for a bending-torsion structure (2N, 2N) load matrices (conventions.MOTIONS order).
     period: 1, 2 or n_blades (full); None detects it from the structure and A(k_ref).
     branch_points: square-root branch points of A on the real axis: resonance_crossings output
     [(k, phase_deg, family), ...] (mapped to the group with that phase), a mapping

@@ -23,6 +23,10 @@ p = s / k_ref = d + i nu.
   scatter over n_segments sub-records; the 95 % confidence band is
   d +- t_{0.975, n_segments - 1} damping_std (+- 2.36 damping_std for 8 segments).
 * ``damping_track``: either method on sliding windows (DampingTrack).
+
+Bending and torsion: records (n_t, 2N) of h (on the chord) and alpha (rad), motion-major
+(rotor.BendingTorsionStructure); ``ModalBasis.travelling_waves(N, P, dofs=2)`` takes the DFT over
+the blades of each motion, so a group holds both motions' waves (2 P coordinates, 2 P modes).
 """
 from dataclasses import dataclass
 
@@ -78,24 +82,38 @@ class ModalBasis:
         return [lab for group in self.labels for lab in group]
 
     @classmethod
-    def travelling_waves(cls, n_blades: int, period: int = 1) -> "ModalBasis":
+    def travelling_waves(cls, n_blades: int, period: int = 1, dofs: int = 1) -> "ModalBasis":
         """DFT over the blades.  Period 1: one wave per group, label 'sigma=+30'.  Period P: the
         waves sigma_m, sigma_m + 2 pi/P, ... form the group of phase beta = P sigma_m between
         repeating cells of P blades (the paper's pair phase for P = 2), labels 'beta=+60/1' ..
-        'beta=+60/P' by increasing frequency.  Groups sorted by beta."""
+        'beta=+60/P' by increasing frequency.  Groups sorted by beta.  dofs = 2 (bending and
+        torsion, coordinates (n_t, 2N) motion-major): each motion's waves, 2 P per group,
+        labels 'sigma=+30/1', 'sigma=+30/2' (P = 1) or 'beta=+60/1' .. '/4'."""
         if int(period) != period or period < 1 or n_blades % period:
             raise ValueError(f"period must be a positive divisor of n_blades = {n_blades}, "
                              f"got {period}")
+        if dofs not in (1, 2):
+            raise ValueError(f"dofs must be 1 or 2, got {dofs}")
         p, n_cells = int(period), n_blades // int(period)
         beta = wrap_deg(360.0 * np.arange(n_cells) / n_cells)
         rows, groups, labels = [], [], []
+        size = p * dofs
         for r in np.argsort(beta, kind="stable"):
             members = r + n_cells * np.arange(p)
-            groups.append(np.arange(len(rows), len(rows) + p))
-            rows += list(members)
-            labels.append((wave_label(beta[r]),) if p == 1 else
-                          tuple(f"beta={beta[r]:+.4g}/{i + 1}" for i in range(p)))
-        transform = np.exp(-2j * np.pi * np.outer(rows, np.arange(n_blades)) / n_blades) / n_blades
+            groups.append(np.arange(len(rows), len(rows) + size))
+            rows += [d * n_blades + m for d in range(dofs) for m in members]
+            name = wave_label(beta[r]) if p == 1 else f"beta={beta[r]:+.4g}"
+            labels.append((name,) if size == 1 else
+                          tuple(f"{name}/{i + 1}" for i in range(size)))
+        rows = np.array(rows)
+        dft = np.exp(-2j * np.pi * np.outer(rows % n_blades, np.arange(n_blades)) / n_blades)
+        if dofs == 1:
+            transform = dft / n_blades
+        else:
+            transform = np.zeros((rows.size, dofs * n_blades), complex)
+            for d in range(dofs):
+                mine = rows // n_blades == d
+                transform[mine, d * n_blades:(d + 1) * n_blades] = dft[mine] / n_blades
         return cls(transform, tuple(groups), tuple(labels))
 
     @classmethod
@@ -110,11 +128,12 @@ class ModalBasis:
                    tuple((lab,) for lab in labels))
 
 
-def label_modes(shapes: np.ndarray, frequency: np.ndarray, period: int = 1):
-    """Labels of ModalBasis.travelling_waves(N, period) for N mode shapes (N, N) with their
-    frequencies: modes are assigned to the groups (P each) holding most of them, then ranked by
-    frequency.  Returns (labels, order that sorts the modes as the basis does)."""
-    basis = ModalBasis.travelling_waves(shapes.shape[0], period)
+def label_modes(shapes: np.ndarray, frequency: np.ndarray, period: int = 1, dofs: int = 1):
+    """Labels of ModalBasis.travelling_waves(N, period, dofs) for N dofs mode shapes (N dofs,
+    N dofs) with their frequencies: modes are assigned to the groups (P dofs each) holding most
+    of them, then ranked by frequency.  Returns (labels, order that sorts the modes as the
+    basis does)."""
+    basis = ModalBasis.travelling_waves(shapes.shape[0] // dofs, period, dofs)
     c = np.abs(basis.transform @ shapes) ** 2
     share = np.array([c[g].sum(axis=0) for g in basis.groups])          # (n_groups, n_modes)
     slot_group = np.repeat(np.arange(len(basis.groups)), len(basis.groups[0]))

@@ -30,6 +30,16 @@ Mode shapes are decomposed over blades: harmonic r is alpha_n = exp(i n sigma_r)
 (ibpa, deg in (-180, 180], > 0 forward); for even N also over pairs m = (blades 2m, 2m+1) moving as
 exp(i m beta_q), beta_q = 2 pi q/(N/2) (pair phase).  Shapes are unit-norm with their largest
 component real positive; modes are sorted by dominant IBPA, then frequency.
+
+Bending and torsion (rotor.BendingTorsionStructure, 2 degrees of freedom per blade, motion-major
+q = (h_0 .. h_(N-1), alpha_0 .. alpha_(N-1)), A the (2N, 2N) load matrix [[C_L,h, C_L,alpha],
+[C_M,h, C_M,alpha]]): the same two methods with the mass matrix M_s (rotor.py) for diag(I) and
+the uncoupled masses m = (4 mu, mu r_alpha^2) in the stiffness diag((1 + 2ig) m f^2),
+    k-method:  (M_s + 8/(pi k^2) A(k)) q = gamma diag((1 + 2ig) m f^2) q,
+    p-k:       p^2 M_s q = (8/(pi k_ref^2) A(k_ref nu) - diag((1 + 2ig) m f^2)) q,
+2N modes.  Harmonics and pair phases are taken over the blades with both motions weighted by
+sqrt(m) (their kinetic energy); ``bending_share`` is each mode's fraction sum_h m |q|^2 /
+sum m |q|^2 in bending (None for torsion-only structures).
 """
 from dataclasses import dataclass
 from typing import Callable, Union
@@ -39,7 +49,7 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq, minimize_scalar
 
 from .conventions import wave_direction, wrap_deg
-from .rotor import RotorStructure
+from .rotor import RotorStructure, Structure
 
 AERO_FACTOR = 8.0 / np.pi
 """M/(pi rho b^4 omega^2) = (8/(pi k^2)) C_M."""
@@ -67,10 +77,16 @@ class Mode:
     ibpa_share: float
     pair_phase_deg: float | None
     pair_share: float | None
+    bending_share: float | None = None
 
     @property
     def p(self) -> complex:
         return complex(self.damping, self.frequency)
+
+    @property
+    def participation(self) -> str:
+        """'bending 87 %' or 'torsion 99 %' (the larger share; '' for a torsion-only rotor)."""
+        return participation(self.bending_share)
 
     @property
     def direction(self) -> str:
@@ -80,7 +96,16 @@ class Mode:
     @property
     def label(self) -> str:
         text = f"IBPA {self.ibpa_deg:+.1f} deg {self.direction}"
-        return text if self.pair_phase_deg is None else f"{text}, beta {self.pair_phase_deg:+.1f} deg"
+        text = text if self.pair_phase_deg is None else f"{text}, beta {self.pair_phase_deg:+.1f} deg"
+        return text if self.bending_share is None else f"{text}, {self.participation}"
+
+
+def participation(bending_share) -> str:
+    """'bending 87 %' or 'torsion 99 %' from a mode's bending share ('' for None)."""
+    if bending_share is None:
+        return ""
+    b = float(bending_share)
+    return f"bending {100 * b:.0f} %" if b >= 0.5 else f"torsion {100 * (1 - b):.0f} %"
 
 
 @dataclass(frozen=True)
@@ -100,6 +125,7 @@ class EigenResult:
     ibpa_share: np.ndarray
     pair_phase_deg: np.ndarray | None
     pair_share: np.ndarray | None
+    bending_share: np.ndarray | None = None
 
     @property
     def p(self) -> np.ndarray:
@@ -124,7 +150,8 @@ class EigenResult:
         return Mode(float(self.k[i]), float(self.k_ref[i]), float(self.damping[i]),
                     float(self.frequency[i]), self.shapes[:, i], float(self.ibpa_deg[i]),
                     float(self.ibpa_share[i]), float(self.pair_phase_deg[i]) if pair else None,
-                    float(self.pair_share[i]) if pair else None)
+                    float(self.pair_share[i]) if pair else None,
+                    None if self.bending_share is None else float(self.bending_share[i]))
 
     @property
     def modes(self) -> tuple:
@@ -288,15 +315,36 @@ def _square(aero_matrix) -> np.ndarray:
     return a
 
 
-def _structure_terms(structure: RotorStructure):
-    """(I, (1 + 2ig) I f^2) per blade."""
-    inertia = structure.inertia
-    return inertia, (1.0 + 2j * structure.damping) * inertia * structure.freq_ratio ** 2
+def _structure_terms(structure: Structure):
+    """(I, (1 + 2ig) I f^2) per blade; bending-torsion: (M_s (2N, 2N), (1 + 2ig) m f^2 (2N,))."""
+    if structure.dofs == 1:
+        inertia = structure.inertia
+        return inertia, (1.0 + 2j * structure.damping) * inertia * structure.freq_ratio ** 2
+    return structure.mass_matrix(), ((1.0 + 2j * structure.dof_damping) * structure.dof_mass
+                                     * structure.dof_freq ** 2)
+
+
+def _mass(mass) -> np.ndarray:
+    """The mass matrix of _structure_terms' first term (diag(I) for torsion)."""
+    return np.diag(mass) if mass.ndim == 1 else mass
+
+
+def _mass_solve(mass, x) -> np.ndarray:
+    """M^-1 x for _structure_terms' first term (x (..., n, m)): I^-1 x, or M_s^-1 x."""
+    return x / mass[:, None] if mass.ndim == 1 else np.linalg.solve(mass, x)
+
+
+def _weights(structure: Structure):
+    """dof_mass for a bending-torsion structure (shape analysis), None for torsion."""
+    return None if structure.dofs == 1 else structure.dof_mass
 
 
 def _periodic_terms(structure: RotorStructure, period: int):
     """Structure terms of one period (1 tuned, 2 alternate); ValueError if the blades do not repeat."""
     n = structure.n_blades
+    if structure.dofs != 1:
+        raise ValueError("the travelling-wave and pair-phase reductions are for torsion-only "
+                         "structures; use k_method for a bending-torsion one")
     if n % period:
         raise ValueError(f"n_blades must be even for period-2 (alternate) inputs, got {n}")
     for name, x in zip(("I = mu r_alpha^2", "(1 + 2ig) I f^2"), _structure_terms(structure)):
@@ -324,35 +372,46 @@ def _dominant_harmonic(x: np.ndarray):
     return wrap_deg(360.0 * q / m), power.max(axis=0) / power.sum(axis=0)
 
 
-def _eigen_result(method, k, k_ref, p, shapes) -> EigenResult:
+def _eigen_result(method, k, k_ref, p, shapes, weights=None) -> EigenResult:
+    """Modes sorted and analysed; weights: dof_mass of a bending-torsion structure (shapes
+    (2N, n_modes), motion-major), None for torsion (shapes (N, n_modes))."""
     shapes = _normalise(shapes)
-    n_blades = shapes.shape[0]
-    ibpa, ibpa_share = _dominant_harmonic(shapes)
-    pair, pair_share = (_dominant_harmonic(shapes.reshape(n_blades // 2, 2, -1))
+    if weights is None:
+        blades, bending = shapes, None
+    else:
+        energy = np.sqrt(weights)[:, None] * shapes
+        n = shapes.shape[0] // 2
+        blades = energy.reshape(2, n, -1).transpose(1, 0, 2)           # (blade, motion, mode)
+        power = np.abs(energy) ** 2
+        bending = power[:n].sum(axis=0) / power.sum(axis=0)
+    n_blades = blades.shape[0]
+    ibpa, ibpa_share = _dominant_harmonic(blades)
+    pair, pair_share = (_dominant_harmonic(blades.reshape((n_blades // 2, -1) + blades.shape[-1:]))
                         if n_blades % 2 == 0 else (None, None))
     order = np.lexsort((p.imag, ibpa))
     take = (lambda a: None if a is None else a[..., order])
     return EigenResult(method, k[order], k_ref[order], p.real[order], p.imag[order], shapes[:, order],
-                       ibpa[order], ibpa_share[order], take(pair), take(pair_share))
+                       ibpa[order], ibpa_share[order], take(pair), take(pair_share), take(bending))
 
 
-def _k_result(k: float, gamma: np.ndarray, shapes: np.ndarray) -> EigenResult:
+def _k_result(k: float, gamma: np.ndarray, shapes: np.ndarray, weights=None) -> EigenResult:
     p = 1j / np.sqrt(gamma)
     with np.errstate(divide="ignore"):
         k_ref = k / p.imag
-    return _eigen_result("k", np.full(p.size, k), k_ref, p, shapes)
+    return _eigen_result("k", np.full(p.size, k), k_ref, p, shapes, weights)
 
 
 # --------------------------------------------------------------------------- k-method
 
 def _k_method_batch(structure: RotorStructure, aero: Aero, ks: np.ndarray) -> tuple:
     """k-method at each k, one batched eigen-solve."""
-    n = structure.n_blades
+    n = structure.n_dofs
     inertia, stiffness = _structure_terms(structure)
     a = _aero_stack(aero, ks, (n, n))
-    lhs = np.diag(inertia) + (AERO_FACTOR / ks ** 2)[:, None, None] * a
+    lhs = _mass(inertia) + (AERO_FACTOR / ks ** 2)[:, None, None] * a
     gamma, vec = np.linalg.eig(lhs / stiffness[:, None])
-    return tuple(_k_result(float(k), g, v) for k, g, v in zip(ks, gamma, vec))
+    w = _weights(structure)
+    return tuple(_k_result(float(k), g, v, w) for k, g, v in zip(ks, gamma, vec))
 
 
 def k_method(structure: RotorStructure, aero: Aero, k: float) -> EigenResult:
@@ -389,10 +448,11 @@ def unstable_intervals(structure: RotorStructure, aero: Aero, k_min: float, k_ma
 # --------------------------------------------------------------------------- p-k method
 
 def _pk_roots(inertia, stiffness, aero, k_ref, nu):
-    """All p (Im p >= 0) and shapes with A at k_ref * nu_i, one batch per nu_i."""
-    n = inertia.size
+    """All p (Im p >= 0) and shapes with A at k_ref * nu_i, one batch per nu_i (inertia: (N,)
+    or the mass matrix M_s)."""
+    n = stiffness.size
     a = _aero_stack(aero, k_ref * nu, (n, n))
-    lam, vec = np.linalg.eig((AERO_FACTOR / k_ref ** 2 * a - np.diag(stiffness)) / inertia[:, None])
+    lam, vec = np.linalg.eig(_mass_solve(inertia, AERO_FACTOR / k_ref ** 2 * a - np.diag(stiffness)))
     p = np.sqrt(lam)
     return np.where(p.imag < 0.0, -p, p), vec
 
@@ -419,7 +479,8 @@ def p_k_method(structure: RotorStructure, aero: Aero, k_ref: float, tol: float =
         pick = np.argmax(mac / np.linalg.norm(vec_all, axis=1), axis=1)
         p_new, vec = p_all[rows, pick], vec_all[rows, :, pick]
         if np.all(np.abs(p_new - p) <= tol * np.abs(p_new)):
-            return _eigen_result("p-k", k_ref * nu, np.full(p.size, k_ref), p_new, vec.T)
+            return _eigen_result("p-k", k_ref * nu, np.full(p.size, k_ref), p_new, vec.T,
+                                 _weights(structure))
         p = p_new
     raise RuntimeError(f"p-k iteration did not converge in {max_iter} iterations at k_ref = {k_ref}")
 
@@ -596,3 +657,54 @@ def solve_pair_phases(structure: RotorStructure, pair_matrices: Aero, k: float) 
     phase = np.exp(1j * np.outer(np.arange(m), pair_phase_grid(m)))       # (pair m, q)
     shapes = np.einsum("mq,qpi->mpqi", phase, vec).reshape(n, n)
     return _k_result(k, gamma.reshape(-1), shapes)
+
+
+# --------------------------------------------------------------------------- groups of several degrees of freedom
+
+def dof_group_coefficients(aero_matrix, period: int, dofs: int = 1) -> np.ndarray:
+    """(..., M, D P, D P) group matrices G_q (cell phase beta_q = 2 pi q / M, M = N / P cells)
+    of (..., D N, D N) matrices ordered motion-major (degree of freedom d of blade j at d N + j)
+    that repeat every `period` blades: G_q[(d, p'), (e, p)] = sum_l A[d N + p', e N + P l + p]
+    exp(i l beta_q), slots ordered d P + p.  For D = 1 this is traveling_wave_coefficients
+    (P = 1) or pair_phase_coefficients (P = 2); E_q G_q = A E_q with E_q[d N + P m + p,
+    (d, p)] = exp(i m beta_q).  ValueError if the matrix does not repeat."""
+    a = np.asarray(aero_matrix, dtype=complex)
+    nd = a.shape[-1]
+    if a.shape[-2] != nd or nd % dofs:
+        raise ValueError(f"aero matrix must be square with {dofs} degrees of freedom per blade, "
+                         f"got shape {a.shape[-2:]}")
+    n = nd // dofs
+    if n % period:
+        raise ValueError(f"n_blades = {n} is not a multiple of the period {period}")
+    m = n // period
+    lead = a.shape[:-2]
+    rows = a.reshape(lead + (dofs, n, dofs, n))[..., :period, :, :]          # (.., d, p', e, N)
+    rows = rows.reshape(lead + (dofs, period, dofs, m, period))
+    blocks = np.moveaxis(rows, -2, -5)                                        # (.., l, d, p', e, p)
+    g = (m * np.fft.ifft(blocks, axis=-5)).reshape(lead + (m, dofs * period, dofs * period))
+    dev = np.abs(dof_group_matrix(g, period, dofs) - a).max() if a.size else 0.0
+    if dev > 1e-9 * max(1.0, np.abs(a).max()):
+        raise ValueError(f"aero matrix does not repeat every {period} blade(s): max deviation "
+                         f"{dev:.3g}")
+    return g
+
+
+def dof_group_matrix(g, period: int, dofs: int = 1) -> np.ndarray:
+    """Inverse of dof_group_coefficients: (..., M, D P, D P) -> (..., D N, D N)."""
+    g = np.asarray(g, dtype=complex)
+    m, w = g.shape[-3], g.shape[-1]
+    if w != dofs * period:
+        raise ValueError(f"group matrices must be {dofs * period} x {dofs * period}, got {w}")
+    lead = g.shape[:-3]
+    blocks = (np.fft.fft(g, axis=-3) / m).reshape(lead + (m, dofs, period, dofs, period))
+    idx = (np.arange(m)[None, :] - np.arange(m)[:, None]) % m
+    a = blocks[..., idx, :, :, :, :]                        # (.., j, l, d, p', e, p)
+    a = np.moveaxis(a, (-6, -5), (-5, -2))                  # (.., d, j, p', e, l, p)
+    n = m * period
+    return a.reshape(lead + (dofs * n, dofs * n))
+
+
+def group_slots(n_blades: int, period: int, dofs: int = 1) -> np.ndarray:
+    """Degree-of-freedom indices (motion-major) of the first cell's slots (d, p), in slot
+    order d P + p: the structure terms of a group."""
+    return (np.arange(dofs)[:, None] * n_blades + np.arange(period)[None, :]).ravel()

@@ -7,6 +7,11 @@ names it), holding the k computed so far.  Writes go to a temporary file renamed
 one (a reader never sees half a file) after merging what another process may have added.
 The default directory is $DETUNE_SIM_CACHE, else $XDG_CACHE_HOME/detune_sim, else
 ~/.cache/detune_sim; ``cache_dir=None`` keeps the tables in memory only.
+
+``dofs=2`` (bending and torsion): A(k) is the (2N, 2N) load matrix [[C_L,h, C_L,alpha], [C_M,h,
+C_M,alpha]] (aero.influence.rotor_motion_matrix; conventions.MOTIONS order, h per unit h/c,
+alpha per rad), both motions from one factorisation per phase (CascadeSolver.motions); its
+tables have a key of their own ("dofs": 2), the torsion tables' keys are unchanged.
 """
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import asdict, replace
@@ -21,6 +26,7 @@ import numpy as np
 
 from ..workers import kill_pool, process_pool, signals_blocked
 from .cascade import CascadeSolver, Discretisation
+from ..conventions import MOTIONS
 from .influence import rotor_matrix_from_phases, rotor_phases
 from .resonance import resonance_crossings
 
@@ -84,9 +90,12 @@ _FINGERPRINT = source_fingerprint([*(Path(__file__).parent / name for name in
                                    Path(__file__).parent.parent / "conventions.py"])  # V(x)
 
 
-def _key(cascade, n_blades, disc) -> dict:
-    return {"format": FORMAT, "solver": _FINGERPRINT, "cascade": asdict(cascade),
-            "n_blades": int(n_blades), "disc": asdict(disc)}
+def _key(cascade, n_blades, disc, dofs=1) -> dict:
+    key = {"format": FORMAT, "solver": _FINGERPRINT, "cascade": asdict(cascade),
+           "n_blades": int(n_blades), "disc": asdict(disc)}
+    if dofs != 1:
+        key["dofs"] = int(dofs)
+    return key
 
 
 class RotorAero:
@@ -96,10 +105,14 @@ class RotorAero:
     depend on x0), so that parameter sets differing only in x0 share the expensive set-up; their
     matrices are handed to the RotorAero views in ``self.siblings`` (see ``for_x0``).
     cache_dir: directory of the on-disk tables, "default" for default_cache_dir(), None: memory.
+    dofs: 1 (torsion: (N, N) moment matrices) or 2 (bending and torsion: (2N, 2N) load matrices).
     """
 
-    def __init__(self, cascade, n_blades, disc=SWEEP_DISC, x0s=(), cache_dir="default"):
-        self.cascade, self.n_blades, self.disc = cascade, n_blades, disc
+    def __init__(self, cascade, n_blades, disc=SWEEP_DISC, x0s=(), cache_dir="default",
+                 dofs=1):
+        if dofs not in (1, 2):
+            raise ValueError(f"dofs must be 1 or 2, got {dofs}")
+        self.cascade, self.n_blades, self.disc, self.dofs = cascade, n_blades, disc, int(dofs)
         self.cache_dir = default_cache_dir() if cache_dir == "default" else (
             None if cache_dir is None else Path(cache_dir))
         self.cache = {}
@@ -117,6 +130,7 @@ class RotorAero:
         if x0 not in self.siblings:
             other = RotorAero.__new__(RotorAero)
             other.cascade, other.n_blades, other.disc = replace(self.cascade, x0=x0), self.n_blades, self.disc
+            other.dofs = self.dofs
             other.cache_dir, other.cache, other.siblings = self.cache_dir, {}, self.siblings
             other._load()
             self.siblings[x0] = other
@@ -125,13 +139,15 @@ class RotorAero:
     def __call__(self, k):
         key = round(float(k), 12)
         if key not in self.cache:
-            for x0, a in _rotor_matrices(self.cascade, self.n_blades, self.disc, self._missing(key), key).items():
+            for x0, a in _rotor_matrices(self.cascade, self.n_blades, self.disc, self._missing(key), key,
+                                         self.dofs).items():
                 self.siblings[x0].cache[key] = a
             self._save_all()
         return self.cache[key]
 
     def many(self, ks, workers=1) -> np.ndarray:
-        """(n_k, N, N) at ks, computing the missing ones with `workers` processes."""
+        """(n_k, N, N) (dofs 2: (n_k, 2N, 2N)) at ks, computing the missing ones with `workers`
+        processes."""
         self.prefetch(ks, workers)
         return np.array([self(k) for k in ks])
 
@@ -162,7 +178,7 @@ class RotorAero:
     def path(self) -> Path | None:
         if self.cache_dir is None:
             return None
-        text = json.dumps(_key(self.cascade, self.n_blades, self.disc), sort_keys=True)
+        text = json.dumps(self._table_key(), sort_keys=True)
         return self.cache_dir / f"aero-{hashlib.sha256(text.encode()).hexdigest()[:20]}.npz"
 
     def _read(self) -> dict:
@@ -171,7 +187,7 @@ class RotorAero:
             return {}
         try:
             with np.load(path) as f:
-                if json.loads(str(f["key"])) != _key(self.cascade, self.n_blades, self.disc):
+                if json.loads(str(f["key"])) != self._table_key():
                     return {}
                 return {round(float(k), 12): a for k, a in zip(f["k"], f["a"])}
         except (OSError, ValueError, KeyError):
@@ -191,11 +207,14 @@ class RotorAero:
             return
         ks = np.array(sorted(merged))
         save_npz(path, k=ks, a=np.array([merged[k] for k in ks]),
-                 key=json.dumps(_key(self.cascade, self.n_blades, self.disc)))
+                 key=json.dumps(self._table_key()))
 
     def _save_all(self):
         for s in self.siblings.values():
             s._save()
+
+    def _table_key(self) -> dict:
+        return _key(self.cascade, self.n_blades, self.disc, getattr(self, "dofs", 1))
 
 
 class TableJob:
@@ -211,7 +230,7 @@ class TableJob:
         self._pending = {}
         if self.todo:
             job = partial(_rotor_matrices, aero.cascade, aero.n_blades, aero.disc,
-                          list(aero.siblings))
+                          list(aero.siblings), dofs=aero.dofs)
             with signals_blocked():
                 self.pool = process_pool(min(int(workers), len(self.todo)), method)
                 self._pending = {self.pool.submit(job, k): k for k in self.todo}
@@ -254,7 +273,7 @@ def prefetch(aero: RotorAero, ks, workers: int = 1, progress=None) -> int:
         if workers < 2 or len(todo) < 4:
             for i, k in enumerate(todo):
                 aero._keep(k, _rotor_matrices(aero.cascade, aero.n_blades, aero.disc,
-                                              list(aero.siblings), k))
+                                              list(aero.siblings), k, aero.dofs))
                 if progress:
                     progress(i + 1, len(todo))
             return len(todo)
@@ -274,14 +293,29 @@ def prefetch(aero: RotorAero, ks, workers: int = 1, progress=None) -> int:
         aero._save_all()
 
 
-def _rotor_matrices(cascade, n_blades, disc, x0s, k):
-    """{x0: N x N rotor matrix} at k for each elastic axis, from one solver set-up."""
+def _rotor_matrices(cascade, n_blades, disc, x0s, k, dofs=1):
+    """{x0: N x N rotor matrix} at k for each elastic axis, from one solver set-up (dofs 2:
+    the 2N x 2N load matrix, both motions from one factorisation per phase)."""
     s = CascadeSolver(cascade, k, disc)
     phi = rotor_phases(n_blades, s.types)
     out = {}
     for x0 in x0s:
+        if dofs != 1:
+            out[x0] = _motion_matrix(s.motions(phi, x0=x0), n_blades, s.types)
+            continue
         resp = s.tuned(phi, x0=x0).cm if s.types == 1 else s.pair(phi, x0=x0).cm_matrix
         out[x0] = rotor_matrix_from_phases(resp, n_blades, s.types)
+    return out
+
+
+def _motion_matrix(r, n_blades, period) -> np.ndarray:
+    """(2N, 2N) [[L_h, L_alpha], [M_h, M_alpha]] of a MotionResult (influence.rotor_motion_matrix)."""
+    out = np.empty((2 * n_blades, 2 * n_blades), complex)
+    for a, load in enumerate((r.cl, r.cm)):
+        for b in range(len(MOTIONS)):
+            resp = load[:, 0, 0, b] if period == 1 else load[..., b]
+            out[a * n_blades:(a + 1) * n_blades, b * n_blades:(b + 1) * n_blades] = \
+                rotor_matrix_from_phases(resp, n_blades, period)
     return out
 
 

@@ -6,6 +6,10 @@ around the rotor.  A term with ``parity`` acts only on rows j with j % 2 == pari
 matrix block-circulant with period 2 (alternate-spacing rotors).  For a tuned rotor the
 travelling-wave coefficient is ``C_M(sigma, s) = sum_m (a + b s + c s^2 + d/(s+e)) exp(i m sigma)``.
 These are not a cascade: they only have the right conventions and a plausible size.
+
+Bending and torsion: ``SyntheticMotionAero`` holds one such set of terms per block of the
+(2N, 2N) load matrix [[C_L,h, C_L,alpha], [C_M,h, C_M,alpha]] (conventions.MOTIONS order, C_L
+on 1/2 rho U^2 c per unit h/c or per rad); ``demo_motion_aero`` is a plausible one.
 """
 from dataclasses import dataclass
 
@@ -78,3 +82,62 @@ def demo_aero(n_blades: int = 12, period: int = 1) -> SyntheticAero:
     odd = (Influence(0, a=0.08, b=-0.06, d=-0.02, e=0.3, parity=1),
            Influence(1, b=-0.05, parity=1))
     return SyntheticAero(n_blades, base + odd)
+
+
+LOADS = ("lift", "moment")           # rows of the load matrix; columns: conventions.MOTIONS
+
+
+@dataclass(frozen=True)
+class SyntheticMotionAero:
+    """(2N, 2N) load matrix from four SyntheticAero-like term sets: blocks[(load, motion)] with
+    load 0 lift, 1 moment and motion 0 plunge, 1 pitch (missing blocks are zero)."""
+
+    n_blades: int
+    blocks: tuple                    # ((load, motion, terms), ...)
+
+    def __post_init__(self):
+        for load, motion, terms in self.blocks:
+            if load not in (0, 1) or motion not in (0, 1):
+                raise ValueError(f"block indices must be 0 or 1, got ({load}, {motion})")
+            SyntheticAero(self.n_blades, tuple(terms))        # validates the terms
+
+    def at_s(self, s) -> np.ndarray:
+        s = np.asarray(s, dtype=complex)
+        n = self.n_blades
+        out = np.zeros(s.shape + (2 * n, 2 * n), dtype=complex)
+        for load, motion, terms in self.blocks:
+            out[..., load * n:(load + 1) * n, motion * n:(motion + 1) * n] += \
+                SyntheticAero(n, tuple(terms)).at_s(s)
+        return out
+
+    def __call__(self, k) -> np.ndarray:
+        return self.at_s(1j * np.asarray(k, dtype=float))
+
+    @property
+    def lag_roots(self) -> np.ndarray:
+        return np.unique([t.e for _, _, terms in self.blocks for t in terms if t.d != 0.0])
+
+    def without_coupling(self) -> "SyntheticMotionAero":
+        """The same with the cross blocks C_L,alpha and C_M,h removed."""
+        return SyntheticMotionAero(self.n_blades, tuple(b for b in self.blocks if b[0] == b[1]))
+
+    def block(self, load: int, motion: int) -> SyntheticAero:
+        """One block as an (N, N) SyntheticAero."""
+        return SyntheticAero(self.n_blades, tuple(t for ld, mo, terms in self.blocks
+                                                  if (ld, mo) == (load, motion) for t in terms))
+
+
+def demo_motion_aero(n_blades: int = 12, period: int = 1) -> SyntheticMotionAero:
+    """Bending-torsion model aerodynamics: demo_aero for C_M,alpha; the lift in plunge mostly
+    damping (C_L,h ~ -3 s, the isolated plate's -4 i k / beta at M = 1.15 is -7 i k), the lift
+    in pitch a lift slope with a lag, small cross moments; period 1 or 2 (odd rows stiffer, as
+    demo_aero).  Each block is exactly D + E s + poles (no s^2 terms)."""
+    lift_h = (Influence(0, a=-0.05, b=-3.0, d=0.1, e=0.5), Influence(1, b=0.5),
+              Influence(-1, b=0.3))
+    lift_a = (Influence(0, a=3.0, b=0.5, d=-0.1, e=0.4), Influence(1, a=-0.5, b=0.2))
+    moment_h = (Influence(0, b=-0.4, d=0.03, e=0.6), Influence(1, b=0.1), Influence(-1, a=0.02))
+    blocks = [(0, 0, lift_h), (0, 1, lift_a), (1, 0, moment_h),
+              (1, 1, demo_aero(n_blades, period).terms)]
+    if period == 2:
+        blocks.append((0, 0, (Influence(0, b=0.4, d=-0.02, e=0.5, parity=1),)))
+    return SyntheticMotionAero(n_blades, tuple(blocks))
