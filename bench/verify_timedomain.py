@@ -9,6 +9,14 @@ eigenvalues and the exact root, also at other identification orders (IDENT_ORDER
 `python -m bench.readme` renders the README table.
 
     .venv/bin/python -m bench.verify_timedomain [--cases 1,2,3,4,5] [--k 0.9,0.95,1.0,1.05,1.1,1.15,1.2]
+
+With ``--bending F_H,X_ALPHA`` the cases get a bending mode (rotor.BendingTorsionStructure:
+omega_h / omega_0 = F_H on every blade, x_alpha = X_ALPHA, g_h = 0) and the same criteria are
+checked on the 2N x 2N model (2-DOF tables, 2 x 2 / 4 x 4 group fits), the pluck displacing
+blade 0 by 0.01 rad and 0.01 sqrt(mu r_alpha^2 / (4 mu)) h/c (equal energies); results to
+bench/results/timedomain_verification_bending.json (acceptance at k_ref 0.9, 1.0, 1.1):
+
+    .venv/bin/python -m bench.verify_timedomain --bending 0.7,0.1 --cases 1,5 --k 0.9,1.0,1.1
 """
 import argparse
 import json
@@ -24,22 +32,30 @@ from detune_sim.cases import CALIBRATED, build
 from detune_sim.continuation import continued_roots
 from detune_sim.identify import (DECAY_EXTRA_ORDER, DECAY_HANKEL_COLUMNS, ModalBasis,
                                  identify_decay, match_modes)
+from detune_sim.rotor import BendingTorsionStructure
 from detune_sim.run import mode_band
 from detune_sim.stability import k_method
 from detune_sim.timedomain import Simulator, pluck
 
 RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
+RESULTS_BENDING = Path(__file__).parent / "results" / "timedomain_verification_bending.json"
 IDENT_ORDERS = (24, 32, 48)         # identification orders compared with the default
 IDENT_COLUMNS = (200, 400)          # Hankel widths compared with the default
 ROUNDING = 1e-15                    # relative perturbation of the record: identification's
                                     # sensitivity to rounding
 ACCEPTANCE_K = (0.9, 1.0, 1.1, 1.2)  # the flow speeds of the acceptance; the others are checks
+ACCEPTANCE_K_BENDING = (0.9, 1.0, 1.1)
 COMMAND = ".venv/bin/python -m bench.verify_timedomain"
 
 
-def verify(case, k_ref, tables):
+def verify(case, k_ref, tables, bending=None):
+    """One case at one k_ref; bending: (omega_h / omega_0, x_alpha) for a bending mode."""
     cascade, structure = build(case, CALIBRATED)
-    aero = tables.setdefault(cascade, RotorAero(cascade, 12))
+    dofs = 1 if bending is None else 2
+    if bending is not None:
+        structure = BendingTorsionStructure.from_torsion(structure, *bending)
+    aero = tables.setdefault((cascade, dofs), RotorAero(cascade, 12, dofs=dofs))
+    n = structure.n_dofs
     t0 = time.perf_counter()
     sim = Simulator(structure, aero, k_ref, 0.05, workers=2)
     modes, model = sim.modes, sim.model
@@ -49,9 +65,11 @@ def verify(case, k_ref, tables):
     km = k_method(structure, aero, k_ref)
     j = match_modes(modes.p, modes.shapes, exact.p, exact.shapes)
     jk = match_modes(modes.p, modes.shapes, km.p, km.shapes)
-    sim.reset(pluck(12, 0, 0.01))
-    angle = np.concatenate([[sim.output()[:12]], sim.step(8000).angle])
-    basis = ModalBasis.travelling_waves(12, model.period)
+    h0 = None if bending is None else 0.01 * float(np.sqrt(structure.inertia[0]
+                                                           / structure.dof_mass[0]))
+    sim.reset(pluck(12, 0, 0.01, bending=h0))
+    angle = np.concatenate([[sim.output()[:n]], sim.step(8000).positions])
+    basis = ModalBasis.travelling_waves(12, model.period, dofs)
     band = mode_band(structure)            # what `detune-sim run` identifies with
     ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref, basis, band=band)}
     # convergence of the identification in its model order (extra poles beyond the structural)
@@ -78,11 +96,14 @@ def verify(case, k_ref, tables):
                      "exact_method": exact.methods[e],
                      "d_pk": exact.p_pk[e].real, "nu_pk": exact.p_pk[e].imag,
                      "d_k_method": km.p[jk[i]].real, "nu_k_method": km.p[jk[i]].imag,
-                     "d_identified": ident[lab].damping, "nu_identified": ident[lab].frequency})
+                     "d_identified": ident[lab].damping, "nu_identified": ident[lab].frequency,
+                     **({} if bending is None else
+                        {"bending_share": float(exact.bending_share[e])})})
     least = max(rows, key=lambda r: r["d_exact"])
     conv = [r for r in rows if r["exact_converged"]]
     out = {
         "case": case, "k_ref": k_ref, "n_states": model.n_states,
+        **({} if bending is None else {"bending": {"f_h": bending[0], "x_alpha": bending[1]}}),
         "mode_selection": modes.selection,
         "poles_per_group": [g.n_poles for g in sim.fit.groups],
         "fit_max_error": sim.fit.max_error, "fit_held_out_error": sim.fit.held_out_error,
@@ -114,30 +135,40 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="1,2,3,4,5")
     ap.add_argument("--k", default="0.9,0.95,1.0,1.05,1.1,1.15,1.2")
+    ap.add_argument("--bending", default=None, metavar="F_H,X_ALPHA",
+                    help="add a bending mode omega_h / omega_0 = F_H with x_alpha = X_ALPHA")
     args = ap.parse_args(argv)
+    bending = None if args.bending is None else tuple(float(x) for x in args.bending.split(","))
+    results_path = RESULTS if bending is None else RESULTS_BENDING
+    accept_k = ACCEPTANCE_K if bending is None else ACCEPTANCE_K_BENDING
     tables, results = {}, []
     for case in (int(c) for c in args.cases.split(",")):
         for k_ref in (float(k) for k in args.k.split(",")):
-            r = verify(case, k_ref, tables)
+            r = verify(case, k_ref, tables, bending)
             results.append(r)
             print(f"case {case} k_ref {k_ref}: {r['n_states']} states, max |dd| {r['max_dd_converged']:.1e}"
                   f" |dnu| {r['max_dnu_converged']:.1e}, least {r['least_d_model']:+.3e} vs exact "
                   f"{r['least_d_exact']:+.3e} (p-k {r['least_d_pk']:+.3e}), ident "
                   f"{r['max_dd_identified_vs_model']:.1e}, unconverged {r['unconverged']}, "
                   f"max Re aero {r['max_re_nonstructural']:+.1e}, {r['seconds']:.0f} s", flush=True)
-    RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps({"command": f"{COMMAND} --cases {args.cases} --k {args.k}",
-                                   "identify_extra_order": DECAY_EXTRA_ORDER,
-                                   "identify_columns": DECAY_HANKEL_COLUMNS,
-                                   "rounding": ROUNDING,
-                                   "acceptance_k": list(ACCEPTANCE_K),
-                                   "results": results}, indent=1, default=float))
+    extra = "" if bending is None else f" --bending {args.bending}"
+    command = f"{COMMAND}{extra} --cases {args.cases} --k {args.k}"
+    results_path.parent.mkdir(exist_ok=True)
+    results_path.write_text(json.dumps({"command": command,
+                                        "identify_extra_order": DECAY_EXTRA_ORDER,
+                                        "identify_columns": DECAY_HANKEL_COLUMNS,
+                                        "rounding": ROUNDING,
+                                        "acceptance_k": list(accept_k),
+                                        **({} if bending is None else
+                                           {"bending": {"f_h": bending[0],
+                                                        "x_alpha": bending[1]}}),
+                                        "results": results}, indent=1, default=float))
     ok = all(r["least_ok"] and r["verdict_ok"] and r["all_modes_ok"] and r["ident_ok"]
              and r["max_re_nonstructural"] < 0 for r in results
-             if any(abs(r["k_ref"] - k) < 1e-9 for k in ACCEPTANCE_K))
-    print(f"acceptance (k_ref {', '.join(map(str, ACCEPTANCE_K))}): "
-          f"{'met' if ok else 'NOT met'}; written {RESULTS}")
-    print(f"reproduce: {COMMAND} --cases {args.cases} --k {args.k}")
+             if any(abs(r["k_ref"] - k) < 1e-9 for k in accept_k))
+    print(f"acceptance (k_ref {', '.join(map(str, accept_k))}): "
+          f"{'met' if ok else 'NOT met'}; written {results_path}")
+    print(f"reproduce: {command}")
 
 
 if __name__ == "__main__":

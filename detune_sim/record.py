@@ -3,6 +3,8 @@
 Units: time ``tau`` nondimensional (U t / c); ``time_s`` seconds for the run's chord and speed;
 angles in rad (positive leading edge up); velocities in rad/s; moments in N m per metre span
 when chord/speed/density are given, else as C_M on 1/2 rho U^2 c^2 (``moment_unit`` says which).
+A bending-torsion run also has bending (h on the chord, positive +y), its rate (chords per s) and
+the lift (N per metre span, or C_L on 1/2 rho U^2 c: ``lift_unit``); None for torsion.
 """
 from dataclasses import dataclass, field
 
@@ -45,6 +47,10 @@ class SimulationRecord:
     root_locus: dict | None = None   # {"ibpa_deg": [...], "damping": [...], "frequency": [...]}
     mode_shapes: np.ndarray | None = None   # (n_blades, n_modes) angle shapes of modes_eig
     references: dict | None = None   # label -> frequency-domain dampings (run.references)
+    bending: np.ndarray | None = None           # (nt, n_blades) h/c (bending-torsion runs)
+    bending_velocity: np.ndarray | None = None  # (nt, n_blades) d(h/c)/dt, 1/s
+    lift: np.ndarray | None = None              # (nt, n_blades)
+    lift_unit: str | None = None
 
     @property
     def n_blades(self) -> int:

@@ -661,13 +661,15 @@ def solve_pair_phases(structure: RotorStructure, pair_matrices: Aero, k: float) 
 
 # --------------------------------------------------------------------------- groups of several degrees of freedom
 
-def dof_group_coefficients(aero_matrix, period: int, dofs: int = 1) -> np.ndarray:
+def dof_group_coefficients(aero_matrix, period: int, dofs: int = 1,
+                           check: bool = True) -> np.ndarray:
     """(..., M, D P, D P) group matrices G_q (cell phase beta_q = 2 pi q / M, M = N / P cells)
     of (..., D N, D N) matrices ordered motion-major (degree of freedom d of blade j at d N + j)
     that repeat every `period` blades: G_q[(d, p'), (e, p)] = sum_l A[d N + p', e N + P l + p]
     exp(i l beta_q), slots ordered d P + p.  For D = 1 this is traveling_wave_coefficients
     (P = 1) or pair_phase_coefficients (P = 2); E_q G_q = A E_q with E_q[d N + P m + p,
-    (d, p)] = exp(i m beta_q).  ValueError if the matrix does not repeat."""
+    (d, p)] = exp(i m beta_q).  ValueError if the matrix does not repeat (check=False: not
+    checked)."""
     a = np.asarray(aero_matrix, dtype=complex)
     nd = a.shape[-1]
     if a.shape[-2] != nd or nd % dofs:
@@ -682,6 +684,8 @@ def dof_group_coefficients(aero_matrix, period: int, dofs: int = 1) -> np.ndarra
     rows = rows.reshape(lead + (dofs, period, dofs, m, period))
     blocks = np.moveaxis(rows, -2, -5)                                        # (.., l, d, p', e, p)
     g = (m * np.fft.ifft(blocks, axis=-5)).reshape(lead + (m, dofs * period, dofs * period))
+    if not check:
+        return g
     dev = np.abs(dof_group_matrix(g, period, dofs) - a).max() if a.size else 0.0
     if dev > 1e-9 * max(1.0, np.abs(a).max()):
         raise ValueError(f"aero matrix does not repeat every {period} blade(s): max deviation "

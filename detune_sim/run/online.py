@@ -19,7 +19,8 @@ def mode_band(structure) -> tuple:
     """Frequency ratios omega / omega_0 the structural modes lie in: the blade frequency range
     widened as the fit band (timedomain.rfa.band_for); what identify_decay takes for a mode."""
     from ..timedomain import band_for
-    return band_for(structure.freq_ratio, 1.0)
+    from ..timedomain.plan import band_frequencies      # bending and torsion: both motions
+    return band_for(band_frequencies(structure), 1.0)
 
 
 def _identify_job(angle, dt, k_ref, period, method, expected, band=None):

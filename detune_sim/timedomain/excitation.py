@@ -18,30 +18,57 @@ EXCITATIONS = ("pluck", "wave", "random", "kick", "noise", "eo")   # what `detun
 
 @dataclass(frozen=True)
 class BladeState:
-    """Blade angles (rad) and rates (rad per unit tau), (N,) each; aerodynamic lags at rest."""
+    """Blade angles (rad) and rates (rad per unit tau), (N,) each; aerodynamic lags at rest.
+    bending, bending_rate: h on the chord and its rate per unit tau (N,) of a bending-torsion
+    rotor (None: at rest)."""
 
     angle: np.ndarray
     rate: np.ndarray
+    bending: np.ndarray | None = None
+    bending_rate: np.ndarray | None = None
 
     def __post_init__(self):
-        for name in ("angle", "rate"):
+        for name in ("angle", "rate", "bending", "bending_rate"):
+            if getattr(self, name) is None:
+                continue
             a = np.atleast_1d(np.asarray(getattr(self, name), dtype=float))
             if a.ndim != 1 or not np.all(np.isfinite(a)):
                 raise ValueError(f"initial {name} must be a finite 1-D array, got {a!r}")
             object.__setattr__(self, name, a)
-        if self.angle.size != self.rate.size:
-            raise ValueError(f"initial angle has {self.angle.size} blades, rate {self.rate.size}")
+        for name in ("rate", "bending", "bending_rate"):
+            value = getattr(self, name)
+            if value is not None and value.size != self.angle.size:
+                raise ValueError(f"initial angle has {self.angle.size} blades, {name} "
+                                 f"{value.size}")
 
     @property
     def n_blades(self) -> int:
         return self.angle.size
 
+    @property
+    def has_bending(self) -> bool:
+        return self.bending is not None or self.bending_rate is not None
 
-def pluck(n_blades: int, blade: int, amplitude: float) -> BladeState:
-    """Blade `blade` displaced by `amplitude` rad and released from rest (excites every wave)."""
+    @property
+    def bending_or_zero(self) -> np.ndarray:
+        return np.zeros(self.n_blades) if self.bending is None else self.bending
+
+    @property
+    def bending_rate_or_zero(self) -> np.ndarray:
+        return np.zeros(self.n_blades) if self.bending_rate is None else self.bending_rate
+
+
+def pluck(n_blades: int, blade: int, amplitude: float, bending: float | None = None) -> BladeState:
+    """Blade `blade` displaced by `amplitude` rad (and, for a bending-torsion rotor, by `bending`
+    h/c) and released from rest (excites every wave)."""
     angle = np.zeros(n_blades)
-    angle[blade_index(blade, n_blades)] = finite("amplitude", amplitude)
-    return BladeState(angle, np.zeros(n_blades))
+    j = blade_index(blade, n_blades)
+    angle[j] = finite("amplitude", amplitude)
+    if bending is None:
+        return BladeState(angle, np.zeros(n_blades))
+    h = np.zeros(n_blades)
+    h[j] = finite("bending", bending)
+    return BladeState(angle, np.zeros(n_blades), h)
 
 
 def travelling_wave(n_blades: int, sigma_deg: float, amplitude: float, k_ref: float) -> BladeState:

@@ -17,6 +17,10 @@ structure, k_ref, band, tolerance, the tables' file (geometry, flow, discretisat
 the source of the modules the plan runs (FINGERPRINT_SOURCES) and their constants as they are at
 the call, so a stored fit is only used for exactly the inputs, code and settings that made it.
 A cached plan builds the model without fitting (measured: bench/bench_setup.py).
+
+A bending-torsion structure (rotor.BendingTorsionStructure) is planned the same way on (2N, 2N)
+load matrices (aero.tables.RotorAero(dofs=2)): 2P x 2P groups, fitted in the mass-normalised
+scale (rfa ``weights``), on a band covering the uncoupled and the in-vacuo coupled frequencies.
 """
 import hashlib
 import json
@@ -55,14 +59,15 @@ def plan_model(aero, structure, k_ref: float, band=None, tol: float | None = Non
     crossing, fit it, and refit the groups whose model with `structure` is unstable in an
     aerodynamic eigenvalue.  The group period is 2 if the aerodynamics or the structure
     alternate, else 1."""
-    band = band_for(structure.freq_ratio, k_ref) if band is None else band
+    band = band_for(band_frequencies(structure), k_ref) if band is None else band
     k = sample_points(band)
-    a = _sample(aero, k, workers, structure.n_blades)
+    a = _sample(aero, k, workers, structure.n_dofs)
     path = _fit_path(aero, structure, k_ref, band, tol, k, a)
     fit = _load_fit(path)
     if fit is not None:
         return fit, build_state_space(structure, fit, k_ref)
-    period = aero_period(a)
+    dofs = structure.dofs
+    period = aero_period(a, dofs=dofs)
     if period == 1 and not structure.repeats(1) and structure.n_blades % 2 == 0 \
             and structure.repeats(2):
         period = 2
@@ -77,11 +82,12 @@ def plan_model(aero, structure, k_ref: float, band=None, tol: float | None = Non
             near = np.concatenate(near)
             lattice = k
             k = np.unique(np.round(np.concatenate([k, near[(near > k[0]) & (near < k[-1])]]), 12))
-            a = _sample(aero, k, workers, structure.n_blades)
+            a = _sample(aero, k, workers, structure.n_dofs)
             cluster = ~np.isin(k, lattice)
     skip = {}
     for _ in range(MAX_REFITS + 1):
-        fit = fit_rotor(k, a, period, crossings, tol, cluster=cluster, skip=skip)
+        fit = fit_rotor(k, a, period, crossings, tol, cluster=cluster, skip=skip, dofs=dofs,
+                        weights=fit_weights(structure, period))
         model = build_state_space(structure, fit, k_ref)
         bad = unstable_groups(model)
         if not bad:
@@ -138,7 +144,26 @@ def clear_fits(cache_dir) -> int:
     return clear_cache(cache_dir, FIT_FILES)
 
 
+def band_frequencies(structure) -> np.ndarray:
+    """omega / omega_0 the fit band must cover: the blade frequencies, and for bending and
+    torsion the uncoupled and in-vacuo coupled frequencies of both motions."""
+    if structure.dofs == 1:
+        return structure.freq_ratio
+    return np.concatenate([structure.dof_freq, structure.vacuum_frequencies()])
+
+
+def fit_weights(structure, period: int):
+    """None (torsion), or the uncoupled masses of a group's slots (bending and torsion: the
+    first cell's, (motion, blade) order) relative to their mean torsion inertia."""
+    if structure.dofs == 1:
+        return None
+    from ..stability import group_slots
+    slots = group_slots(structure.n_blades, period, structure.dofs)
+    return structure.dof_mass[slots] / structure.inertia.mean()
+
+
 def _sample(aero, k, workers, n_blades):
+    """(n_k, n, n) samples; n_blades: the matrix size (blades, or 2N degrees of freedom)."""
     if hasattr(aero, "many"):
         a = aero.many(k, workers)
     else:

@@ -38,12 +38,21 @@ damped mode 0.020 from its crossing (case 3, k_ref = 1.05, d = -0.016) was 4.2e-
 The number of free poles is raised (ORDERS) until the error on held-out samples (every other
 sample, the fit using the rest) is at most `tol` of max |G| over the rotor; the chosen order is
 then refitted on every sample.
+
+Bending and torsion (dofs = 2): A is the (2N, 2N) load matrix, motion-major, and each group G_q
+is 2P x 2P (2 x 2 per wave, 4 x 4 per pair phase; stability.dof_group_coefficients, slots
+ordered (motion, blade of the cell)).  The entries are fitted in the structure's mass-normalised
+scale, W^-1/2 G W^-1/2 with W the slots' uncoupled masses relative to the torsion inertia
+(``weights``): an error there moves the eigenvalues equally whichever entry it is in (the lift
+on the bending mass 4 mu would otherwise dominate the common-pole least squares and the error
+goal).
 """
 from dataclasses import dataclass
 import json
 
 import numpy as np
 
+from ..stability import dof_group_coefficients, dof_group_matrix
 from .vectfit import PoleResidueFit, vector_fit
 
 BAND_LOW, BAND_HIGH = 0.82, 1.18   # band edges on the lowest / highest blade frequency f k_ref
@@ -87,6 +96,7 @@ class RotorFit:
     groups: tuple             # GroupFit for q = 0 .. M // 2
     tol: float
     n_samples: int
+    dofs: int = 1             # 2: bending and torsion, (2N, 2N) load matrices
 
     @property
     def n_cells(self) -> int:
@@ -109,15 +119,16 @@ class RotorFit:
         return np.conj(self.groups[m - q].fit(np.conj(np.asarray(s, dtype=complex))))
 
     def __call__(self, s) -> np.ndarray:
-        """A(s) (..., N, N) rebuilt from the groups (s = i k on the imaginary axis)."""
+        """A(s) (..., N, N) ((..., 2N, 2N) for dofs 2) rebuilt from the groups (s = i k on the
+        imaginary axis)."""
         s = np.asarray(s, dtype=complex)
         g = np.stack([self.group(q, s) for q in range(self.n_cells)], axis=-3)
-        return matrix_from_groups(g, self.period)
+        return matrix_from_groups(g, self.period, self.dofs)
 
     def to_arrays(self) -> dict:
         """Every field as numpy arrays and one JSON string (for np.savez, no pickle)."""
         meta = {"n_blades": self.n_blades, "period": self.period, "band": list(self.band),
-                "tol": self.tol, "n_samples": self.n_samples,
+                "tol": self.tol, "n_samples": self.n_samples, "dofs": self.dofs,
                 "groups": [{"q": g.q, "beta_deg": g.beta_deg, "self_conjugate": g.self_conjugate,
                             "max_error": g.max_error, "held_out_error": g.held_out_error,
                             "needles": list(g.needles), "n_branch": g.n_branch}
@@ -139,10 +150,10 @@ class RotorFit:
                      g["max_error"], g["held_out_error"], tuple(g["needles"]), g["n_branch"])
             for i, g in enumerate(meta["groups"]))
         return cls(meta["n_blades"], meta["period"], tuple(meta["band"]), groups, meta["tol"],
-                   meta["n_samples"])
+                   meta["n_samples"], meta.get("dofs", 1))
 
     def as_json(self) -> dict:
-        return {"band": list(self.band), "period": self.period, "tol": self.tol,
+        return {"band": list(self.band), "period": self.period, "dofs": self.dofs, "tol": self.tol,
                 "n_samples": self.n_samples, "max_error": self.max_error,
                 "held_out_error": self.held_out_error,
                 "groups": [{"beta_deg": g.beta_deg, "poles": g.n_poles,
@@ -151,8 +162,11 @@ class RotorFit:
                             "needles": list(g.needles)} for g in self.groups]}
 
 
-def group_matrices(a, period: int) -> np.ndarray:
-    """(..., N, N) matrices repeating every `period` blades -> G_q (..., M, P, P)."""
+def group_matrices(a, period: int, dofs: int = 1) -> np.ndarray:
+    """(..., N, N) matrices repeating every `period` blades -> G_q (..., M, P, P); dofs 2:
+    (..., 2N, 2N) motion-major -> (..., M, 2P, 2P) (stability.dof_group_coefficients)."""
+    if dofs != 1:
+        return dof_group_coefficients(a, period, dofs, check=False)
     a = np.asarray(a, dtype=complex)
     n = a.shape[-1]
     if n % period:
@@ -163,8 +177,10 @@ def group_matrices(a, period: int) -> np.ndarray:
     return m * np.fft.ifft(blocks, axis=-3)
 
 
-def matrix_from_groups(g, period: int) -> np.ndarray:
-    """Inverse of group_matrices: G_q (..., M, P, P) -> (..., N, N)."""
+def matrix_from_groups(g, period: int, dofs: int = 1) -> np.ndarray:
+    """Inverse of group_matrices: G_q (..., M, P, P) -> (..., N, N) (dofs 2: 2P, 2N)."""
+    if dofs != 1:
+        return dof_group_matrix(g, period, dofs)
     g = np.asarray(g, dtype=complex)
     m = g.shape[-3]
     blocks = np.fft.fft(g, axis=-3) / m                      # B_d
@@ -188,7 +204,7 @@ def sample_points(band) -> np.ndarray:
 
 
 def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
-              orders=ORDERS, cluster=None, skip=None) -> RotorFit:
+              orders=ORDERS, cluster=None, skip=None, dofs: int = 1, weights=None) -> RotorFit:
     """Fit samples a[i] = A(k[i]) (n_k, N, N), k > 0 increasing, repeating every `period` blades.
 
     crossings: (k, beta_deg) or (k, beta_deg, lean) where a group phase sits on an acoustic
@@ -202,6 +218,8 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
     cluster: (n_k,) bool, the samples added about resolved crossings (plan.fit_aero); a group fits
     only those about its own cuts, so the other groups' fits are those of the lattice alone
     (another group's cluster once gave a group without crossings an unstable coupled pole).
+    dofs: 2 for (n_k, 2N, 2N) bending-torsion load matrices (groups 2P x 2P); weights: (2P,)
+    relative uncoupled masses of a group's slots: the fit is of W^-1/2 G W^-1/2 (default 1).
     """
     k = np.asarray(k, dtype=float)
     a = np.asarray(a, dtype=complex)
@@ -217,8 +235,13 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
     if cluster.shape != k.shape:
         raise ValueError(f"cluster must be a ({k.size},) mask, got {cluster.shape}")
     extra = np.concatenate([cluster, cluster[::-1]])         # on both sides of the band
-    g = group_matrices(a, period)                            # (n_k, M, P, P)
+    g = group_matrices(a, period, dofs)                      # (n_k, M, P, P)
     m = g.shape[1]
+    root = None if weights is None else np.sqrt(np.asarray(weights, dtype=float))
+    if root is not None:
+        if root.shape != (g.shape[-1],):
+            raise ValueError(f"weights must have {g.shape[-1]} values, got {root.shape}")
+        g = g / np.outer(root, root)
     scale = np.abs(g).max()
     kk = np.concatenate([k, -k[::-1]])
     s = 1j * kk
@@ -239,9 +262,16 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
         fixed = np.concatenate([branch_poles(kc, lean) for kc, lean in cuts if lean]
                                or [np.zeros(0)])
         mine = tuple(n for n in orders if n not in (skip or {}).get(q, ()))
-        groups.append(_fit_group(q, beta, mirror == q, s, h, keep, scale, tol, mine or orders,
-                                 tuple(kc for kc, _ in cuts), fixed))
-    return RotorFit(a.shape[1], period, (float(k[0]), float(k[-1])), tuple(groups), tol, k.size)
+        gf = _fit_group(q, beta, mirror == q, s, h, keep, scale, tol, mine or orders,
+                        tuple(kc for kc, _ in cuts), fixed)
+        if root is not None:          # back to the loads' own scale
+            f, w = gf.fit, np.outer(root, root)
+            gf = GroupFit(gf.q, gf.beta_deg, gf.self_conjugate,
+                          PoleResidueFit(f.poles, f.residues * w, f.const * w, f.linear * w),
+                          gf.max_error, gf.held_out_error, gf.needles, gf.n_branch)
+        groups.append(gf)
+    return RotorFit(a.shape[1] // dofs, period, (float(k[0]), float(k[-1])), tuple(groups), tol,
+                    k.size, dofs)
 
 
 def branch_poles(k_cr: float, lean: int = 1) -> np.ndarray:
@@ -280,8 +310,14 @@ def _error(f, s, h, scale) -> float:
     return float(np.abs(f(s) - h).max() / scale) if s.size else 0.0
 
 
-def aero_period(a, rtol: float = 1e-9) -> int:
-    """1 if the (…, N, N) samples are circulant, else 2 (block-circulant with 2 x 2 blocks)."""
+def aero_period(a, rtol: float = 1e-9, dofs: int = 1) -> int:
+    """1 if the (…, N, N) samples are circulant, else 2 (block-circulant with 2 x 2 blocks);
+    dofs 2: each N x N block of the (…, 2N, 2N) motion-major load matrices."""
     a = np.asarray(a, dtype=complex)
+    if dofs != 1:
+        n = a.shape[-1] // dofs
+        a = a.reshape(a.shape[:-2] + (dofs, n, dofs, n))
+        shifted = np.roll(np.roll(a, 1, axis=-1), 1, axis=-3)
+        return 1 if np.allclose(shifted, a, rtol=0, atol=rtol * np.abs(a).max()) else 2
     shifted = np.roll(np.roll(a, 1, axis=-1), 1, axis=-2)
     return 1 if np.allclose(shifted, a, rtol=0, atol=rtol * np.abs(a).max()) else 2

@@ -5,12 +5,18 @@ moments C_M on 1/2 rho U^2 c^2.  For a chord c (m) and speed U (m/s): t = tau c 
 rates times U / c give rad/s, omega_0 = k_ref U / c rad/s, and moments times 1/2 rho U^2 c^2
 give N m per metre span (with a density).  The default Scales (c = 1 m, U = 1 m/s) make seconds
 equal tau units.
+
+Bending and torsion (rotor.BendingTorsionStructure): the state holds h (on the chord) and alpha
+of every blade; StateBlock and SimulationRecord carry them apart (angle / velocity / moment for
+torsion as before, bending / bending_velocity / lift for h, h' and C_L on 1/2 rho U^2 c).
+Kicks and the engine-order forcing act on the moment (``motion="plunge"``: a kick of lift);
+white noise drives every degree of freedom, lift and moment alike.
 """
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..conventions import Scales
+from ..conventions import Scales, check_motion
 from ..record import SimulationRecord
 from ..rotor import RotorStructure
 from ..checks import blade_index, finite, positive
@@ -33,7 +39,7 @@ class _DenseStepper:
         self.dt = self.stepper.dt
 
     def initial_state(self, angle, rate):
-        n = self.model.n_blades
+        n = self.model.n_dofs
         x = np.zeros(self.model.n_states)
         x[:n], x[n:2 * n] = angle, rate
         return x
@@ -51,12 +57,30 @@ class _DenseStepper:
 @dataclass(frozen=True)
 class StateBlock:
     """Samples at the end of each step: tau (n,); angle rad, velocity rad per unit tau and
-    aerodynamic moment C_M (n, N)."""
+    aerodynamic moment C_M (n, N); for bending and torsion also bending h/c, its rate per unit
+    tau and the aerodynamic lift C_L (n, N) (None for torsion)."""
 
     tau: np.ndarray
     angle: np.ndarray
     velocity: np.ndarray
     moment: np.ndarray
+    bending: np.ndarray | None = None
+    bending_velocity: np.ndarray | None = None
+    lift: np.ndarray | None = None
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, N) angles, or (n, 2N) (h, alpha) for bending and torsion (what identify takes)."""
+        return self.angle if self.bending is None else np.concatenate([self.bending, self.angle],
+                                                                      axis=1)
+
+
+def _block(tau, y, n, dofs) -> StateBlock:
+    """StateBlock of outputs y (n_t, 3 n dofs): positions, rates, loads (motion-major)."""
+    if dofs == 1:
+        return StateBlock(tau, y[:, :n], y[:, n:2 * n], y[:, 2 * n:])
+    h, a, hv, av, cl, cm = (y[:, i * n:(i + 1) * n] for i in range(6))
+    return StateBlock(tau, a, av, cm, h, hv, cl)
 
 
 class Simulator:
@@ -75,7 +99,8 @@ class Simulator:
     def __init__(self, structure: RotorStructure, aero, k_ref: float, dt_tau: float, band=None,
                  forcing: EngineOrderForcing | None = None, seed=None, workers: int = 1,
                  stepper: str = "auto"):
-        kappa = structure.freq_ratio * positive("k_ref", k_ref)
+        kappa = (structure.freq_ratio if structure.dofs == 1 else structure.dof_freq) \
+            * positive("k_ref", k_ref)
         if isinstance(aero, RotorFit):
             self.fit, model = aero, None
         else:                              # the planner's model, built (and checked) once
@@ -109,6 +134,10 @@ class Simulator:
         return self.model.n_blades
 
     @property
+    def dofs(self) -> int:
+        return self.model.dofs
+
+    @property
     def dt_tau(self) -> float:
         return self.stepper.dt
 
@@ -125,14 +154,36 @@ class Simulator:
                 raise ValueError(f"initial_state has {initial_state.n_blades} blades, "
                                  f"the rotor {n}")
             angle, rate = initial_state.angle, initial_state.rate
+            if self.dofs == 1 and initial_state.has_bending:
+                raise ValueError("initial_state has bending, the rotor is torsion-only")
+        if self.dofs != 1:
+            h = np.zeros(n) if initial_state is None else initial_state.bending_or_zero
+            hr = np.zeros(n) if initial_state is None else initial_state.bending_rate_or_zero
+            angle, rate = np.concatenate([h, angle]), np.concatenate([hr, rate])
         self.state = self.stepper.initial_state(angle, rate)
         self.steps = 0
 
-    def kick(self, blade: int, amplitude: float) -> None:
-        """Impulsive moment int C_M dtau = amplitude on `blade`, now."""
-        impulse = np.zeros(self.n_blades)
-        impulse[blade_index(blade, self.n_blades)] = finite("kick amplitude", amplitude)
+    def kick(self, blade: int, amplitude: float, motion: str = "pitch") -> None:
+        """Impulsive moment int C_M dtau = amplitude on `blade`, now (motion 'plunge': a lift
+        impulse int C_L dtau on a bending-torsion rotor)."""
+        impulse = np.zeros(self.n_blades * self.dofs)
+        j = blade_index(blade, self.n_blades)
+        if check_motion(motion) == "pitch" and self.dofs != 1:
+            j += self.n_blades
+        elif motion == "plunge" and self.dofs == 1:
+            raise ValueError("a plunge kick needs a bending-torsion rotor")
+        impulse[j] = finite("kick amplitude", amplitude)
         self.state = self.state + self.stepper.impulse(impulse)
+
+    def _inputs(self, u_moment, noise):
+        """Blade moments (n_steps, N) and white noise (n_steps, N dofs) as model inputs."""
+        if self.dofs == 1:
+            return u_moment if noise is None else (noise if u_moment is None else u_moment + noise)
+        n_steps = (u_moment if u_moment is not None else noise).shape[0]
+        u = np.zeros((n_steps, self.dofs * self.n_blades)) if noise is None else noise
+        if u_moment is not None:
+            u[:, self.n_blades:] += u_moment
+        return u
 
     def step(self, n_steps: int, noise_intensity: float = 0.0,
              rng: np.random.Generator | None = None) -> StateBlock:
@@ -142,20 +193,22 @@ class Simulator:
         if int(n_steps) != n_steps or n_steps < 1:
             raise ValueError(f"n_steps must be an integer >= 1, got {n_steps}")
         n_steps, n, dt = int(n_steps), self.n_blades, self.dt_tau
-        u = None
+        u = w = None
         if self.forcing is not None:
             mid = (self.steps + np.arange(n_steps) + 0.5) * dt
             u = self.forcing.moment(mid, n, self.model.k_ref)
         if noise_intensity:
-            w = white_noise(rng or self.rng, n_steps, n, noise_intensity, dt)
-            u = w if u is None else u + w
+            w = white_noise(rng or self.rng, n_steps, n * self.dofs, noise_intensity, dt)
+        if u is not None or w is not None:
+            u = self._inputs(u, w)
         y, self.state = self.stepper.run(self.state, u, n_steps)
         tau = (self.steps + np.arange(1, n_steps + 1)) * dt
         self.steps += n_steps
-        return StateBlock(tau, y[:, :n], y[:, n:2 * n], y[:, 2 * n:])
+        return _block(tau, y, n, self.dofs)
 
     def output(self) -> np.ndarray:
-        """Angle, rate and aerodynamic moment now (3N,), without external moments."""
+        """Angle, rate and aerodynamic moment now (3N,), without external moments (bending and
+        torsion: (6N,) positions (h, alpha), rates, loads (C_L, C_M))."""
         return self.stepper.output(self.state)
 
     def eigen_modes(self) -> list:
@@ -196,23 +249,33 @@ def simulate(structure: RotorStructure, aero, k_ref: float, dt_tau: float, durat
             sim.kick(k.blade, k.amplitude)
     n = sim.n_blades
     tau = np.concatenate([[0.0]] + [b.tau for b in blocks])
-    angle, velocity, moment = (np.concatenate([first[None, i * n:(i + 1) * n]]
-                                              + [getattr(b, f) for b in blocks])
-                               for i, f in enumerate(("angle", "velocity", "moment")))
+    first = _block(np.zeros(1), first[None], n, sim.dofs)
+    fields = ("angle", "velocity", "moment") + (("bending", "bending_velocity", "lift")
+                                                if sim.dofs != 1 else ())
+    series = {f: np.concatenate([getattr(first, f)] + [getattr(b, f) for b in blocks])
+              for f in fields}
+    angle, velocity, moment = series["angle"], series["velocity"], series["moment"]
     to_s = scales.seconds_per_tau
     params = {
         "k_ref": float(k_ref), "dt_tau": sim.dt_tau, "duration_tau": n_steps * sim.dt_tau,
         "omega_0_rad_s": float(k_ref) / to_s, "period": sim.model.period,
         "fit": {**sim.fit.as_json(), "n_states": sim.model.n_states},
         "structure": structure.as_dict(),
-        "initial": None if initial is None else {"angle": initial.angle.tolist(),
-                                                  "rate": initial.rate.tolist()},
+        "initial": None if initial is None else {
+            "angle": initial.angle.tolist(), "rate": initial.rate.tolist(),
+            **({"bending": initial.bending_or_zero.tolist(),
+                "bending_rate": initial.bending_rate_or_zero.tolist()}
+               if initial.has_bending else {})},
         "kicks": [asdict(k) for k in kicks], "noise_intensity": float(noise_intensity),
         "forcing": None if forcing is None else asdict(forcing), "seed": seed,
         "scales": asdict(scales), "seconds_per_tau": to_s,
         "structural_damping": "equivalent viscous 2 g kappa alpha' (exact at the blade frequency)",
     }
+    extra = {}
+    if sim.dofs != 1:
+        extra = {"bending": series["bending"], "bending_velocity": series["bending_velocity"] / to_s,
+                 "lift": series["lift"] * scales.lift_factor, "lift_unit": scales.lift_unit}
     return SimulationRecord(time_s=tau * to_s, tau=tau, angle=angle, velocity=velocity / to_s,
                             moment=moment * scales.moment_factor, moment_unit=scales.moment_unit,
                             params=params, modes_eig=sim.eigen_modes(),
-                            mode_shapes=sim.modes.shapes)
+                            mode_shapes=sim.modes.shapes, **extra)

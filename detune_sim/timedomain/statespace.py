@@ -21,6 +21,16 @@ feedthrough.  An eigenvalue s (1/tau) gives eq. (8) as p = s / k_ref = d + i nu.
 Blocks.  When the structure repeats every P blades too, the real cell-phase basis U (orthonormal:
 E_q / sqrt(M) for self-mirrored q, sqrt 2 Re and Im of it otherwise) makes the model block
 diagonal, one block per representative group: ``blocks`` returns them for the block stepper.
+
+Bending and torsion (rotor.BendingTorsionStructure; q = (h_0 .. h_(N-1), alpha_0 ..
+alpha_(N-1)), h on the chord): per blade the typical section (rotor.py),
+
+    M_s q'' + diag(m 2 g kappa) q' + diag(m kappa^2) q = (8/pi) ([C_L; C_M]_aero + u),
+
+m = (4 mu, mu r_alpha^2), kappa = f k_ref of each uncoupled frequency, u external lift and moment
+on the same normalisations; the groups are 2P x 2P (rfa) with E_q[d N + P m + p, (d, p)] =
+exp(i m beta_q), and the state is x = [q (2N), q' (2N), Re w, Im w]; outputs positions (h/c,
+rad), rates and loads [C_L; C_M] (6N).  The cell-phase basis is that of the blades for each motion.
 """
 from dataclasses import dataclass
 
@@ -29,7 +39,7 @@ import numpy as np
 from ..checks import positive
 from ..identify import label_modes
 from ..record import ModeEstimate
-from ..rotor import RotorStructure
+from ..rotor import RotorStructure, Structure
 from ..stability import AERO_FACTOR
 from .rfa import RotorFit
 
@@ -90,10 +100,16 @@ class StateSpaceModel:
     group_states: tuple = ()      # per group: indices of its aerodynamic states in x
     group_of: np.ndarray | None = None
     seeds: np.ndarray | None = None   # the structural roots s of the model (structural_roots)
+    dofs: int = 1                 # 2: bending and torsion (positions (h, alpha), 2N)
 
     @property
     def n_states(self) -> int:
         return self.a.shape[0]
+
+    @property
+    def n_dofs(self) -> int:
+        """Positions in x (and inputs): N, or 2N for bending and torsion."""
+        return self.dofs * self.n_blades
 
     def _once(self, name, build):
         """build() the first time, the same object after (the model is immutable)."""
@@ -108,7 +124,7 @@ class StateSpaceModel:
     def _blocks(self) -> list:
         if self.basis is None:
             raise ValueError("the structure does not repeat with the aerodynamics: no block form")
-        n = self.n_blades
+        n = self.n_dofs
         u = self.basis
         dim = self.n_states
         s = np.eye(dim)
@@ -142,7 +158,7 @@ class StateSpaceModel:
         return self._once("_modes", self._modes)
 
     def _modes(self) -> "Modes":
-        n = self.n_blades
+        n = self.n_dofs
         if self.basis is not None:
             parts = [(blk.a, blk.b, blk.c[:blk.coords.size], self.basis[:, blk.coords])
                      for blk in self.blocks()]
@@ -156,7 +172,7 @@ class StateSpaceModel:
                      np.concatenate([u @ f[1] for (*_, u), f in zip(parts, found)], axis=1))
         s, shapes = found
         shapes = shapes / np.linalg.norm(shapes, axis=0)
-        labels, order = label_modes(shapes, s.imag, self.period)
+        labels, order = label_modes(shapes, s.imag, self.period, self.dofs)
         return Modes(s[order], shapes[:, order], [labels[i] for i in order], self.k_ref,
                      selection)
 
@@ -217,12 +233,20 @@ def structural_roots(structure: RotorStructure, fit: RotorFit, k_ref: float):
     iteration does not converge."""
     from ..stability import k_method, p_k_method     # analyses at real k: one floor below
 
-    inertia = structure.inertia
-    kappa = structure.freq_ratio * k_ref
-    damp = 2 * structure.damping * kappa
+    if structure.dofs == 1:
+        inertia = structure.inertia
+        kappa = structure.freq_ratio * k_ref
+        damp = 2 * structure.damping * kappa
 
-    def z(x):
-        return np.diag(inertia * (x * x + damp * x + kappa ** 2)) - AERO_FACTOR * fit(x)
+        def z(x):
+            return np.diag(inertia * (x * x + damp * x + kappa ** 2)) - AERO_FACTOR * fit(x)
+    else:                   # M_s s^2 + diag(m (2 g kappa s + kappa^2)) - (8/pi) A_fit(s)
+        mass, m = structure.mass_matrix(), structure.dof_mass
+        kappa = structure.dof_freq * k_ref
+        damp = 2 * structure.dof_damping * kappa
+
+        def z(x):
+            return mass * (x * x) + np.diag(m * (damp * x + kappa ** 2)) - AERO_FACTOR * fit(x)
 
     axis = (lambda k: fit(1j * k))
     try:
@@ -259,11 +283,15 @@ def _structural(a, b, c_angle, count):
     return s[pick], c_angle @ v[:, pick]
 
 
-def cell_basis(n_blades: int, period: int):
+def cell_basis(n_blades: int, period: int, dofs: int = 1):
     """Real orthonormal cell-phase basis U (N, N) and the representative group of each column.
 
     Columns for group q (beta_q = 2 pi q / M): the P columns E_q[:, p] / sqrt(M) if q is its own
-    mirror, else sqrt(2/M) Re E_q[:, p] and sqrt(2/M) Im E_q[:, p]."""
+    mirror, else sqrt(2/M) Re E_q[:, p] and sqrt(2/M) Im E_q[:, p].  dofs 2: the blades' basis
+    for each motion, (2N, 2N) block diagonal (motion-major)."""
+    if dofs != 1:
+        u, group = cell_basis(n_blades, period)
+        return np.kron(np.eye(dofs), u), np.tile(group, dofs)
     m = n_blades // period
     cells = np.arange(n_blades) // period
     slot = np.arange(n_blades) % period
@@ -282,29 +310,37 @@ def cell_basis(n_blades: int, period: int):
     return np.array(cols).T, np.array(group)
 
 
-def build_state_space(structure: RotorStructure, fit: RotorFit, k_ref: float) -> StateSpaceModel:
-    """Assemble the real model for a structure, a RotorFit with the same blade count, k_ref > 0."""
-    n = structure.n_blades
-    if fit.n_blades != n:
-        raise ValueError(f"aerodynamic fit has {fit.n_blades} blades, structure has {n}")
+def build_state_space(structure: Structure, fit: RotorFit, k_ref: float) -> StateSpaceModel:
+    """Assemble the real model for a structure, a RotorFit with the same blade count (and
+    degrees of freedom per blade), k_ref > 0."""
+    if fit.n_blades != structure.n_blades:
+        raise ValueError(f"aerodynamic fit has {fit.n_blades} blades, structure has "
+                         f"{structure.n_blades}")
+    if fit.dofs != structure.dofs:
+        raise ValueError(f"aerodynamic fit has {fit.dofs} degree(s) of freedom per blade, the "
+                         f"structure {structure.dofs}")
     k_ref = positive("k_ref", k_ref)
+    dofs, nb = structure.dofs, structure.n_blades
+    n = structure.n_dofs
     period, m = fit.period, fit.n_cells
     inertia = structure.inertia
     kappa = structure.freq_ratio * k_ref
-    cells = np.arange(n) // period
-    slot = np.arange(n) % period
+    blade = np.arange(n) % nb
+    cells = blade // period
+    slot = (np.arange(n) // nb) * period + blade % period
+    width = dofs * period
     aero_const = np.zeros((n, n))
     aero_rate = np.zeros((n, n))
     dyn, inp, out = [], [], []                  # per group: (A_w, B_w from alpha, C_w to moment)
     for gf in fit.groups:
         q, f = gf.q, gf.fit
-        e = np.where(slot[:, None] == np.arange(period)[None, :],
+        e = np.where(slot[:, None] == np.arange(width)[None, :],
                      np.exp(2j * np.pi * q * cells / m)[:, None], 0.0)      # E_q (N, P)
-        t = (period / n) * e.conj().T                                      # a_q = T alpha
+        t = (period / nb) * e.conj().T                                     # a_q = T alpha
         c_q = 1.0 if gf.self_conjugate else 2.0
         aero_const += c_q * (e @ f.const @ t).real
         aero_rate += c_q * (e @ f.linear @ t).real
-        lam = np.repeat(f.poles, period)                                   # (n_w,)
+        lam = np.repeat(f.poles, width)                                    # (n_w,)
         b_w = np.tile(t, (f.n_poles, 1))                                   # (n_w, N)
         c_w = c_q * e @ np.concatenate(list(f.residues), axis=1)           # (N, n_w)
         a_w = np.block([[np.diag(lam.real), -np.diag(lam.imag)],
@@ -328,13 +364,23 @@ def build_state_space(structure: RotorStructure, fit: RotorFit, k_ref: float) ->
         moment[:, sl] = c_w
         groups.append(np.arange(sl.start, sl.stop))
         at = sl.stop
-    a[n:2 * n] = inv[:, None] * moment
-    a[n:2 * n, :n] -= np.diag(kappa ** 2)
-    a[n:2 * n, n:2 * n] -= np.diag(2 * structure.damping * kappa)
     b = np.zeros((dim, n))
-    b[n:2 * n] = np.diag(inv)
+    if dofs == 1:
+        a[n:2 * n] = inv[:, None] * moment
+        a[n:2 * n, :n] -= np.diag(kappa ** 2)
+        a[n:2 * n, n:2 * n] -= np.diag(2 * structure.damping * kappa)
+        b[n:2 * n] = np.diag(inv)
+    else:               # q'' = M_s^-1 ((8/pi)(loads + u) - diag(m kappa^2) q - diag(2 g m kappa) q')
+        m_inv = np.linalg.inv(structure.mass_matrix())
+        um = structure.dof_mass
+        kap = structure.dof_freq * k_ref
+        a[n:2 * n] = AERO_FACTOR * (m_inv @ moment)
+        a[n:2 * n, :n] -= m_inv * (um * kap ** 2)[None, :]
+        a[n:2 * n, n:2 * n] -= m_inv * (2 * structure.dof_damping * um * kap)[None, :]
+        b[n:2 * n] = AERO_FACTOR * m_inv
     c = np.concatenate([np.eye(2 * n, dim), moment])
     d = np.zeros((3 * n, n))
-    basis, group_of = cell_basis(n, period) if structure.repeats(period) else (None, None)
-    return StateSpaceModel(a, b, c, d, n, k_ref, period, basis, tuple(groups), group_of,
-                           structural_roots(structure, fit, k_ref))
+    basis, group_of = (cell_basis(nb, period, dofs) if structure.repeats(period)
+                       else (None, None))
+    return StateSpaceModel(a, b, c, d, nb, k_ref, period, basis, tuple(groups), group_of,
+                           structural_roots(structure, fit, k_ref), dofs)
