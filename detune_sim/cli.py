@@ -830,11 +830,12 @@ def _print_stability(report):
           "time-domain model converges to ('?': not converged)")
     for p in (report.points if report.sweep is None else ()):
         print(f"k = {p.k_ref:g}")
-        print(f"{'mode':14} {'d (exact)':>11} {'d (p-k)':>11} {'d (k-meth.)':>11} "
+        width = max([14] + [len(m.label) for m in p.modes])    # bending-torsion labels are longer
+        print(f"{'mode':{width}} {'d (exact)':>11} {'d (p-k)':>11} {'d (k-meth.)':>11} "
               f"{'nu (exact)':>10}")
         for m in p.modes:
             flag = " " if m.exact_converged else "?"
-            print(f"{m.label:14} {m.damping_exact:+11.3e}{flag}{m.damping_pk:+11.3e} "
+            print(f"{m.label:{width}} {m.damping_exact:+11.3e}{flag}{m.damping_pk:+11.3e} "
                   f"{m.damping_k_method:+11.3e} {m.frequency_exact:10.5f}")
     s = report.sweep
     if s is not None:

@@ -120,14 +120,3 @@ class Scales:
         if self.density_kg_m3 is None:
             return 1.0
         return 0.5 * self.density_kg_m3 * self.speed_m_s ** 2 * self.chord_m ** 2
-
-    @property
-    def lift_unit(self) -> str:
-        return "C_L" if self.density_kg_m3 is None else "N/m"
-
-    @property
-    def lift_factor(self) -> float:
-        """C_L times this gives N per metre span (1/2 rho U^2 c), else 1."""
-        if self.density_kg_m3 is None:
-            return 1.0
-        return 0.5 * self.density_kg_m3 * self.speed_m_s ** 2 * self.chord_m

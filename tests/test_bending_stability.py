@@ -232,3 +232,26 @@ def test_unstable_intervals_run_on_the_two_degree_of_freedom_problem():
     for c in iv.crossings:
         assert abs(k_method(st, aero, c.k).damping.max()) < 1e-10
     assert iv.max_mode.bending_share is not None
+
+
+def test_stability_report_of_a_bending_torsion_rotor():
+    """analyses.stability: the three methods on the 2N x 2N problem, modes labelled by group,
+    rank and participation; a torsion rotor's JSON has no bending_share."""
+    from detune_sim.analyses import stability
+    rotor = Rotor.paper(1)
+    bt_rotor = rotor.replace(structure=bt(rotor.structure, 0.7, 0.1))
+    tables = RotorAero(rotor.cascade, N, FAST, cache_dir=None, dofs=2)
+    report = stability(bt_rotor, 1.0, tables=tables, workers=1)
+    point = report.points[0]
+    assert len(point.modes) == 2 * N
+    labels = [m.label for m in point.modes]
+    assert sum("(bending" in lab for lab in labels) == N == sum("(torsion" in lab for lab in labels)
+    assert all(m.exact_converged for m in point.modes)
+    least = point.least_stable
+    assert least.damping_exact == max(m.damping_exact for m in point.modes)
+    assert abs(least.damping_exact - least.damping_pk) < 0.1 * abs(least.damping_exact) + 1e-5
+    js = report.as_json()
+    assert "bending_share" in js["points"][0]["modes"][0]
+    torsion = stability(rotor, 1.0, tables=RotorAero(rotor.cascade, N, FAST, cache_dir=None),
+                        workers=1).as_json()
+    assert "bending_share" not in torsion["points"][0]["modes"][0]

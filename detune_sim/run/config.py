@@ -50,6 +50,10 @@ class RunConfig:
     def __post_init__(self):
         if not isinstance(self.rotor, Rotor):
             raise TypeError(f"rotor must be a detune_sim Rotor, got {type(self.rotor).__name__}")
+        if self.rotor.dofs != 1:       # the streaming run, its sinks and the node: torsion only
+            raise ValueError("a bending-torsion rotor (model = \"bending-torsion\") is not yet "
+                             "supported by run: use `detune-sim stability`, or "
+                             "detune_sim.timedomain.simulate and identify for its time domain")
         if self.excitation not in EXCITATIONS:
             raise ValueError(f"excitation must be one of {', '.join(EXCITATIONS)}, "
                              f"got {self.excitation!r}")
