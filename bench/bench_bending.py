@@ -16,7 +16,7 @@ the ratios bending / torsion from the same run; plus the 2-DOF table cost per k 
 CascadeSolver.motions solve per phase) against the torsion table's.  Writes
 bench/results/bending_cost.json.
 
-    .venv/bin/python -m bench.bench_bending [--repeats 5]
+    .venv/bin/python -m bench.bench_bending [--repeats 3]
 """
 import argparse
 import json
@@ -83,7 +83,7 @@ def _child(script, *args):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cases", default="1,5")
     args = ap.parse_args(argv)
     load = os.getloadavg()

@@ -8,12 +8,16 @@ kept, the bending frequencies are tuned), centre of gravity x_alpha b aft of the
 g_h = 0, the same mu and r_alpha.  For each case, F_H in FREQS and x_alpha in X_ALPHAS, and for
 the torsion-only rotor (today's model):
 
-* p-k (stability.p_k_method, 2N x 2N) on k_ref = K_MIN..K_MAX in steps of DK: the least-stable
+* p-k (stability.p_k_method, 2N x 2N; under-relaxed where the plain iteration cycles next
+  to a cusp) on k_ref = K_MIN..K_MAX in steps of DK: the least-stable
   damping d(k_ref), its largest value d_max (the smallest margin; where, and the mode's label
   and participation), d at the design point k_ref = 1, the unstable intervals (edges linearly
   interpolated, resolution DK) and their total width;
 * the benefit of detuning, case c against case 1 with the same bending mode:
-  d_max(1) - d_max(c) and width(1) - width(c) (positive: detuning helps).
+  d_max(1) - d_max(c) and width(1) - width(c) (positive: detuning helps);
+* at the p-k worst point of the rotors in EXACT_AT and the torsion-only ones, every mode by the
+  exact continued root (analyses.point_stability on the cascade tables themselves): p-k's d is
+  a decay rate to first order in d only, and strongly unstable coupled modes are far from d = 0.
 
 A(k) is the cascade's 2N x 2N load matrix on the SWEEP_DISC tables (aero.tables.RotorAero(dofs=2),
 both motions from one solve per phase) at the time-domain lattice (k multiples of 0.005, cached
@@ -35,7 +39,7 @@ import detune_sim  # noqa: F401
 import numpy as np
 
 from detune_sim.aero.tables import RotorAero
-from detune_sim.analyses import interpolated_intervals
+from detune_sim.analyses import interpolated_intervals, point_stability
 from detune_sim.rotor import BendingTorsionStructure, Rotor
 from detune_sim.stability import p_k_method, tabulated_aero
 from detune_sim.timedomain.rfa import DK as LATTICE
@@ -46,8 +50,11 @@ FIGURE = ROOT / "docs" / "images" / "bending_study.png"
 FREQS = (0.5, 0.6, 0.7, 0.8, 0.9)
 X_ALPHAS = (0.0, 0.1, 0.2)
 K_MIN, K_MAX, DK = 0.8, 1.4, 0.01
-TABLE_K = (0.3, 1.65)          # the lowest bending mode (0.45 k_ref) to the torsion modes at K_MAX
+TABLE_K = (0.3, 1.9)           # the lowest coupled mode (0.45 k_ref at K_MIN) to the highest
+                               # (omega_h / omega_alpha 0.9, x_alpha 0.2: 1.18 and more at K_MAX)
 CASES = (1, 2, 3, 4, 5)
+RELAXATION = (1.0, 0.5, 0.25, 0.1)   # p-k frequency updates tried in turn (stability.p_k_method)
+EXACT_AT = ((0.7, 0.0), (0.7, 0.1), (0.7, 0.2))     # (F_H, x_alpha) checked by the exact roots
 COMMAND = ".venv/bin/python -m bench.bending"
 
 
@@ -64,10 +71,19 @@ def scan(structure, aero):
     grid = np.round(np.arange(K_MIN, K_MAX + 0.5 * DK, DK), 10)
     d, labels = np.full(grid.size, np.nan), [None] * grid.size
     for i, k_ref in enumerate(grid):
-        try:
-            r = p_k_method(structure, aero, k_ref, tol=1e-9)
-        except RuntimeError:
-            continue                                # a cusp the iteration cycles on: a gap
+        r = None
+        for relax in RELAXATION:                    # next to a cusp the plain iteration cycles
+            try:
+                r = p_k_method(structure, aero, k_ref, tol=1e-9, max_iter=400,
+                               relaxation=relax)
+                break
+            except RuntimeError:
+                continue
+            except ValueError as e:                 # a mode beyond the tables: a gap, said
+                print(f"  k_ref {k_ref:g}: {e}", flush=True)
+                break
+        if r is None:
+            continue                                # no relaxation converged: a gap
         m = r.least_stable()
         d[i], labels[i] = m.damping, m.label
     return grid, d, labels
@@ -82,6 +98,27 @@ def summary(grid, d, labels):
             "d_design": float(d[at1]), "d_design_mode": labels[at1], "unstable": iv,
             "unstable_width": float(sum(b - a for a, b in iv)), "gaps": int((~ok).sum()),
             "d": [None if not np.isfinite(x) else float(x) for x in d]}
+
+
+class _TorsionBlock:
+    """The C_M,alpha block of the 2-DOF tables as torsion tables (call and many)."""
+
+    def __init__(self, aero, n):
+        self.aero, self.n = aero, n
+
+    def __call__(self, k):
+        return self.aero(k)[self.n:, self.n:]
+
+    def many(self, ks, workers=1):
+        return self.aero.many(ks, workers)[:, self.n:, self.n:]
+
+
+def exact_check(rotor, tables, k_ref, workers):
+    """The least-stable mode at k_ref by the exact continued root (and p-k beside it)."""
+    p = point_stability(rotor, tables, k_ref, workers)
+    m = p.least_stable
+    return {"k_ref": k_ref, "d_exact": m.damping_exact, "d_pk": m.damping_pk,
+            "converged": m.exact_converged, "mode": m.label}
 
 
 def main(argv=None):
@@ -100,7 +137,10 @@ def main(argv=None):
             print(f"tables of case {case}'s cascade: {ks.size} k, "
                   f"{time.perf_counter() - t0:.0f} s", flush=True)
         both, torsion = aero_of[rotor.cascade]
+        tables = RotorAero(rotor.cascade, 12, dofs=2)
         ref = summary(*scan(rotor.structure, torsion))
+        ref["exact"] = exact_check(rotor, _TorsionBlock(tables, 12), ref["d_max_at"],
+                                   args.workers)
         results.append({"case": case, "f_h": None, "x_alpha": None, **ref})
         print(f"case {case} torsion only: d_max {ref['d_max']:+.3e} at {ref['d_max_at']:.3f}, "
               f"unstable {ref['unstable']}", flush=True)
@@ -108,6 +148,9 @@ def main(argv=None):
             for f_h in FREQS:
                 st = BendingTorsionStructure.from_torsion(rotor.structure, f_h, x_alpha)
                 s = summary(*scan(st, both))
+                if (f_h, x_alpha) in EXACT_AT:
+                    s["exact"] = exact_check(rotor.replace(structure=st), tables, s["d_max_at"],
+                                             args.workers)
                 results.append({"case": case, "f_h": f_h, "x_alpha": x_alpha, **s})
                 print(f"case {case} f_h {f_h} x_alpha {x_alpha}: d_max {s['d_max']:+.3e} at "
                       f"{s['d_max_at']:.3f} ({s['d_max_mode']}), unstable {s['unstable']} "

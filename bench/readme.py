@@ -453,6 +453,18 @@ def bending_study():
             rows.append(f"| {case} | {x:g} | {ref['benefit_d_max']:+.2e} | "
                         + " | ".join(f"{get(case, f, x)['benefit_d_max']:+.2e}" for f in freqs)
                         + " |")
+    checked = [r for r in res if "exact" in r]
+    if checked:
+        rows += ["", "At the p-k worst point, the least-stable mode by the exact continued root "
+                 "(the time-domain model's eigenvalue) beside p-k's:", "",
+                 "| case | omega_h / omega_alpha, x_alpha | k_ref | mode (exact) | d exact | d p-k |",
+                 "|---|---|---|---|---|---|"]
+        for r in checked:
+            e = r["exact"]
+            what = "torsion only" if r["f_h"] is None else f"{r['f_h']:g}, {r['x_alpha']:g}"
+            rows.append(f"| {r['case']} | {what} | {e['k_ref']:.3f} | {e['mode']} | "
+                        f"{e['d_exact']:+.2e}{'' if e['converged'] else ' (not converged)'} | "
+                        f"{e['d_pk']:+.2e} |")
     gaps = sum(r["gaps"] for r in res)
     rows += ["", f"Least-stable mode at d_max, x_alpha = {xs[-1]:g}: " + "; ".join(
         f"case {c}: " + ", ".join(f"{f:g} {get(c, f, xs[-1])['d_max_mode'].split(', ')[-1]}"

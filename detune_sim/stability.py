@@ -458,30 +458,41 @@ def _pk_roots(inertia, stiffness, aero, k_ref, nu):
 
 
 def p_k_method(structure: RotorStructure, aero: Aero, k_ref: float, tol: float = 1e-10,
-               max_iter: int = 100) -> EigenResult:
+               max_iter: int = 100, relaxation: float = 1.0) -> EigenResult:
     """p-k solution at k_ref = omega_0 c/U: each mode iterated until A(k_ref nu) is consistent.
 
     Starts from the roots with A(k_ref); each mode follows the root whose shape correlates best with
     its previous shape (MAC), until |dp| <= tol |p|.  RuntimeError if it does not converge or a
     frequency reaches 0 (static divergence, outside harmonic aerodynamics).
+    relaxation r < 1: the frequency at which A is taken moves by r times the change of the root
+    (nu <- nu + r (Im p - nu)), converging to the same fixed point where the plain iteration
+    (r = 1, the default) cycles next to a cusp (|d Im p / d nu| > 1); converged when also
+    |Im p - nu| <= tol |p|.
     """
     k_ref = _positive("k_ref", k_ref)
+    if not 0.0 < relaxation <= 1.0:
+        raise ValueError(f"relaxation must be in (0, 1], got {relaxation}")
     inertia, stiffness = _structure_terms(structure)
     p_all, vec_all = _pk_roots(inertia, stiffness, aero, k_ref, np.ones(1))
     p, vec = p_all[0], vec_all[0].T
     rows = np.arange(p.size)
+    nu = p.imag
     for _ in range(max_iter):
-        nu = p.imag
+        if relaxation == 1.0:
+            nu = p.imag
         if np.any(nu <= 0.0):
             raise RuntimeError(f"p-k: a mode frequency reached {nu.min():.3g} <= 0 at k_ref = {k_ref}")
         p_all, vec_all = _pk_roots(inertia, stiffness, aero, k_ref, nu)
         mac = np.abs(np.einsum("jb,jbi->ji", vec.conj(), vec_all))
         pick = np.argmax(mac / np.linalg.norm(vec_all, axis=1), axis=1)
         p_new, vec = p_all[rows, pick], vec_all[rows, :, pick]
-        if np.all(np.abs(p_new - p) <= tol * np.abs(p_new)):
+        if np.all(np.abs(p_new - p) <= tol * np.abs(p_new)) and (
+                relaxation == 1.0 or np.all(np.abs(p_new.imag - nu) <= tol * np.abs(p_new))):
             return _eigen_result("p-k", k_ref * nu, np.full(p.size, k_ref), p_new, vec.T,
                                  _weights(structure))
         p = p_new
+        if relaxation != 1.0:
+            nu = nu + relaxation * (p.imag - nu)
     raise RuntimeError(f"p-k iteration did not converge in {max_iter} iterations at k_ref = {k_ref}")
 
 

@@ -255,3 +255,15 @@ def test_stability_report_of_a_bending_torsion_rotor():
     torsion = stability(rotor, 1.0, tables=RotorAero(rotor.cascade, N, FAST, cache_dir=None),
                         workers=1).as_json()
     assert "bending_share" not in torsion["points"][0]["modes"][0]
+
+
+def test_relaxed_p_k_reaches_the_plain_fixed_point():
+    """p_k_method(relaxation < 1): the same roots where the plain iteration converges (1e-9), each
+    satisfying the flutter equation at its own frequency."""
+    st, aero = bt(RotorStructure.tuned(N), 0.7, 0.1), demo_motion_aero(N, 1)
+    plain = p_k_method(st, aero, 1.0)
+    relaxed = p_k_method(st, aero, 1.0, relaxation=0.3, max_iter=400)
+    assert_allclose(relaxed.p, plain.p, rtol=1e-9)
+    assert_allclose(relaxed.k, 1.0 * relaxed.frequency, rtol=1e-9)
+    with pytest.raises(ValueError, match="relaxation"):
+        p_k_method(st, aero, 1.0, relaxation=0.0)
