@@ -11,6 +11,14 @@ eigenvalues and the exact root, also at other identification orders (IDENT_ORDER
 
     .venv/bin/python -m bench.verify_timedomain [--cases 1,2,3,4,5] [--k 0.9,0.95,1.0,1.05,1.1,1.15,1.2]
     .venv/bin/python -m bench.verify_timedomain --rotors      (-> rotor_verification.json)
+
+With ``--bending F_H,X_ALPHA`` the cases get a bending mode (rotor.BendingTorsionStructure:
+omega_h / omega_0 = F_H on every blade, x_alpha = X_ALPHA, g_h = 0) and the same criteria are
+checked on the 2N x 2N model (2-DOF tables, 2 x 2 / 4 x 4 group fits), the pluck displacing
+blade 0 by 0.01 rad and 0.01 sqrt(mu r_alpha^2 / (4 mu)) h/c (equal energies); results to
+bench/results/timedomain_verification_bending.json (acceptance at k_ref 0.9, 1.0, 1.1):
+
+    .venv/bin/python -m bench.verify_timedomain --bending 0.7,0.1 --cases 1,5 --k 0.9,1.0,1.1
 """
 import argparse
 import json
@@ -24,7 +32,7 @@ from detune_sim.aero.resonance import resonance_crossings
 from detune_sim.aero.tables import RotorAero
 from detune_sim.continuation import continued_roots
 from detune_sim.geometry import Cascade
-from detune_sim.rotor import Rotor, RotorStructure, random_mistuning
+from detune_sim.rotor import BendingTorsionStructure, Rotor, RotorStructure, random_mistuning
 from detune_sim.identify import (DECAY_EXTRA_ORDER, DECAY_HANKEL_COLUMNS, identify_decay,
                                  match_modes)
 from detune_sim.run import mode_band
@@ -34,6 +42,7 @@ from detune_sim.timedomain import Simulator, pluck
 
 RESULTS = Path(__file__).parent / "results" / "timedomain_verification.json"
 ROTOR_RESULTS = Path(__file__).parent / "results" / "rotor_verification.json"
+RESULTS_BENDING = Path(__file__).parent / "results" / "timedomain_verification_bending.json"
 
 
 def _case1(**structure):
@@ -64,23 +73,31 @@ IDENT_COLUMNS = (200, 400)          # Hankel widths compared with the default
 ROUNDING = 1e-15                    # relative perturbation of the record: identification's
                                     # sensitivity to rounding
 ACCEPTANCE_K = (0.9, 1.0, 1.1, 1.2)  # the flow speeds of the acceptance; the others are checks
+ACCEPTANCE_K_BENDING = (0.9, 1.0, 1.1)
 COMMAND = ".venv/bin/python -m bench.verify_timedomain"
 
 
-def verify(rotor, k_ref, tables):
-    cascade, structure, n = rotor.cascade, rotor.structure, rotor.n_blades
-    aero = tables.setdefault((cascade, n), RotorAero(cascade, n))
+def verify(rotor, k_ref, tables, bending=None):
+    """One rotor at one k_ref; bending: (omega_h / omega_0, x_alpha) for a bending mode."""
+    cascade, structure, n_blades = rotor.cascade, rotor.structure, rotor.n_blades
+    dofs = 1 if bending is None else 2
+    if bending is not None:
+        structure = BendingTorsionStructure.from_torsion(structure, *bending)
+    aero = tables.setdefault((cascade, n_blades, dofs), RotorAero(cascade, n_blades, dofs=dofs))
+    n = structure.n_dofs
     t0 = time.perf_counter()
     sim = Simulator(structure, aero, k_ref, 0.05, workers=2)
     modes, model = sim.modes, sim.model
     exact = continued_roots(structure, aero, k_ref, aero_many=aero.many,
-                            branch_points=resonance_crossings(cascade, n, 0.5 * k_ref,
+                            branch_points=resonance_crossings(cascade, n_blades, 0.5 * k_ref,
                                                               1.6 * k_ref))
     km = k_method(structure, aero, k_ref)
     j = match_modes(modes.p, modes.shapes, exact.p, exact.shapes)
     jk = match_modes(modes.p, modes.shapes, km.p, km.shapes)
-    sim.reset(pluck(n, 0, 0.01))
-    angle = np.concatenate([[sim.output()[:n]], sim.step(8000).angle])
+    h0 = None if bending is None else 0.01 * float(np.sqrt(structure.inertia[0]
+                                                           / structure.dof_mass[0]))
+    sim.reset(pluck(n_blades, 0, 0.01, bending=h0))
+    angle = np.concatenate([[sim.output()[:n]], sim.step(8000).positions])
     basis = modal_basis(structure, model.period, modes.shapes, modes.labels)   # as `run`
     band = mode_band(structure)            # what `detune-sim run` identifies with
     ident = {m.label: m for m in identify_decay(angle, 0.05, k_ref, basis, band=band)}
@@ -94,7 +111,7 @@ def verify(rotor, k_ref, tables):
     for width in IDENT_COLUMNS:
         found = identify_decay(angle, 0.05, k_ref, basis, band=band, columns=width)
         by_columns[str(width)] = max(abs(m.damping - model_d[m.label]) for m in found)
-    noisy = angle * (1 + ROUNDING * np.random.default_rng(n).standard_normal(angle.shape))
+    noisy = angle * (1 + ROUNDING * np.random.default_rng(n_blades).standard_normal(angle.shape))
     perturbed = {m.label: m for m in identify_decay(noisy, 0.05, k_ref, basis, band=band)}
     structural = set(np.round(modes.s, 9))
     others = [s for s in model.eigenvalues() if s.imag >= 0 and np.round(s, 9) not in structural]
@@ -112,8 +129,9 @@ def verify(rotor, k_ref, tables):
     least = max(rows, key=lambda r: r["d_exact"])
     conv = [r for r in rows if r["exact_converged"]]
     out = {
-        "case": rotor.paper_case(), "rotor": rotor.name, "blades": n, "k_ref": k_ref,
+        "case": rotor.paper_case(), "rotor": rotor.name, "blades": n_blades, "k_ref": k_ref,
         "n_states": model.n_states,
+        **({} if bending is None else {"bending": {"f_h": bending[0], "x_alpha": bending[1]}}),
         "mode_selection": modes.selection,
         "poles_per_group": [g.n_poles for g in sim.fit.groups],
         "fit_max_error": sim.fit.max_error, "fit_held_out_error": sim.fit.held_out_error,
@@ -161,6 +179,8 @@ def main(argv=None):
     ap.add_argument("--k", default="0.9,0.95,1.0,1.05,1.1,1.15,1.2")
     ap.add_argument("--rotors", action="store_true",
                     help="the rotors outside the paper (OFF_PAPER) instead of the cases")
+    ap.add_argument("--bending", default=None, metavar="F_H,X_ALPHA",
+                    help="add a bending mode omega_h / omega_0 = F_H with x_alpha = X_ALPHA")
     args = ap.parse_args(argv)
     tables, results = {}, []
     if args.rotors:
@@ -176,22 +196,30 @@ def main(argv=None):
         print(f"acceptance: {'met' if all(_ok(r) for r in results) else 'NOT met'}; "
               f"written {ROTOR_RESULTS}")
         return
+    bending = None if args.bending is None else tuple(float(x) for x in args.bending.split(","))
+    results_path = RESULTS if bending is None else RESULTS_BENDING
+    accept_k = ACCEPTANCE_K if bending is None else ACCEPTANCE_K_BENDING
     for case in (int(c) for c in args.cases.split(",")):
         for k_ref in (float(k) for k in args.k.split(",")):
-            r = verify(Rotor.paper(case), k_ref, tables)
+            r = verify(Rotor.paper(case), k_ref, tables, bending)
             results.append(r)
             print(_line(f"case {case}", r), flush=True)
-    RESULTS.parent.mkdir(exist_ok=True)
-    RESULTS.write_text(json.dumps({"command": f"{COMMAND} --cases {args.cases} --k {args.k}",
-                                   "identify_extra_order": DECAY_EXTRA_ORDER,
-                                   "identify_columns": DECAY_HANKEL_COLUMNS,
-                                   "rounding": ROUNDING,
-                                   "acceptance_k": list(ACCEPTANCE_K),
-                                   "results": results}, indent=1, default=float))
-    ok = all(_ok(r) for r in results if any(abs(r["k_ref"] - k) < 1e-9 for k in ACCEPTANCE_K))
-    print(f"acceptance (k_ref {', '.join(map(str, ACCEPTANCE_K))}): "
-          f"{'met' if ok else 'NOT met'}; written {RESULTS}")
-    print(f"reproduce: {COMMAND} --cases {args.cases} --k {args.k}")
+    extra = "" if bending is None else f" --bending {args.bending}"
+    command = f"{COMMAND}{extra} --cases {args.cases} --k {args.k}"
+    results_path.parent.mkdir(exist_ok=True)
+    results_path.write_text(json.dumps({"command": command,
+                                        "identify_extra_order": DECAY_EXTRA_ORDER,
+                                        "identify_columns": DECAY_HANKEL_COLUMNS,
+                                        "rounding": ROUNDING,
+                                        "acceptance_k": list(accept_k),
+                                        **({} if bending is None else
+                                           {"bending": {"f_h": bending[0],
+                                                        "x_alpha": bending[1]}}),
+                                        "results": results}, indent=1, default=float))
+    ok = all(_ok(r) for r in results if any(abs(r["k_ref"] - k) < 1e-9 for k in accept_k))
+    print(f"acceptance (k_ref {', '.join(map(str, accept_k))}): "
+          f"{'met' if ok else 'NOT met'}; written {results_path}")
+    print(f"reproduce: {command}")
 
 
 if __name__ == "__main__":

@@ -19,7 +19,8 @@ def mode_band(structure) -> tuple:
     """Frequency ratios omega / omega_0 the structural modes lie in: the blade frequency range
     widened as the fit band (timedomain.rfa.band_for); what identify_decay takes for a mode."""
     from ..timedomain import band_for
-    return band_for(structure.freq_ratio, 1.0)
+    from ..timedomain.plan import band_frequencies      # bending and torsion: both motions
+    return band_for(band_frequencies(structure), 1.0)
 
 
 def modal_basis(structure, period, shapes, labels):
@@ -30,7 +31,7 @@ def modal_basis(structure, period, shapes, labels):
     2.9e-3 off in d by the waves)."""
     from ..identify import ModalBasis
     if structure.repeats(period):
-        return ModalBasis.travelling_waves(structure.n_blades, period)
+        return ModalBasis.travelling_waves(structure.n_blades, period, structure.dofs)
     return ModalBasis.from_shapes(shapes, labels)
 
 
