@@ -520,6 +520,18 @@ def _run_parser(sub):
     p.add_argument("--foxglove-wait", type=float, default=FOXGLOVE_WAIT_S, metavar="S",
                    help="seconds to wait for a Foxglove client before simulating, and for it to "
                         "disconnect after the run ('inf': no limit, 0: none)")
+    p.add_argument("--tip-timing", nargs="?", const="", metavar="DEG,DEG,...",
+                   help="virtual blade tip timing: probes at these casing angles (deg, e.g. "
+                        "0,37,95,162; the rest from the rotor file's [tip_timing] or the "
+                        "defaults); alone: the rotor file's [tip_timing] (a rotor file with "
+                        "[tip_timing] has it without the option). Writes /tip_timing/* to the "
+                        "MCAP and the live view and identifies flutter from them alone. The "
+                        "rotor speed is [tip_timing] per_rev (omega_0 cycles per revolution, "
+                        "default 7.3: a revolution is 2 pi per_rev / k tau) or rev_per_s (in "
+                        "the run's seconds, t = tau c / U: [scales] or --chord / --speed); a "
+                        "rotor without [scales] runs at a 5 cm chord and 400 m/s (omega_0 = "
+                        "8000 k rad/s: 174 rev/s, a revolution 5.7 ms at k = 1). Needs >= 8 "
+                        "revolutions (d within 10 %% from ~120: --duration 5500 at k = 1)")
     _cache_option(p)
     p.set_defaults(func=cmd_run)
 
@@ -690,6 +702,25 @@ def _scales(rotor, args):
     return Scales(**{**vars(rotor.scales), **over}) if over else rotor.scales
 
 
+def _tip_timing(rotor, args):
+    """The rotor's tip-timing rig with --tip-timing applied (None: no tip timing)."""
+    from .errors import BadInput
+    from .tiptiming.config import TipTimingConfig, parse_probes
+    text, own = args.tip_timing, rotor.tip_timing
+    if text is None:
+        return own
+    if not text.strip():
+        if own is None:
+            where = args.rotor or f"--case {args.case or 5}"
+            raise BadInput(f"--tip-timing: {where} has no [tip_timing] probes_deg; give the "
+                           "probe angles (--tip-timing 0,37,95,162) or add [tip_timing] "
+                           "probes_deg = [...] to a rotor file")
+        return own
+    probes = parse_probes(text).probes_deg
+    base = own.as_dict() if own is not None else {}
+    return TipTimingConfig.from_dict({**base, "probes_deg": list(probes)}, "--tip-timing")
+
+
 def _out_prefix(text):
     """--out: a file prefix (PREFIX.parts/, PREFIX.mcap, PREFIX.rrd are written beside it)."""
     from .errors import BadInput
@@ -716,7 +747,7 @@ def _run(args, guard):
         raise BadInput(f"--seed must be an integer >= 0, got {args.seed}")
     cache = _cache_dir(args.cache)
     rotor = load_rotor(args, default_case=5)
-    rotor = rotor.replace(scales=_scales(rotor, args))
+    rotor = rotor.replace(scales=_scales(rotor, args), tip_timing=_tip_timing(rotor, args))
     cfg = RunConfig(rotor, args.k, args.duration, args.dt, args.excitation, args.blade,
                     args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
                     disc=Discretisation(cells=args.cells, periods=args.periods), cache=cache)
@@ -793,7 +824,27 @@ def _print_run(cfg, result):
             f"{m['label']} {m.get('exact_estimate', float('nan')):.1e}" for m in loose) + ")")
     for p in out["files"]:
         print(f"written: {p}")
+    if out.get("tip_timing"):
+        print(_tip_timing_line(out["tip_timing"]))
     print(result.verdict_line())
+
+
+def _tip_timing_line(tt: dict) -> str:
+    """The run's tip-timing identification in one line (btt analyse gives the whole)."""
+    rig = tt["rig"]
+    head = (f"tip timing: {len(rig['probes_deg'])} probes, {tt['revolutions_written']} "
+            f"revolutions of {rig['revolution_s'] * 1e3:.4g} ms")
+    if "error" in tt:
+        return f"{head}: no identification ({tt['error']})"
+    least = tt["verdict"]["least_stable"]
+    state = {True: "STABLE", False: "UNSTABLE", None: "UNDETERMINED"}[tt["verdict"]["stable"]]
+    if least is None:
+        return f"{head}: {state} ({tt['verdict']['reason']})"
+    model = tt.get("model_mode")
+    mode = "" if model is None else f" = model {model['label']} (d {model['damping_eig']:+.3e})"
+    return (f"{head}: {state}: least stable ibpa {least['ibpa_deg']:+.4g} deg at "
+            f"{least['frequency']:.5g} omega_0, d = {least['damping']:+.3e} +- "
+            f"{least['damping_std']:.1e}{mode}")
 
 
 # ---------------------------------------------------------------- rotor files and stability

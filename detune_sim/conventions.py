@@ -30,6 +30,15 @@
 * Pressures: ``Cp = p / (1/2 rho U^2)`` per radian (per unit h/c), ``dCp = Cp_lower - Cp_upper``
   (pushes the blade up).
 * Damping: the paper's eq. (8), ``i omega / omega_0 = d +- i nu``; d > 0 is unstable.
+* Blade tip timing (detune_sim/tiptiming/probes.py derives it): casing angles in the direction
+  of rotation.  Blade j sits at casing angle ``phi + beta_0 - 2 pi j / N`` (phi the rotor
+  angle): blade n + 1 lies against the rotation, so it passes a probe after blade n, and a
+  probe at theta_p sees blade j at ``phi = 2 pi n + theta_p - beta_0 + 2 pi j / N``.  A
+  chord-normal tip displacement w (+y: ``w = -(s - x0) c alpha + h c`` at chord station s)
+  moves the point the probe sees by ``u = -w / cos(xi)`` along the rotation, to first order
+  (xi the stagger from axial; the probe is fixed axially, so it sees another point of the
+  chord), not w cos(xi): the blade arrives u / (Omega R) early.  Tip deflection is u, positive
+  along the rotation.
 """
 from dataclasses import dataclass
 
@@ -87,6 +96,9 @@ SUMMARY = {
               "blade n+1), in chords",
     "spacing": "odd blade 2m+1 at (2m+1-d) s: d > 0 makes the passage above even blades narrow",
     "damping": "i omega/omega_0 = d +- i nu, d > 0 unstable",
+    "tip_timing": "blade j at casing angle phi + beta_0 - 2 pi j / N (passes a probe after "
+                  "blade j - 1); arrival shifted by -w / cos(stagger) of tip travel for a "
+                  "chord-normal tip displacement w; deflection positive along the rotation",
 }
 
 

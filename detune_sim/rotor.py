@@ -148,6 +148,7 @@ class Rotor:
     the even blades); structure: per-blade mass ratio, r_alpha, frequency ratio, g; name;
     scales: chord, speed, density for seconds and N m/m (default: nondimensional); k: the
     operating reduced frequency omega_0 c / U the commands use when none is given (None: 1.0).
+    tip_timing: the rotor file's tip-timing rig (a tiptiming.config.TipTimingConfig), or None.
     source: the file it was read from (not part of equality).
     """
 
@@ -157,6 +158,7 @@ class Rotor:
     scales: Scales = field(default_factory=Scales)
     k: float | None = None
     source: str | None = None
+    tip_timing: object = None
 
     def __post_init__(self):
         if not isinstance(self.cascade, Cascade):
@@ -180,7 +182,7 @@ class Rotor:
         return 1.0 if self.k is None else float(self.k)
 
     def _key(self):
-        return (self.cascade, self.structure, self.name, self.scales, self.k)
+        return (self.cascade, self.structure, self.name, self.scales, self.k, self.tip_timing)
 
     def __eq__(self, other):
         if not isinstance(other, Rotor):
@@ -205,7 +207,8 @@ class Rotor:
                 "spacing_detuning": c.spacing_detuning, "structure": self.structure.as_dict(),
                 "scales": {"chord_m": self.scales.chord_m, "speed_m_s": self.scales.speed_m_s,
                            "density_kg_m3": self.scales.density_kg_m3},
-                "k": self.k, "source": self.source, "paper_case": self.paper_case()}
+                "k": self.k, "source": self.source, "paper_case": self.paper_case(),
+                "tip_timing": None if self.tip_timing is None else self.tip_timing.as_dict()}
 
     # ------------------------------------------------------------------ files
 

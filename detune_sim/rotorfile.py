@@ -18,6 +18,9 @@ the key and its valid range.  Keys (``SCHEMA``)::
                  pattern = "tuned" | "alternate" (detuning, high) | "random" (std, seed)
     [scales]     chord_m, speed_m_s, density_kg_m3    # optional: seconds, N m/m
     [operating]  k               # optional: the default reduced frequency omega_0 c / U
+    [tip_timing] probes_deg = [0, 37, 95, 162]          # optional: a tip-timing rig
+                 station, radius_m, per_rev | rev_per_s, ramp_per_rev, noise_um, noise_us,
+                 missing, once_per_rev_deg, seed        # (tiptiming.config.TipTimingConfig)
 """
 import difflib
 import math
@@ -31,6 +34,7 @@ from .conventions import Scales
 from .errors import BadInput
 from .geometry import Cascade
 from .rotor import Rotor, RotorStructure, random_mistuning
+from .tiptiming.config import ConfigKeyError, TipTimingConfig
 
 MAX_BLADES = 128
 NARROW = ("above-even", "above-odd")
@@ -55,6 +59,17 @@ SCHEMA = {                                     # table -> key -> what it holds (
     "scales": {"chord_m": "a number > 0 (m)", "speed_m_s": "a number > 0 (m/s)",
                "density_kg_m3": "a number > 0 (kg/m^3)"},
     "operating": {"k": "a number in (0, 10] (reduced frequency omega_0 c / U)"},
+    "tip_timing": {"probes_deg": "a list of 1..16 distinct casing angles in [0, 360) deg",
+                   "station": "a number in [0, 1] (chords from the leading edge)",
+                   "radius_m": "a number > 0 (tip radius, m)",
+                   "per_rev": "a number > 0 (omega_0 / rotor speed: cycles per revolution)",
+                   "rev_per_s": "a number > 0 (rotor speed, rev/s; instead of per_rev)",
+                   "ramp_per_rev": "a number in [-0.01, 0.01] (speed change per revolution)",
+                   "noise_um": "a number >= 0 (probe noise, um)",
+                   "noise_us": "a number >= 0 (arrival-time jitter, us)",
+                   "missing": "a number in [0, 0.5] (share of missing pulses)",
+                   "once_per_rev_deg": "a number in [0, 360) (blade 0 at the OPR pulse, deg)",
+                   "seed": "an integer >= 0 (noise and missing pulses)"},
 }
 REQUIRED = {"": ("blades",), "flow": ("mach",), "cascade": ("stagger_deg", "gap", "elastic_axis"),
             "structure": ("mass_ratio", "r_alpha")}
@@ -120,7 +135,9 @@ def loads(text: str, source: str = "<rotor>", default_name: str = "rotor") -> Ro
     k = data.get("operating", {}).get("k")
     if k is not None:
         k = _number(f, "operating", "k", k, lo=0.0, hi=10.0, lo_open=True, hi_open=False)
-    return Rotor(cascade, structure, name=name, scales=scales, k=k, source=source)
+    tip_timing = _tip_timing(f, data["tip_timing"]) if "tip_timing" in data else None
+    return Rotor(cascade, structure, name=name, scales=scales, k=k, source=source,
+                 tip_timing=tip_timing)
 
 
 def _check_keys(f: _File, data: dict) -> None:
@@ -247,6 +264,17 @@ def _scales(f, s) -> Scales:
     return Scales(**values)
 
 
+def _tip_timing(f, table) -> TipTimingConfig:
+    """[tip_timing] through TipTimingConfig.from_dict; its probes are required here."""
+    if "probes_deg" not in table:
+        raise BadInput(f"{f.source}: missing [tip_timing] probes_deg: "
+                       f"{SCHEMA['tip_timing']['probes_deg']}")
+    try:
+        return TipTimingConfig.from_dict(table, f"{f.source} [tip_timing]")
+    except ConfigKeyError as exc:
+        raise f.error("tip_timing", exc.key, exc.reason) from None
+
+
 # ------------------------------------------------------------------------ writing
 
 def _float(v: float) -> str:
@@ -284,6 +312,11 @@ def dumps(rotor: Rotor) -> str:
             lines.append(f"density_kg_m3 = {_float(scales.density_kg_m3)}")
     if rotor.k is not None:
         lines += ["", "[operating]", f"k = {_float(rotor.k)}"]
+    if rotor.tip_timing is not None:
+        lines += ["", "[tip_timing]"] + [
+            f"{key} = " + ("[" + ", ".join(_float(a) for a in value) + "]" if key == "probes_deg"
+                           else str(value) if key == "seed" else _float(value))
+            for key, value in rotor.tip_timing.as_dict().items() if value is not None]
     return "\n".join(lines) + "\n"
 
 
@@ -348,7 +381,29 @@ def describe(rotor: Rotor) -> dict:
              + ("" if rotor.scales.density_kg_m3 is None else
                 f", density {rotor.scales.density_kg_m3:g} kg/m^3"),
              f"  paper case: {case if case else 'none (not one of the five shipped cases)'}"]
+    tip = None
+    if rotor.tip_timing is not None:
+        tip, line = describe_tip_timing(rotor)
+        lines.append(line)
     return {"rotor": rotor.as_dict(), "ibpa_deg": phases, "spacing": spacing,
             "frequencies": freq, "crossings": [{"k": k, "phase_deg": ph, "family": fam}
                                                for k, ph, fam in crossings],
-            "paper_case": case, "text": "\n".join(lines)}
+            "paper_case": case, "tip_timing": tip, "text": "\n".join(lines)}
+
+
+def describe_tip_timing(rotor: Rotor) -> tuple:
+    """([tip_timing] described at the rotor's k and rig scales, one line); BadInput if its
+    probes cannot resolve the nodal diameter (the alias condition, tiptiming.analysis)."""
+    from .tiptiming.config import rig_scales
+    from .tiptiming.rig import Rig
+    scales = rig_scales(rotor.scales)
+    rig = Rig.of(rotor.tip_timing, rotor.k_operating, scales.seconds_per_tau)
+    try:
+        layout = rig.layout()
+    except BadInput as exc:
+        raise BadInput(f"{rotor.source or '<rotor>'}: [tip_timing] probes_deg: {exc}") from None
+    own = "" if scales == rotor.scales else \
+        f" (no [scales]: a rig's chord {scales.chord_m:g} m, {scales.speed_m_s:g} m/s)"
+    line = (f"  tip timing: {rig.line()}; alias margin {layout.margin:.3g} (0: cannot resolve "
+            f"the nodal diameter){own}")
+    return {**rig.describe(), "layout_margin": layout.margin}, line

@@ -1,8 +1,8 @@
 """Play a detune_sim MCAP log onto ROS 2 topics with its original timing (like ``ros2 bag play``).
 
 ``republish(path, rate=1.0)`` publishes every message of the log's topics (/blade_states,
-/modal_damping, /modal_damping_eig, /diagnostics, and /rotor_config where the log has it, as a
-run writes it) as recorded: the CDR bytes unchanged, spaced
+/modal_damping, /modal_damping_eig, /diagnostics, and /rotor_config and /tip_timing/* where the
+log has them, as a run writes them) as recorded: the CDR bytes unchanged, spaced
 by their log times divided by ``rate``, with the QoS recorded in the channel metadata.  A log
 whose topics or schemas are not detune_sim's is rejected before anything is published
 (ReplayError, logged).  Standalone: ``python -m ros_node.replay_ros LOG.mcap [--rate 2]``.
@@ -22,7 +22,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
-from detune_sim.telemetry.mcap_writer import CONFIG_TOPIC, TOPIC_BLADES, TOPIC_CONFIG, TOPICS
+from detune_sim.telemetry.mcap_writer import (CONFIG_TOPIC, TIP_TIMING_TOPICS, TOPIC_BLADES,
+                                              TOPIC_CONFIG, TOPICS)
 from detune_sim.telemetry.replay import TelemetryFileError, iter_replay, replay_summary
 
 from .common import CLOCK_QOS, to_rclpy_qos
@@ -32,7 +33,8 @@ MESSAGE_TYPES = {"sensor_msgs/msg/JointState": JointState,
                  "std_msgs/msg/Float64MultiArray": Float64MultiArray,
                  "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
                  "std_msgs/msg/String": String}
-REPLAYED = {**TOPICS, TOPIC_CONFIG: CONFIG_TOPIC}     # /rotor_config too, when the log has it
+REPLAYED = {**TOPICS, TOPIC_CONFIG: CONFIG_TOPIC,    # /rotor_config and tip timing too,
+            **TIP_TIMING_TOPICS}                      # when the log has them
 MAX_SLEEP_S = 0.1          # sleep in slices so a shutdown is noticed promptly
 
 

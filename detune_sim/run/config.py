@@ -9,6 +9,8 @@ from ..rotor import Rotor
 from ..timedomain import MAX_OMEGA_DT, EngineOrderForcing, Kick, pluck, random_state, \
     travelling_wave
 from ..timedomain.excitation import EXCITATIONS
+from ..tiptiming.config import rig_scales
+from ..tiptiming.rig import Rig
 
 MODE_MARGIN = 1.06     # a structural mode's frequency over its blade's, at most (the dt check)
 
@@ -26,11 +28,15 @@ class Excitation:
 
 @dataclass(frozen=True)
 class RunConfig:
-    """rotor: what is simulated (rotor.Rotor; its scales give seconds and N m/m); k: reference
-    reduced frequency omega_0 c / U (None: the rotor's operating k); duration and dt in
-    tau = U t / c; excitation one of EXCITATIONS with blade / amplitude / ibpa_deg / noise /
-    engine_order / seed; window: the damping track's window (tau; None: automatic); disc: the
-    aerodynamic tables' discretisation; cache: their directory, "default" or None (memory)."""
+    """rotor: what is simulated (rotor.Rotor; its scales give seconds and N m/m; its
+    tip_timing, when set, adds a virtual tip-timing rig, and a rotor without [scales] then runs
+    at a rig's, tiptiming.config.rig_scales); k: reference reduced frequency omega_0 c / U
+    (None: the rotor's operating k); duration and dt in tau = U t / c; excitation one of
+    EXCITATIONS with blade / amplitude / ibpa_deg / noise / engine_order / seed (also the
+    tip-timing noise's seed when its rig gives none); window: the damping track's window (tau;
+    None: automatic); disc: the aerodynamic tables' discretisation; cache: their directory,
+    "default" or None (memory).  A rig is checked here: probes that resolve the nodal
+    diameter, enough revolutions in the duration (errors.BadInput)."""
 
     rotor: Rotor
     k: float | None = None
@@ -71,6 +77,17 @@ class RunConfig:
         if omega * self.dt > MAX_OMEGA_DT:
             raise ValueError(f"dt = {self.dt} is too coarse for the highest mode (omega dt must be "
                              f"<= {MAX_OMEGA_DT}): use dt <= {MAX_OMEGA_DT / omega:.3g}")
+        if self.rotor.tip_timing is not None:
+            object.__setattr__(self, "rotor", self.rotor.replace(
+                scales=rig_scales(self.rotor.scales)))
+            self.rig.check(self.duration)
+
+    @property
+    def rig(self) -> Rig | None:
+        """The tip-timing rig at this operating point (None without one)."""
+        if self.rotor.tip_timing is None:
+            return None
+        return Rig.of(self.rotor.tip_timing, self.k_ref, self.scales.seconds_per_tau)
 
     @property
     def k_ref(self) -> float:

@@ -1,6 +1,6 @@
 """Where a streaming run's samples go: PREFIX.parts/, PREFIX.mcap and PREFIX.rrd, and a live
-Foxglove view when asked, behind one interface, opened and closed together (``Sinks``, an
-ExitStack).
+Foxglove view and a tip-timing rig (run.tip_timing.TipTimingSink) when asked, behind one
+interface, opened and closed together (``Sinks``, an ExitStack).
 
 Every sink takes ``start(RunStart)`` once (parameters, the model's modes), ``states(Block)`` per
 simulated block (dimensional: seconds, rad/s, the moment unit), ``identified(t, labels, d, f)``
@@ -14,12 +14,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..telemetry.mcap_writer import (CONFIG_TOPIC, FRAME_ID, TOPIC_BLADES, TOPIC_CONFIG,
+from ..telemetry.mcap_writer import (CONFIG_TOPIC, FRAME_ID, TIP_TIMING_CHANNEL_METADATA,
+                                     TIP_TIMING_TOPICS, TOPIC_BLADES, TOPIC_CONFIG,
                                      TOPIC_DAMPING, TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS, TOPICS,
                                      TelemetryWriter, assess_damping, blade_names,
                                      channel_metadata, config_json, damping_message,
-                                     diagnostics_message, to_ns)
-from ..telemetry.ros2_schemas import JointStateEncoder, encode_string
+                                     diagnostics_message, tip_timing_messages, to_ns)
+from ..telemetry.ros2_schemas import JointStateEncoder, encode_string, tip_timing_layout
 from .parts import PartsWriter
 
 MCAP_ZSTD_LEVEL = 1         # zstd level 1: the ratio of level 3 (1.93) at ~1/5 of its time
@@ -42,7 +43,8 @@ class Block:
 
 @dataclass(frozen=True)
 class RunStart:
-    """What every sink records first: the parameters and the model's modes (labels, d, nu)."""
+    """What every sink records first: the parameters and the model's modes (labels, d, nu);
+    tip_timing: the rig's description (mcap_writer.tip_timing_metadata) when it runs."""
 
     params: dict
     n_blades: int
@@ -50,6 +52,7 @@ class RunStart:
     span_s: float
     eig: tuple              # (labels, damping, frequency)
     rrd_step: int
+    tip_timing: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,16 @@ class RunEnd:
 
 def rotor_config(run: RunStart) -> str:
     """The run's /rotor_config text (JSON): what was run, as the ROS node latches its own."""
-    return config_json({"source": "detune-sim run", "params": run.params})
+    return config_json({"source": "detune-sim run", "params": run.params,
+                        **({"tip_timing": run.tip_timing} if run.tip_timing else {})})
+
+
+def tip_timing_channels(run: RunStart) -> list:
+    """[(topic, schema, channel metadata)] of the tip-timing topics of a run that has them."""
+    if run.tip_timing is None:
+        return []
+    return [(name, topic.schema, channel_metadata(topic, "", TIP_TIMING_CHANNEL_METADATA[name]))
+            for name, topic in TIP_TIMING_TOPICS.items()]
 
 
 class PartsSink:
@@ -135,7 +147,7 @@ class McapSink:
                                       params=run.params, overwrite=self.overwrite,
                                       handle_signals=False, compression="zstd",
                                       compression_level=MCAP_ZSTD_LEVEL, chunk_size=MCAP_CHUNK,
-                                      rotor_config=rotor_config(run))
+                                      rotor_config=rotor_config(run), tip_timing=run.tip_timing)
         self.eig, self.eig_status = run.eig, assess_damping("eigen", *run.eig)
         self.writer.write_damping(0.0, *run.eig, eig=True)
         self.writer.write_diagnostics(0.0, [self.eig_status])
@@ -147,6 +159,11 @@ class McapSink:
         self.writer.write_damping(t, labels, d, f)
         self.writer.write_diagnostics(t, [assess_damping("identified", labels, d, f),
                                           self.eig_status])
+
+    def tip_timing(self, data):
+        """Revolutions of tip-timing data (tiptiming.probes.TipTimingData)."""
+        self.writer.write_tip_timing(data.once_per_rev_s, data.toa_s, data.deflection_um,
+                                     data.first_revolution)
 
     def flush(self):
         pass
@@ -180,13 +197,16 @@ class FoxgloveSink:
 
     def __init__(self, live, wait_s: float, stopped=lambda: False):
         self.live, self.wait_s, self.stopped = live, wait_s, stopped
-        self.encoder = self.eig = self.eig_status = None
+        self.encoder = self.eig = self.eig_status = self.layout = None
         self.waited = None                  # True: a client was there at the start
 
     def start(self, run: RunStart):
         self.encoder = JointStateEncoder(blade_names(run.n_blades), FRAME_ID)
         channels = [(t.name, t.schema, channel_metadata(t, run.moment_unit))
-                    for t in (*TOPICS.values(), CONFIG_TOPIC)]
+                    for t in (*TOPICS.values(), CONFIG_TOPIC)] + tip_timing_channels(run)
+        if run.tip_timing is not None:
+            self.layout = tip_timing_layout(run.tip_timing["probes_deg"],
+                                            blade_names(run.n_blades))
         self.live.start(channels)
         self.live.say(f"foxglove: {self.live.url} (Foxglove: Open connection > Foxglove "
                       "WebSocket); the run starts when a client subscribes to /blade_states"
@@ -210,6 +230,12 @@ class FoxgloveSink:
         self.live.log(TOPIC_DAMPING, damping_message(labels, d, f), t_ns)
         self.live.log(TOPIC_DIAGNOSTICS, diagnostics_message(
             t_ns, [assess_damping("identified", labels, d, f), self.eig_status]), t_ns)
+
+    def tip_timing(self, data):
+        for topic, t_ns, message in tip_timing_messages(
+                self.layout, data.once_per_rev_s, data.toa_s, data.deflection_um,
+                data.first_revolution):
+            self.live.log(topic, message, t_ns)
 
     def flush(self):
         pass
@@ -290,12 +316,17 @@ class RerunSink:
 class Sinks:
     """The run's sinks, opened in order and closed in reverse by one ExitStack."""
 
-    def __init__(self, paths: dict, overwrite: bool, part_samples: int, foxglove=None):
+    def __init__(self, paths: dict, overwrite: bool, part_samples: int, foxglove=None,
+                 tip_timing=None):
         self.parts = PartsSink(paths["parts"], overwrite, part_samples)
         self.mcap = McapSink(paths["mcap"], overwrite)
         self.rerun = RerunSink(paths["rrd"], overwrite)
         self.foxglove = foxglove            # a FoxgloveSink, only when asked
-        self.all = (self.parts, self.mcap, self.rerun) + ((foxglove,) if foxglove else ())
+        self.tip_timing = tip_timing        # a run.tip_timing.TipTimingSink, only when asked
+        if tip_timing is not None:          # it writes through the MCAP and the live view
+            tip_timing.outputs = [self.mcap] + ([foxglove] if foxglove else [])
+        self.all = (self.parts, self.mcap, self.rerun) + ((foxglove,) if foxglove else ()) + (
+            (tip_timing,) if tip_timing else ())
         self.files = []
         self._stack = ExitStack()
 
@@ -323,6 +354,9 @@ class Sinks:
             self.mcap.states(b)
         if self.foxglove is not None:
             self.foxglove.states(b)
+        if self.tip_timing is not None:
+            with _naming(self.mcap):
+                self.tip_timing.states(b)
         with _naming(self.rerun):
             self.rerun.states(b)
         with _naming(self.parts):

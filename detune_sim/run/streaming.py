@@ -14,6 +14,7 @@ import numpy as np
 
 from .. import __version__
 from ..record import ModeEstimate
+from ..tiptiming.probes import TipSection
 from .config import MODE_MARGIN, RunConfig
 from .online import OnlineIdentification, modal_basis, mode_band
 from .outputs import STREAM_FORMATS, check_outputs, check_space, estimate_size
@@ -23,6 +24,7 @@ from .signals import RunInterrupted, SignalGuard
 from .sinks import (RERUN_SAMPLES_PER_PERIOD, Block, FoxgloveSink, RunEnd, RunStart, Sinks,
                     rerun_decimation)
 from .summary import RunResult, locus_json, mode_summaries, references, verdict
+from .tip_timing import TipTimingSink
 
 BLOCK_STEPS = 5_000         # steps per simulated block: ~0.05-0.1 s, the interrupt latency
 ID_SPAN_TAU = 500.0         # the summary's identification: the first ID_SPAN_TAU of the run
@@ -48,10 +50,11 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     t_start = time.perf_counter()
     sim = setup.sim
     n_steps = int(round(cfg.duration / sim.dt_tau))
-    start = run_start(cfg, setup, n_steps)
+    tip = tip_timing_sink(cfg)
+    start = run_start(cfg, setup, n_steps, tip)
     live = None if foxglove is None else FoxgloveSink(foxglove, foxglove_wait,
                                                        lambda: guard.stopped)
-    sinks, ident = Sinks(paths, overwrite, part_samples, live), None
+    sinks, ident = Sinks(paths, overwrite, part_samples, live, tip), None
     try:
         with guard.deferred():
             sinks.start(start)
@@ -117,7 +120,17 @@ def run_params(cfg: RunConfig, setup: Setup, n_steps: int) -> dict:
     }
 
 
-def run_start(cfg: RunConfig, setup: Setup, n_steps: int) -> RunStart:
+def tip_timing_sink(cfg: RunConfig) -> TipTimingSink | None:
+    """The run's tip-timing rig when its rotor has one (RunConfig checked it), else None."""
+    if cfg.rig is None:
+        return None
+    return TipTimingSink(cfg.rig, TipSection.from_cascade(cfg.rotor.cascade,
+                                                          cfg.scales.chord_m),
+                         cfg.rotor.n_blades, seed=cfg.seed)
+
+
+def run_start(cfg: RunConfig, setup: Setup, n_steps: int,
+              tip: TipTimingSink | None = None) -> RunStart:
     sim = setup.sim
     eig = sim.eigen_modes()
     eig_args = ([m.label for m in eig], [m.damping for m in eig], [m.frequency for m in eig])
@@ -128,8 +141,13 @@ def run_start(cfg: RunConfig, setup: Setup, n_steps: int) -> RunStart:
         "rrd": f"dashboard: blade angle and moment every {rr_step} sample(s) (>= "
                f"{RERUN_SAMPLES_PER_PERIOD} per period of the highest mode) and the last one"}
     params["rrd_decimation"] = rr_step
+    if tip is not None:
+        params["tip_timing"] = tip.rig.describe()
+        params["records"]["tip_timing"] = ("MCAP /tip_timing/*: every revolution, stamped at "
+                                           "its end")
     return RunStart(params, sim.n_blades, cfg.scales.moment_unit,
-                    n_steps * sim.dt_tau * cfg.scales.seconds_per_tau, eig_args, rr_step)
+                    n_steps * sim.dt_tau * cfg.scales.seconds_per_tau, eig_args, rr_step,
+                    None if tip is None else tip.metadata)
 
 
 def _online(cfg, setup, n_steps, start) -> OnlineIdentification | None:
@@ -191,6 +209,7 @@ class _Analysis:
     failed: bool = False
     warnings: list = field(default_factory=list)
     fault: str | None = None        # the write that failed and stopped the run
+    tip_timing: dict | None = None  # the identification from the probes alone
 
 
 def _analyse(setup, ident, sinks, guard, n_steps, fault=None) -> _Analysis:
@@ -234,6 +253,9 @@ def _analyse(setup, ident, sinks, guard, n_steps, fault=None) -> _Analysis:
                  setup.structure, setup.aero, setup.k_ref, sim.eigen_modes(), sim.modes.shapes)),
              ("root locus", "locus", lambda: locus_json(setup.structure, setup.aero,
                                                         setup.k_ref)))
+    if sinks.tip_timing is not None:
+        steps += (("tip-timing identification", "tip_timing",
+                   lambda: _tip_timing(sinks.tip_timing, out.warnings)),)
     for name, attr, job in steps:
         try:
             setattr(out, attr, job())
@@ -245,6 +267,12 @@ def _analyse(setup, ident, sinks, guard, n_steps, fault=None) -> _Analysis:
             out.failed = True
             out.warnings.append(f"{name} failed: {' '.join(str(exc).split())}")
     return out
+
+
+def _tip_timing(tip: TipTimingSink, warnings: list) -> dict:
+    result, said = tip.analyse()
+    warnings += said
+    return result
 
 
 def _result(cfg, setup, sinks, ident, done, start, n_steps, guard, t_start) -> RunResult:
@@ -278,7 +306,8 @@ def _result(cfg, setup, sinks, ident, done, start, n_steps, guard, t_start) -> R
         signal=guard.signal_name, io_fault=done.fault,
         warnings=warnings, analysis_failed=done.failed, elapsed_s=elapsed,
         blade_steps_per_s=sim.steps * sim.n_blades / max(elapsed, 1e-9),
-        rrd_decimation=start.rrd_step, damping_track=track, root_locus=done.locus)
+        rrd_decimation=start.rrd_step, damping_track=track, root_locus=done.locus,
+        tip_timing=done.tip_timing)
 
 
 def _warm_imports():

@@ -80,6 +80,7 @@ class RunResult:
     damping_track: dict | None = None
     root_locus: dict | None = None
     record: object = None            # the SimulationRecord of an in-memory run
+    tip_timing: dict | None = None   # the identification from the probes alone (btt analyse's)
 
     def mode(self, label: str) -> ModeSummary:
         return next(m for m in self.modes if m.label == label)
@@ -93,8 +94,9 @@ class RunResult:
         for f in fields(self):
             if f.name not in ("modes", "verdict", "fit", "record", "root_locus"):
                 out[f.name] = getattr(self, f.name)
-        if self.damping_track is None:
-            del out["damping_track"]
+        for name in ("damping_track", "tip_timing"):
+            if out[name] is None:
+                del out[name]
         return out
 
 

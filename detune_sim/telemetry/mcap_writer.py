@@ -597,6 +597,31 @@ class _ChunkedWriter:
         self._stream.write(_MAGIC)
 
 
+def tip_timing_messages(layout, once_per_rev_s, toa_s, deflection_um,
+                        first_revolution: int = 0) -> list:
+    """[(topic, t_ns, CDR bytes)] of revolutions of tip-timing data (pulses (R + 1,) s, arrival
+    times and deflections (R, P, N), ``layout`` = ros2_schemas.tip_timing_layout): per
+    revolution /tip_timing/once_per_rev, /toa, /deflection, stamped at its end (the MCAP's, the
+    live Foxglove view's and the ROS node's messages alike)."""
+    pulses = np.asarray(once_per_rev_s, dtype=float)
+    toa = np.asarray(toa_s, dtype=float)
+    defl = np.asarray(deflection_um, dtype=float)
+    (_, p, _), (_, n, _) = layout
+    shape = (pulses.size - 1, p, n)
+    if toa.shape != shape or defl.shape != shape:
+        raise ValueError(f"once_per_rev_s (R + 1,), toa_s and deflection_um (R, {p}, {n}) "
+                         f"expected; got {pulses.shape}, {toa.shape}, {defl.shape}")
+    opr = once_per_rev_layout()
+    out = []
+    for i, t_ns in enumerate(to_ns(pulses[1:]) if shape[0] else []):
+        t_ns = int(t_ns)
+        out += [(TOPIC_TT_ONCE_PER_REV, t_ns, encode_float64_multiarray(
+                    opr, [pulses[i], pulses[i + 1], float(first_revolution + i)])),
+                (TOPIC_TT_TOA, t_ns, encode_float64_multiarray(layout, toa[i].ravel())),
+                (TOPIC_TT_DEFLECTION, t_ns, encode_float64_multiarray(layout, defl[i].ravel()))]
+    return out
+
+
 # ---------------------------------------------------------------- writer
 
 class TelemetryWriter:
@@ -753,25 +778,11 @@ class TelemetryWriter:
         (R, P, N); one message per revolution on each tip-timing topic, stamped at its end."""
         if self._tip_timing is None:
             raise RuntimeError("tip timing is off for this file (TelemetryWriter(tip_timing=...))")
-        pulses = np.asarray(once_per_rev_s, dtype=float)
-        toa = np.asarray(toa_s, dtype=float)
-        defl = np.asarray(deflection_um, dtype=float)
-        (_, p, _), (_, n, _) = self._tip_timing
-        shape = (pulses.size - 1, p, n)
-        if toa.shape != shape or defl.shape != shape:
-            raise ValueError(f"once_per_rev_s (R + 1,), toa_s and deflection_um (R, {p}, {n}) "
-                             f"expected; got {pulses.shape}, {toa.shape}, {defl.shape}")
-        stamps = to_ns(pulses[1:])
-        opr = once_per_rev_layout()
+        messages = tip_timing_messages(self._tip_timing, once_per_rev_s, toa_s, deflection_um,
+                                       first_revolution)
         with self._writing():
-            for i, t_ns in enumerate(stamps):
-                rev = first_revolution + i
-                self._add(TOPIC_TT_ONCE_PER_REV, int(t_ns), encode_float64_multiarray(
-                    opr, [pulses[i], pulses[i + 1], float(rev)]))
-                self._add(TOPIC_TT_TOA, int(t_ns),
-                          encode_float64_multiarray(self._tip_timing, toa[i].ravel()))
-                self._add(TOPIC_TT_DEFLECTION, int(t_ns),
-                          encode_float64_multiarray(self._tip_timing, defl[i].ravel()))
+            for topic, t_ns, data in messages:
+                self._add(topic, t_ns, data)
 
     def set_results(self, **results):
         """Results stored at close in metadata ``detune_sim.results`` (JSON values)."""

@@ -51,6 +51,7 @@ from ..conventions import wave_direction, wrap_deg
 from ..errors import BadInput, ComputationFailed
 
 MIN_REVOLUTIONS = 8          # see check_record
+MAX_REVOLUTIONS = 1000       # analysed at most (the first ones): 6 s, 18 MB (120: 1.1 s)
 DETECT_REVOLUTIONS = 16      # first detection window
 NOISE_BLOCK = 4             # revolutions per block of the noise-floor estimate
 OVERSAMPLE = 4               # frequency grid points per resolution 2 pi / (omega_0 T)
@@ -517,6 +518,10 @@ def analyse(data, band=DEFAULT_BAND, max_terms: int | None = None) -> TipTimingR
     """Identify the travelling-wave terms of tip-timing data (tiptiming.TipTimingData) and
     give the stability verdict of the least-stable one.  band: omega/omega_0 searched."""
     band = (float(band[0]), float(band[1]))
+    cut = []
+    if data.revolutions > MAX_REVOLUTIONS:
+        cut = [f"the first {MAX_REVOLUTIONS} of {data.revolutions} revolutions analysed"]
+        data = data.head(MAX_REVOLUTIONS)
     layout = check_record(data, band)
     r, n = data.revolutions, data.n_blades
     max_terms = 2 * n if max_terms is None else max_terms
@@ -540,7 +545,9 @@ def analyse(data, band=DEFAULT_BAND, max_terms: int | None = None) -> TipTimingR
     fit = fit_terms(samples, terms, tight=True)
     fit = _prune(samples, fit)
     modes = _modes(samples, fit)
-    return _verdict(samples, fit, modes, data, band, layout)
+    result = _verdict(samples, fit, modes, data, band, layout)
+    result.warnings[:0] = cut
+    return result
 
 
 def _prune(s: Samples, fit: Fit) -> Fit:
@@ -613,3 +620,34 @@ def _verdict(s, fit, modes, data, band, layout) -> TipTimingResult:
                                 f"{Z_VERDICT:g} standard errors (a longer record, less noise)")
     return TipTimingResult(sorted_modes, least, stable, reason, warnings=warnings,
                            alternatives=alternatives, **common)
+
+
+# ---------------------------------------------------------------- against a model
+
+def _label_phase(label: str):
+    """('sigma' | 'beta', phase deg) of an identify.ModalBasis label, else None."""
+    kind, sep, rest = str(label).partition("=")
+    if not sep or kind not in ("sigma", "beta"):
+        return None
+    try:
+        return kind, float(rest.split("/")[0])
+    except ValueError:
+        return None
+
+
+def model_mode(mode: TipMode, labels, damping, frequency, period: int = 1) -> tuple:
+    """Which of the model's modes (labels, d, nu) a tip-timing term is: among those whose
+    label holds its interblade phase (sigma = ibpa, or pair phase beta = period x ibpa: a mode
+    of a rotor of period 2 is the waves sigma and sigma + 180 deg together), the nearest in
+    (nu, d).  Returns (index, True), or (the nearest of all, False) when no label holds it."""
+    near = np.hypot(np.asarray(frequency) - mode.frequency, np.asarray(damping) - mode.damping)
+    held = []
+    for i, label in enumerate(labels):
+        lp = _label_phase(label)
+        if lp is not None:
+            phase = mode.ibpa_deg * (period if lp[0] == "beta" else 1)
+            if abs(float(wrap_deg(phase - lp[1]))) < 1e-6:
+                held.append(i)
+    if held:
+        return min(held, key=lambda i: near[i]), True
+    return int(np.argmin(near)), False

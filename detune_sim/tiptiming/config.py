@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from ..conventions import Scales
 from ..errors import BadInput
 
 DEFAULT_STATION = 0.9        # chords from the leading edge
@@ -20,6 +21,28 @@ DEFAULT_PER_REV = 7.3        # omega_0 in cycles per revolution (asynchronous: n
 MAX_PROBES = 16
 MAX_RAMP_PER_REV = 0.01      # |fractional speed change per revolution|
 MAX_MISSING = 0.5
+# A rig's scales for a rotor without [scales] (the run's default, c = 1 m and U = 1 m/s, makes
+# omega_0 = k rad/s and a revolution last 46 s): a 5 cm tip chord at 400 m/s relative speed,
+# omega_0 = 8000 k rad/s (1.27 kHz), 174 rev/s (10 500 rpm) at per_rev = 7.3, tip speed 329 m/s
+# at the default radius
+RIG_SCALES = Scales(chord_m=0.05, speed_m_s=400.0)
+
+
+class ConfigKeyError(BadInput):
+    """A bad tip-timing key: ``key`` (for a rotor file's line) and ``reason`` (the message
+    without its source)."""
+
+    def __init__(self, message: str, key: str, reason: str):
+        super().__init__(message)
+        self.key, self.reason = key, reason
+
+
+def rig_scales(scales: Scales) -> Scales:
+    """The scales a tip-timing rig runs at: ``scales``, or RIG_SCALES' chord and speed when
+    they are the nondimensional default (1 m, 1 m/s; a density is kept)."""
+    if scales.chord_m == 1.0 and scales.speed_m_s == 1.0:
+        return Scales(RIG_SCALES.chord_m, RIG_SCALES.speed_m_s, scales.density_kg_m3)
+    return scales
 
 
 @dataclass(frozen=True)
@@ -88,7 +111,9 @@ class TipTimingConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise BadInput(f"{source}: unknown key {unknown[0]!r} (valid: {', '.join(sorted(known))})")
+            reason = f"unknown key (valid: {', '.join(sorted(known))})"
+            raise ConfigKeyError(f"{source}: unknown key {unknown[0]!r} (valid: "
+                                 f"{', '.join(sorted(known))})", unknown[0], reason)
         kw = dict(d)
         if "probes_deg" in kw:
             kw["probes_deg"] = _probe_list(kw["probes_deg"], f"{source}.probes_deg")
@@ -110,10 +135,16 @@ def parse_probes(text: str, name: str = "--tip-timing") -> TipTimingConfig:
     return TipTimingConfig.from_dict({"probes_deg": angles}, name)
 
 
+def _fail(source: str, key: str, reason: str, message: str | None = None):
+    """ConfigKeyError '<source>.<key> <reason>' (or ``message``)."""
+    raise ConfigKeyError(message or f"{source}.{key} {reason}", key, reason)
+
+
 def _probe_list(value, name) -> tuple:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-        raise BadInput(f"{name} must be a list of 1..{MAX_PROBES} angles in [0, 360) deg, "
-                       f"got {value!r}")
+        source, _, key = name.rpartition(".")
+        _fail(source, key, f"must be a list of 1..{MAX_PROBES} angles in [0, 360) deg, "
+                           f"got {value!r}")
     return tuple(value)
 
 
@@ -127,35 +158,35 @@ def _number(obj, key, source, lo=None, hi=None, *, lo_open=False, hi_open=False,
     want = "an integer" if integer else f"a number in {span}"
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
             or (integer and not float(value).is_integer()):
-        raise BadInput(f"{source}.{key} must be {want}{' or absent' if none else ''}, "
-                       f"got {value!r}")
+        _fail(source, key, f"must be {want}{' or absent' if none else ''}, got {value!r}")
     v = float(value)
     bad = (not np.isfinite(v) or (lo is not None and (v < lo or (lo_open and v == lo)))
            or (hi is not None and (v > hi or (hi_open and v == hi))))
     if bad:
-        raise BadInput(f"{source}.{key} must be in {span}, got {value!r}")
+        _fail(source, key, f"must be in {span}, got {value!r}")
     object.__setattr__(obj, key, int(v) if integer else v)
 
 
 def _check(obj: TipTimingConfig, source: str):
     probes = _probe_list(obj.probes_deg, f"{source}.probes_deg")
     if not 1 <= len(probes) <= MAX_PROBES:
-        raise BadInput(f"{source}.probes_deg must have 1..{MAX_PROBES} angles, got {len(probes)}")
+        _fail(source, "probes_deg", f"must have 1..{MAX_PROBES} angles, got {len(probes)}")
     angles = []
     for a in probes:
         if isinstance(a, bool) or not isinstance(a, (int, float, np.integer, np.floating)) \
                 or not np.isfinite(a) or not 0.0 <= a < 360.0:
-            raise BadInput(f"{source}.probes_deg must be angles in [0, 360) deg, got {a!r}")
+            _fail(source, "probes_deg", f"must be angles in [0, 360) deg, got {a!r}")
         angles.append(float(a))
     if len(set(angles)) != len(angles):
-        raise BadInput(f"{source}.probes_deg must be distinct, got {angles}")
+        _fail(source, "probes_deg", f"must be distinct, got {angles}")
     object.__setattr__(obj, "probes_deg", tuple(angles))
     _number(obj, "station", source, 0.0, 1.0)
     _number(obj, "radius_m", source, 0.0, None, lo_open=True)
     _number(obj, "per_rev", source, 0.0, None, lo_open=True, none=True)
     _number(obj, "rev_per_s", source, 0.0, None, lo_open=True, none=True)
     if obj.per_rev is not None and obj.rev_per_s is not None:
-        raise BadInput(f"{source}: give per_rev (omega_0 per revolution) or rev_per_s, not both")
+        reason = "give per_rev (omega_0 per revolution) or rev_per_s, not both"
+        _fail(source, "rev_per_s", reason, f"{source}: {reason}")
     if obj.per_rev is None and obj.rev_per_s is None:
         object.__setattr__(obj, "per_rev", DEFAULT_PER_REV)
     _number(obj, "ramp_per_rev", source, -MAX_RAMP_PER_REV, MAX_RAMP_PER_REV)

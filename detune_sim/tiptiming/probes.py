@@ -39,7 +39,7 @@ Geometry (docs in PHYSICS.md "Blade tip timing"; all derived here):
   step (omega dt = 0.5), 4e-6 at omega dt = 0.2 (``hermite_error_bound``).  Without rates the
   slopes of a not-a-knot cubic spline are used (the bound then is 5/384).
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -199,6 +199,7 @@ class TipTimingData:
     deflection_um (R, P, N): tip deflection implied by the arrival (micrometres, positive along
     the rotation), NaN if missing.  exact_um: the noise-free deflection at the true arrival
     (synthesis only, else None).  omega_0_rad_s: the blades' reference frequency (rad/s).
+    first_revolution: the index of revolution 0 here (a block of a longer record).
     """
 
     probes_deg: np.ndarray
@@ -211,6 +212,7 @@ class TipTimingData:
     reference_rad: float
     config: dict = field(default_factory=dict)
     exact_um: np.ndarray | None = None
+    first_revolution: int = 0
 
     @property
     def revolutions(self) -> int:
@@ -220,6 +222,30 @@ class TipTimingData:
     def rev_per_s(self) -> np.ndarray:
         """Mean speed of each revolution (rev/s), (R,)."""
         return 1.0 / np.diff(self.once_per_rev_s)
+
+    def head(self, revolutions: int) -> "TipTimingData":
+        """The first ``revolutions`` revolutions (all if fewer)."""
+        r = min(int(revolutions), self.revolutions)
+        return replace(self, once_per_rev_s=self.once_per_rev_s[:r + 1], toa_s=self.toa_s[:r],
+                       deflection_um=self.deflection_um[:r],
+                       exact_um=None if self.exact_um is None else self.exact_um[:r])
+
+    @classmethod
+    def join(cls, blocks) -> "TipTimingData":
+        """Consecutive blocks (as ``Synthesizer.revolutions`` gives them) as one record."""
+        blocks = [b for b in blocks if b.revolutions]
+        if not blocks:
+            raise BadInput("no complete revolution of tip-timing data")
+        for a, b in zip(blocks, blocks[1:]):
+            if b.first_revolution != a.first_revolution + a.revolutions:
+                raise ValueError(f"tip-timing blocks not consecutive: revolution "
+                                 f"{a.first_revolution + a.revolutions} then {b.first_revolution}")
+        exact = None if any(b.exact_um is None for b in blocks) else \
+            np.concatenate([b.exact_um for b in blocks])
+        return replace(blocks[0], once_per_rev_s=np.concatenate(
+            [blocks[0].once_per_rev_s[:1]] + [b.once_per_rev_s[1:] for b in blocks]),
+            toa_s=np.concatenate([b.toa_s for b in blocks]),
+            deflection_um=np.concatenate([b.deflection_um for b in blocks]), exact_um=exact)
 
     def nominal_angle(self) -> np.ndarray:
         """2 pi n + phi*_pj (rad), (R, P, N): the rotor angle at which an undeflected blade
@@ -236,10 +262,12 @@ def nominal_angle(revolutions: int, probes_deg, n_blades: int, reference_rad: fl
 
 
 def deflection_from_toa(toa_s, once_per_rev_s, probes_deg, n_blades, reference_rad,
-                        radius_m) -> np.ndarray:
-    """Tip deflection (um, along the rotation) from arrival times (R, P, N) and OPR pulses."""
+                        radius_m, first: int = 0) -> np.ndarray:
+    """Tip deflection (um, along the rotation) from arrival times (R, P, N) and OPR pulses;
+    revolution 0 of toa_s starts at pulse ``first`` (pulses around the revolutions steady the
+    rotor angle's spline at their ends)."""
     pulses = np.asarray(once_per_rev_s, dtype=float)
-    phi_ref = CubicSpline(pulses, 2 * np.pi * np.arange(pulses.size))
+    phi_ref = CubicSpline(pulses, 2 * np.pi * (np.arange(pulses.size) - first))
     nominal = nominal_angle(toa_s.shape[0], probes_deg, n_blades, reference_rad)
     with np.errstate(invalid="ignore"):
         return 1e6 * radius_m * (nominal - phi_ref(toa_s))
@@ -265,44 +293,142 @@ def _arrivals(motion, section, config, rotor, target, blade):
     return t, section.displacement(config.station, alpha, h)[0]
 
 
+class Synthesizer:
+    """Tip-timing synthesis as the blade motion arrives, revolution by revolution.
+
+    The rotor turns from ``t_start`` (s) with the config's speed law; revolution n (counted from
+    ``first_revolution``) is [t_n, t_{n+1}) between its once-per-revolution pulses.  ``ready(t)``
+    says how many revolutions a motion known up to t completes (every arrival inside it, with
+    a margin for the largest deflection), ``needed_from()`` the earliest time the next one
+    still needs, and ``revolutions(motion, stop)`` synthesises the next ones up to ``stop``.
+    Noise and missing pulses are drawn per revolution from (seed, n), so the data are the same
+    however the motion is cut into blocks; the deflections use the pulses' rotor angle (a
+    not-a-knot spline through at least five pulses around the block: exact at constant speed and
+    over a constant-acceleration ramp, as over the whole record).
+    """
+
+    def __init__(self, section: TipSection, config: TipTimingConfig, n_blades: int,
+                 omega_0_rad_s: float, t_start: float = 0.0, first_revolution: int = 0):
+        self.section, self.config, self.n_blades = section, config, int(n_blades)
+        self.omega_0_rad_s = float(omega_0_rad_s)
+        self.rotor = RotorSpeed.of(config, omega_0_rad_s, t_start)
+        self.beta_0 = config.reference_rad(self.n_blades)
+        self.first = int(first_revolution)
+        self.next = self.first                      # the next revolution to synthesise
+        self.entropy = (config.seed if config.seed is not None
+                        else np.random.SeedSequence().entropy)
+        u = max(abs(section.displacement(config.station, a)[0]) for a in (-MAX_ALPHA, MAX_ALPHA))
+        self.margin_rad = max(0.02 * np.pi, 1.5 * u / config.radius_m)
+
+    def _angle_at(self, n) -> float:
+        return 2 * np.pi * (n - self.first)
+
+    def ready(self, t_end: float) -> int:
+        """The revolution after the last one a motion known up to t_end (s) completes."""
+        if self.rotor.speed(t_end) <= 0:
+            raise BadInput("tip_timing.ramp_per_rev: the rotor stops before the end of the run")
+        return self.first + int(np.floor((self.rotor.angle(t_end) - self.margin_rad)
+                                         / (2 * np.pi)))
+
+    def needed_from(self) -> float:
+        """The earliest time (s) of the motion that the next revolution needs."""
+        return float(self.rotor.time_at(max(self._angle_at(self.next) - self.margin_rad, 0.0)))
+
+    def pulses(self, lo: int, hi: int) -> np.ndarray:
+        """Once-per-revolution pulse times (s) of revolutions lo..hi (hi - lo + 1 values)."""
+        return self.rotor.time_at(self._angle_at(np.arange(lo, hi + 1)))
+
+    def revolutions(self, motion: BladeMotion, stop: int) -> "TipTimingData":
+        """Revolutions next..stop-1 from the motion (which must cover them: ``ready``)."""
+        lo, n, cfg = self.next, self.n_blades, self.config
+        if motion.n_blades != n:
+            raise BadInput(f"blade motion of {motion.n_blades} blades, the rig has {n}")
+        count = max(int(stop) - lo, 0)
+        target = self._angle_at(lo) + nominal_angle(count, cfg.probes_deg, n, self.beta_0)
+        blade = np.broadcast_to(np.arange(n), target.shape)
+        toa, u = _arrivals(motion, self.section, cfg, self.rotor, target, blade)
+        measured = toa + self._jitter(lo, toa)
+        around = self.pulses(max(lo - 2, self.first), lo + count + 2)
+        deflection = deflection_from_toa(measured, around, cfg.probes_deg, n, self.beta_0,
+                                         cfg.radius_m, first=lo - max(lo - 2, self.first))
+        self.next = lo + count
+        return self._data(lo, measured, deflection, 1e6 * u)
+
+    def empty(self) -> "TipTimingData":
+        """No revolutions yet: the rig's description (telemetry.mcap_writer.tip_timing_metadata)."""
+        none = np.zeros((0, self.config.n_probes, self.n_blades))
+        return self._data(self.next, none, none, none)
+
+    def _data(self, lo, toa, deflection, exact) -> "TipTimingData":
+        cfg, s = self.config, self.section
+        return TipTimingData(np.asarray(cfg.probes_deg, dtype=float), self.n_blades,
+                             self.pulses(lo, lo + toa.shape[0]), toa, deflection,
+                             self.omega_0_rad_s, cfg.radius_m, self.beta_0,
+                             {**cfg.as_dict(), "chord_m": s.chord_m, "x0": s.x0,
+                              "stagger_deg": s.stagger_deg},
+                             exact_um=exact, first_revolution=lo)
+
+    def _jitter(self, lo: int, toa: np.ndarray) -> np.ndarray:
+        """Arrival-time noise (s) of revolutions lo.. (NaN: a missing pulse), drawn per
+        revolution from (seed, revolution)."""
+        cfg = self.config
+        out = np.zeros(toa.shape)
+        for i in range(toa.shape[0]):
+            rng = np.random.default_rng([self.entropy, lo + i])
+            us, um = rng.standard_normal((2,) + toa.shape[1:])
+            gone = rng.random(toa.shape[1:])
+            out[i] = 1e-6 * cfg.noise_us * us - (1e-6 * cfg.noise_um * um / (
+                self.rotor.speed(toa[i]) * cfg.radius_m))
+            out[i][gone < cfg.missing] = np.nan
+        return out
+
+
+class MotionStream:
+    """A Synthesizer fed the motion block by block (a run's, a live node's): ``feed`` returns
+    the revolutions each block completes (TipTimingData, or None), and only the motion the
+    next revolution still needs is kept (about a revolution plus a block)."""
+
+    KEEP_BEFORE = 2          # samples kept before the time the next revolution needs (Hermite)
+
+    def __init__(self, synth: Synthesizer):
+        self.synth = synth
+        self.motion = None                  # (time s, angle rad, rate rad/s)
+
+    def feed(self, time_s, angle, rate) -> "TipTimingData | None":
+        """Samples (n,), (n, N), (n, N) after those fed so far; BadInput from the synthesis
+        (a twist beyond MAX_ALPHA) leaves the stream as it was before this block."""
+        block = (np.asarray(time_s, dtype=float), np.asarray(angle, dtype=float),
+                 np.asarray(rate, dtype=float))
+        motion = block if self.motion is None else tuple(
+            np.concatenate([old, new]) for old, new in zip(self.motion, block))
+        time = motion[0]
+        stop = self.synth.ready(float(time[-1])) if time.size >= 4 else self.synth.next
+        if stop <= self.synth.next:
+            self.motion = motion
+            return None
+        data = self.synth.revolutions(BladeMotion(*motion), stop)
+        first = max(int(np.searchsorted(time, self.synth.needed_from())) - self.KEEP_BEFORE, 0)
+        self.motion = tuple(a[first:] for a in motion)
+        return data
+
+    @property
+    def samples(self) -> int:
+        """Samples of motion kept."""
+        return 0 if self.motion is None else self.motion[0].size
+
+
 def synthesize(motion: BladeMotion, section: TipSection, config: TipTimingConfig,
                omega_0_rad_s: float) -> TipTimingData:
-    """Arrival times and deflections of every revolution that the motion record covers.
+    """Arrival times and deflections of every revolution that the motion record covers, the
+    rotor starting at the record's first time.
 
     omega_0_rad_s: the reference blade frequency (rad/s, the run's omega_0), which sets the
     rotor speed when the config gives per_rev.  Noise and missing pulses from config.seed.
     """
-    n = motion.n_blades
     t0, t1 = float(motion.time_s[0]), float(motion.time_s[-1])
-    rotor = RotorSpeed.of(config, omega_0_rad_s, t0)
-    beta_0 = config.reference_rad(n)
-    # revolutions whose every arrival lies inside the record (a margin of 1 % of a revolution
-    # for the deflection)
-    end = rotor.angle(t1) if rotor.speed(t1) > 0 else None
-    if end is None:
-        raise BadInput("tip_timing.ramp_per_rev: the rotor stops before the end of the run")
-    revolutions = int(np.floor(end / (2 * np.pi) - 0.01))
-    if revolutions < 1:
+    synth = Synthesizer(section, config, motion.n_blades, omega_0_rad_s, t0)
+    stop = synth.ready(t1)
+    if stop < 1:
         raise BadInput(f"the run ({t1 - t0:.6g} s) is shorter than one revolution "
-                       f"({2 * np.pi / rotor.omega_0:.6g} s) at this rotor speed")
-    target = nominal_angle(revolutions, config.probes_deg, n, beta_0)
-    blade = np.broadcast_to(np.arange(n), target.shape)
-    toa, u = _arrivals(motion, section, config, rotor, target, blade)
-    pulses = rotor.time_at(2 * np.pi * np.arange(revolutions + 1))
-    rng = np.random.default_rng(config.seed)
-    jitter = np.zeros(toa.shape)
-    if config.noise_us:
-        jitter += 1e-6 * config.noise_us * rng.standard_normal(toa.shape)
-    if config.noise_um:
-        jitter -= (1e-6 * config.noise_um * rng.standard_normal(toa.shape)
-                   / (rotor.speed(toa) * config.radius_m))
-    measured = toa + jitter
-    if config.missing:
-        measured[rng.random(toa.shape) < config.missing] = np.nan
-    deflection = deflection_from_toa(measured, pulses, config.probes_deg, n, beta_0,
-                                     config.radius_m)
-    return TipTimingData(np.asarray(config.probes_deg, dtype=float), n, pulses, measured,
-                         deflection, float(omega_0_rad_s), config.radius_m, beta_0,
-                         {**config.as_dict(), "chord_m": section.chord_m, "x0": section.x0,
-                          "stagger_deg": section.stagger_deg},
-                         exact_um=1e6 * u)
+                       f"({2 * np.pi / synth.rotor.omega_0:.6g} s) at this rotor speed")
+    return synth.revolutions(motion, stop)
