@@ -705,7 +705,7 @@ def _scales(rotor, args):
 def _tip_timing(rotor, args):
     """The rotor's tip-timing rig with --tip-timing applied (None: no tip timing)."""
     from .errors import BadInput
-    from .tiptiming.config import TipTimingConfig, parse_probes
+    from .tiptiming.config import with_probes
     text, own = args.tip_timing, rotor.tip_timing
     if text is None:
         return own
@@ -716,9 +716,7 @@ def _tip_timing(rotor, args):
                            "probe angles (--tip-timing 0,37,95,162) or add [tip_timing] "
                            "probes_deg = [...] to a rotor file")
         return own
-    probes = parse_probes(text).probes_deg
-    base = own.as_dict() if own is not None else {}
-    return TipTimingConfig.from_dict({**base, "probes_deg": list(probes)}, "--tip-timing")
+    return with_probes(own, text)
 
 
 def _out_prefix(text):
@@ -1016,6 +1014,9 @@ def _replay_parser(sub):
     p.add_argument("--connect", help="stream to a running viewer at this address")
     p.add_argument("--ros", action="store_true", help="republish on ROS 2 topics with the original timing")
     p.add_argument("--rate", type=float, default=1.0, help="replay rate factor (with --ros)")
+    p.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                   help="with --ros: wait (up to 10 s) until /blade_states or /tip_timing/toa "
+                        "has N subscribers (a monitor started first sees the whole log)")
     p.add_argument("--summary-only", action="store_true",
                    help="print the summary only (the default without --rrd/--spawn/--connect)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --rrd")
@@ -1078,7 +1079,8 @@ def cmd_replay(args):
                 from ros_node.replay_ros import republish
             except ImportError as exc:
                 raise ValueError(f"--ros needs rclpy (pip install -e '.[ros]'): {exc}") from None
-            stats = republish(args.log, rate=args.rate)
+            stats = republish(args.log, rate=args.rate,
+                              wait_for_subscribers=args.wait_for_subscribers)
             if stats.signal:                # stopped by SIGINT / SIGTERM: 130 / 143
                 print(f"detune-sim replay: stopped by {_signal.Signals(stats.signal).name} "
                       f"after {sum(stats.published.values())} messages", file=sys.stderr)

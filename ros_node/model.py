@@ -31,9 +31,9 @@ STEPS_PER_PERIOD = 40         # at least, per period of the stiffest blade
 # states: 34 substeps in one call 4.4 ms, 14 in one call 0.62 ms, the same 34 in calls of 31
 # and 3 about 1.5 ms; the results are the same, calls in sequence being one call)
 CHUNK = BLOCK - 1
-PLUCK_RAD = 0.01              # excitation=pluck: blade 0 released from this angle
 KICK_IMPULSE = 0.2            # ~/kick: moment impulse int C_M dtau on blade 0 (~0.01 rad swing)
 SCALES = Scales()             # c = 1 m, U = 1 m/s: simulated seconds equal tau, as in the MCAP log
+                              # (with tip timing: the rig's, tiptiming.config.rig_scales)
 
 
 @dataclass(frozen=True)
@@ -115,15 +115,18 @@ class Planner:
 
 
 class LiveRotor:
-    """A Simulator advanced one published sample at a time, with the node's excitation."""
+    """A Simulator advanced one published sample at a time, with the node's excitation;
+    scales: its seconds (SCALES, or a tip-timing rig's)."""
 
-    def __init__(self, params, fit: RotorFit, carry: BladeState | None = None):
+    def __init__(self, params, fit: RotorFit, carry: BladeState | None = None,
+                 scales: Scales = SCALES):
         self.params = params
         self.spec = model_spec(params)
         self.fit = fit
+        self.scales = scales
         structure = self.spec.rotor.structure
         self.sample_s = params.real_time_factor / params.publish_rate_hz
-        self.sample_tau = self.sample_s / SCALES.seconds_per_tau
+        self.sample_tau = self.sample_s / scales.seconds_per_tau
         dt_max = 2 * math.pi / (STEPS_PER_PERIOD * params.k * structure.freq_ratio.max())
         self.substeps = max(1, math.ceil(self.sample_tau / dt_max - 1e-9))
         self.sim = Simulator(structure, fit, params.k, self.sample_tau / self.substeps)
@@ -139,7 +142,8 @@ class LiveRotor:
 
     def reset(self) -> None:
         """Rest, or blade 0 plucked (excitation=pluck)."""
-        initial = pluck(self.n_blades, 0, PLUCK_RAD) if self.params.excitation == "pluck" else None
+        initial = (pluck(self.n_blades, 0, self.params.pluck_rad)
+                   if self.params.excitation == "pluck" else None)
         self.sim.reset(initial)
 
     def kick(self) -> None:
@@ -150,25 +154,32 @@ class LiveRotor:
         y = self.sim.output()
         return BladeState(y[:n], y[n:2 * n])
 
-    def advance(self) -> StateBlock:
-        """One sample interval; returns the last step's sample (arrays (1, N))."""
+    def advance(self, every_step: bool = False) -> StateBlock:
+        """One sample interval; returns the last step's sample (arrays (1, N)), or with
+        every_step each step's (tau from the interval's start; velocity rad/s)."""
         noise = self.params.noise_intensity if self.params.excitation == "noise" else 0.0
-        left = self.substeps
+        left, tau0, blocks = self.substeps, self.sim.tau, []
         while left:
             b = self.sim.step(min(left, CHUNK), noise_intensity=noise)
             left -= min(left, CHUNK)
-        return StateBlock(b.tau[-1:], b.angle[-1:], b.velocity[-1:] / SCALES.seconds_per_tau,
-                          b.moment[-1:] * SCALES.moment_factor)
+            blocks.append(b if every_step else None)
+        if every_step:
+            b = StateBlock(*(np.concatenate([getattr(x, f) for x in blocks])
+                             for f in ("tau", "angle", "velocity", "moment")))
+        keep = slice(None) if every_step else slice(-1, None)
+        spt = self.scales.seconds_per_tau
+        return StateBlock(b.tau[keep] - tau0, b.angle[keep], b.velocity[keep] / spt,
+                          b.moment[keep] * self.scales.moment_factor)
 
     def describe(self) -> dict:
         """Derived run configuration for /rotor_config."""
         return {"rotor": self.spec.rotor.as_dict(), "n_blades": self.n_blades,
                 "k_ref": self.params.k, "dt_tau": self.sim.dt_tau,
                 "substeps_per_sample": self.substeps, "sample_interval_s": self.sample_s,
-                "seconds_per_tau": SCALES.seconds_per_tau,
-                "moment_unit": SCALES.moment_unit, "period": self.sim.model.period,
+                "seconds_per_tau": self.scales.seconds_per_tau,
+                "moment_unit": self.scales.moment_unit, "period": self.sim.model.period,
                 "fit": {**self.fit.as_json(), "n_states": self.sim.model.n_states},
                 "structure": self.sim.structure.as_dict(),
-                "pluck_rad": PLUCK_RAD, "kick_impulse": KICK_IMPULSE,
+                "pluck_rad": self.params.pluck_rad, "kick_impulse": KICK_IMPULSE,
                 "modes_eig": [{"label": m.label, "damping": m.damping, "frequency": m.frequency}
                               for m in self.modes]}

@@ -44,7 +44,9 @@ DESCRIPTIONS = {
     "damping_g": "structural damping g (>= 0; NaN: the rotor's per-blade values)",
     "publish_rate_hz": f"JointState messages per wall-clock second (0, {MAX_PUBLISH_RATE_HZ:g}]",
     "real_time_factor": f"simulated seconds per wall-clock second (0, {MAX_REAL_TIME_FACTOR:g}]",
-    "excitation": "none | pluck (blade 0 released from PLUCK_RAD on start/reset) | noise",
+    "excitation": "none | pluck (blade 0 released from pluck_rad on start/reset) | noise",
+    "pluck_rad": "excitation=pluck: the angle blade 0 is released from on start and reset "
+                 "(rad, (0, 0.1]; 1e-4 lets a flutter grow for ~150 revolutions of tip timing)",
     "noise_intensity": "white-noise moment intensity S (C_M^2 tau, >= 0) for excitation=noise",
     "publish_clock": "publish the simulated time on /clock",
     "aero_model": "cascade (the paper's solver) | synthetic (model aerodynamics, fast)",
@@ -116,6 +118,7 @@ class RotorParams:
     publish_rate_hz: float = 100.0
     real_time_factor: float = 10.0
     excitation: str = "pluck"
+    pluck_rad: float = 0.01
     noise_intensity: float = 1e-6
     publish_clock: bool = False
     aero_model: str = "cascade"
@@ -145,6 +148,8 @@ class RotorParams:
                              f"got {self.excitation!r}")
         if self.noise_intensity < 0:
             raise ValueError(f"noise_intensity must be >= 0, got {self.noise_intensity}")
+        if not 0 < self.pluck_rad <= 0.1:
+            raise ValueError(f"pluck_rad must be in (0, 0.1] rad, got {self.pluck_rad}")
         if self.aero_model not in AERO_MODELS:
             raise ValueError(f"aero_model must be one of {'|'.join(AERO_MODELS)}, "
                              f"got {self.aero_model!r}")

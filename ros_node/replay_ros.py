@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 
 from detune_sim.telemetry.mcap_writer import (CONFIG_TOPIC, TIP_TIMING_TOPICS, TOPIC_BLADES,
-                                              TOPIC_CONFIG, TOPICS)
+                                              TOPIC_CONFIG, TOPIC_TT_TOA, TOPICS)
 from detune_sim.telemetry.replay import TelemetryFileError, iter_replay, replay_summary
 
 from .common import CLOCK_QOS, to_rclpy_qos
@@ -91,7 +91,8 @@ def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscrib
     """Publish the log at `path` at `rate` times its recorded speed; returns what was sent.
 
     clock: also publish the log time on /clock.  wait_for_subscribers: before starting, wait
-    (up to wait_timeout_s) until /blade_states has that many subscribers.  Ctrl-C stops the
+    (up to wait_timeout_s) until one of the topics (/blade_states, or /tip_timing/toa for a
+    tip-timing monitor) has that many subscribers.  Ctrl-C stops the
     replay (stats.interrupted).  Uses the default rclpy context, initialising it if needed.
     Topics other than detune_sim's are not played.
     """
@@ -117,7 +118,8 @@ def republish(path, rate: float = 1.0, *, clock: bool = False, wait_for_subscrib
                             for t, info in summary.topics.items() if t in pubs]
                      + (["/clock"] if clock else []),
                      f"replaying {path} at {rate:g}x its recorded speed")
-        _wait_for(node, pubs[TOPIC_BLADES], wait_for_subscribers, wait_timeout_s, stats)
+        _wait_for(node, [pubs[t] for t in (TOPIC_BLADES, TOPIC_TT_TOA) if t in pubs],
+                  wait_for_subscribers, wait_timeout_s, stats)
         pub_clock = node.create_publisher(Clock, "/clock", CLOCK_QOS) if clock else None
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -144,12 +146,15 @@ def _qos_name(profile) -> str:
             f"{profile.depth}").replace("_", " ")
 
 
-def _wait_for(node, pub, count, timeout_s, stats):
+def _wait_for(node, pubs, count, timeout_s, stats):
     deadline = time.monotonic() + timeout_s
-    while pub.get_subscription_count() < count and rclpy.ok() and not stats.interrupted:
+
+    def most():
+        return max(p.get_subscription_count() for p in pubs)
+    while most() < count and rclpy.ok() and not stats.interrupted:
         if time.monotonic() > deadline:
-            node.get_logger().warn(f"{pub.get_subscription_count()} of {count} subscribers "
-                                   f"after {timeout_s:g} s; replaying anyway")
+            node.get_logger().warn(f"{most()} of {count} subscribers after {timeout_s:g} s; "
+                                   "replaying anyway")
             return
         time.sleep(MAX_SLEEP_S)
 
@@ -180,7 +185,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rate", type=float, default=1.0, help="speed factor (2 = twice as fast)")
     ap.add_argument("--clock", action="store_true", help="publish the log time on /clock")
     ap.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
-                    help="wait (up to 10 s) for N subscribers of /blade_states before playing")
+                    help="wait (up to 10 s) for N subscribers of /blade_states (or "
+                         "/tip_timing/toa) before playing")
     args = ap.parse_args(argv)
     try:
         stats = republish(args.log, args.rate, clock=args.clock,

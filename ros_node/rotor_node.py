@@ -20,11 +20,17 @@ Topics (layouts as in the MCAP log, detune_sim.telemetry):
   /rotor_config       std_msgs/msg/String, reliable, transient local, depth 1: JSON with the
                       parameters and the derived model (time step, fit, structure, eigenvalues)
   /clock              rosgraph_msgs/msg/Clock, best effort, depth 1 (publish_clock:=true)
+  /tip_timing/once_per_rev, /tip_timing/toa, /tip_timing/deflection
+                      std_msgs/msg/Float64MultiArray, reliable, keep last 10, one message each
+                      per revolution stamped at its end, when the rotor file has [tip_timing]
+                      or ``tip_timing_probes`` is set (ros_node/tip_timing.py: the run's MCAP
+                      layout; a rotor without [scales] then runs at a rig's 5 cm chord and
+                      400 m/s, and ``real_time_factor`` defaults to 10 tau per second, 1.25e-3)
 
 Services (each reply ends "at t = T s (simulated)": the /blade_states stamps after T are
 the first after the action):
   ~/reset  std_srvs/srv/Trigger  back to rest; with excitation=pluck blade 0 released from
-                                 model.PLUCK_RAD
+                                 pluck_rad
   ~/kick   std_srvs/srv/Trigger  moment impulse model.KICK_IMPULSE (int C_M dtau) on blade 0
   ~/pause  std_srvs/srv/SetBool  data=true pauses (nothing is published: no stamp after T
                                  until resumed), false resumes
@@ -35,7 +41,8 @@ Foxglove connects to ws://HOST:PORT without ROS (telemetry.foxglove_live; latche
 sent again to a late subscriber).
 
 Parameters: params.DESCRIPTIONS, and ``qos`` (read only, set at start-up: reliable |
-sensor_data, common.BLADE_QOS_HELP), ``foxglove_port``, ``foxglove_host`` (read only).  A bad
+sensor_data, common.BLADE_QOS_HELP), ``foxglove_port``, ``foxglove_host``,
+``tip_timing_probes`` (read only).  A bad
 value is rejected with its reason and the node runs on; a bad start-up value stops it with exit
 status 2.
 Changing ``case`` also sets the detunings to that case's values unless they are set with it.
@@ -59,17 +66,19 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from detune_sim.telemetry.mcap_writer import (CONFIG_TOPIC, FRAME_ID, HARDWARE_ID,
-                                              TOPIC_BLADES, TOPIC_CONFIG, TOPIC_DAMPING_EIG,
-                                              TOPIC_DIAGNOSTICS, TOPICS, assess_damping,
-                                              blade_names, channel_metadata)
+                                              TIP_TIMING_TOPICS, TOPIC_BLADES, TOPIC_CONFIG,
+                                              TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS, TOPICS,
+                                              assess_damping, blade_names, channel_metadata)
+from detune_sim.tiptiming.config import rig_scales
 from detune_sim.telemetry.ros2_schemas import (ERROR, OK, WARN, DiagnosticStatus,
                                                JointStateEncoder, encode_diagnostic_array,
                                                encode_float64_multiarray, encode_string,
                                                modal_layout)
 
 from .common import BLADE_QOS, BLADE_QOS_HELP, CLOCK_QOS, LATCHED, STREAM, run, startup_line
-from .model import LiveRotor, Planner, model_spec
+from .model import SCALES, LiveRotor, Planner, model_spec
 from .params import DESCRIPTIONS, RotorParams, base_rotor, case_defaults, rotor_defaults
+from .tip_timing import PROBES_HELP, NodeTipTiming, channels, rig_config
 
 NODE_NAME = "detune_rotor"
 FOXGLOVE_PORT_HELP = ("serve the topics live to Foxglove on this port (ws://HOST:PORT, no ROS "
@@ -97,7 +106,7 @@ class RotorNode(Node):
         while (fit := planner.fit(spec, timeout=0.5)) is None:
             if not rclpy.ok():
                 raise ExternalShutdownException()
-        self.live = LiveRotor(params, fit)
+        self.live = LiveRotor(params, fit, scales=self.scales)
         self.target = params            # accepted parameters; the timer re-plans towards them
         self.failed = {}                # RotorParams -> reason its re-plan failed
         self.paused = False
@@ -109,6 +118,10 @@ class RotorNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, STREAM)
         self.pub_config = self.create_publisher(String, TOPIC_CONFIG, LATCHED)
         self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.pub_tip = {} if self.tip is None else {
+            name: self.create_publisher(Float64MultiArray, name, STREAM)
+            for name in TIP_TIMING_TOPICS}
+        self._restart_tip_timing()
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(Trigger, "~/kick", self._on_kick)
         self.create_service(SetBool, "~/pause", self._on_pause)
@@ -122,10 +135,12 @@ class RotorNode(Node):
         self._publish_model()
         startup_line(self, [f"{TOPIC_BLADES} ({self.qos})", TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS,
                             TOPIC_CONFIG] + (["/clock"] if params.publish_clock else [])
+                     + list(self.pub_tip)
                      + ([f"Foxglove {self.foxglove.url}"] if self.foxglove is not None else []),
                      f"publishing {params.publish_rate_hz:g} Hz at real-time factor "
                      f"{params.real_time_factor:g} ({self.live.spec.rotor.name}, fit error "
-                     f"{fit.max_error:.2g}, {self.live.sim.model.n_states} states)")
+                     f"{fit.max_error:.2g}, {self.live.sim.model.n_states} states)"
+                     + ("" if self.tip is None else f"; tip timing: {self.tip.rig.line()}"))
 
     # ------------------------------------------------------------------ Foxglove
 
@@ -147,7 +162,8 @@ class RotorNode(Node):
     def _start_foxglove(self) -> None:
         topics = [TOPICS[TOPIC_BLADES], TOPICS[TOPIC_DAMPING_EIG], TOPICS[TOPIC_DIAGNOSTICS],
                   CONFIG_TOPIC]
-        self.foxglove.start([(t.name, t.schema, channel_metadata(t, "C_M")) for t in topics])
+        self.foxglove.start([(t.name, t.schema, channel_metadata(t, self.scales.moment_unit))
+                             for t in topics] + (channels() if self.tip is not None else []))
 
     def _send(self, publisher, topic: str, data: bytes, t_ns: int) -> None:
         """One message to ROS and, when served, to Foxglove: the same bytes and stamp."""
@@ -171,13 +187,31 @@ class RotorNode(Node):
 
         rotor_file = declare("rotor_file", RotorParams.rotor_file)
         case = declare("case", RotorParams.case)
+        probes = self.declare_parameter("tip_timing_probes", "", ParameterDescriptor(
+            description=PROBES_HELP, read_only=True)).value
         try:
-            base = replace(RotorParams(), **rotor_defaults(base_rotor(rotor_file, case)))
+            rotor = base_rotor(rotor_file, case)
+            base = replace(RotorParams(), **rotor_defaults(rotor))
         except (ValueError, OSError) as exc:
             raise ValueError(f"rotor_file: {exc}" if rotor_file else str(exc)) from None
+        self.tip_config = rig_config(rotor, probes)
+        self.scales = SCALES if self.tip_config is None else rig_scales(rotor.scales)
+        # the default pace: as many tau per second whatever the scales
+        base = replace(base, real_time_factor=base.real_time_factor * self.scales.seconds_per_tau
+                       / SCALES.seconds_per_tau)
         values = {f.name: declare(f.name, getattr(base, f.name))
                   for f in fields(RotorParams) if f.name not in ("case", "rotor_file")}
-        return RotorParams(rotor_file=rotor_file, case=case, **values).validate()
+        params = RotorParams(rotor_file=rotor_file, case=case, **values).validate()
+        self.tip = None if self.tip_config is None else NodeTipTiming(
+            self.tip_config, params.rotor(), params.k, self.scales)
+        return params
+
+    def _restart_tip_timing(self) -> None:
+        """The tip-timing rotor starts turning now (after a jump of the motion)."""
+        if self.tip is not None:
+            state = self.live.blade_state()
+            self.tip.restart(self.sim_time_s, state.angle,
+                             state.rate / self.scales.seconds_per_tau)
 
     def _with_case_defaults(self, parameters):
         names = {p.name for p in parameters}
@@ -212,11 +246,14 @@ class RotorNode(Node):
             fit = live.fit if spec == live.spec else self.planner.fit(spec)
             if fit is None:
                 return                                   # still sampling: keep the old model
-            self.live = LiveRotor(target, fit, carry=live.blade_state())
+            self.live = LiveRotor(target, fit, carry=live.blade_state(), scales=self.scales)
+            if self.tip is not None:
+                self.tip = NodeTipTiming(self.tip_config, target.rotor(), target.k, self.scales)
         except (ValueError, ArithmeticError) as exc:
             self.failed[target] = str(exc)
             self.get_logger().error(f"re-plan failed, running on the previous model: {exc}")
             return
+        self._restart_tip_timing()
         self.timer.timer_period_ns = int(round(1e9 / target.publish_rate_hz))
         self._restart_schedule()
         self._publish_model()
@@ -227,12 +264,14 @@ class RotorNode(Node):
 
     def _on_reset(self, request, response):
         self.live.reset()
+        self._restart_tip_timing()
         response.success = True
         response.message = f"reset ({self.live.params.excitation}) {self._at()}"
         return response
 
     def _on_kick(self, request, response):
         self.live.kick()
+        self._restart_tip_timing()
         response.success, response.message = True, f"kicked blade 0 {self._at()}"
         return response
 
@@ -265,19 +304,31 @@ class RotorNode(Node):
         self._window["busy_s"] += time.perf_counter() - start
 
     def _publish_sample(self) -> None:
-        sample = self.live.advance()
-        if abs(sample.angle).max() > MAX_ANGLE_RAD:
-            self.get_logger().warn(f"blade angle beyond {MAX_ANGLE_RAD} rad (flutter): reset")
-            self.live.reset()
+        t0 = self.sim_time_s
+        steps = self.live.advance(every_step=self.tip is not None)
         self.sim_time_s += self.live.sample_s
         t_ns = self._stamp_ns()
-        self._send(self.pub_states, TOPIC_BLADES,
-                   self.encoder.encode([t_ns], sample.angle, sample.velocity, sample.moment), t_ns)
+        self._send(self.pub_states, TOPIC_BLADES, self.encoder.encode(
+            [t_ns], steps.angle[-1:], steps.velocity[-1:], steps.moment[-1:]), t_ns)
+        if self.tip is not None:
+            self._publish_tip_timing(t0, steps)
+        if abs(steps.angle[-1]).max() > MAX_ANGLE_RAD:
+            self.get_logger().warn(f"blade angle beyond {MAX_ANGLE_RAD} rad (flutter): reset")
+            self.live.reset()
+            self._restart_tip_timing()
         if self.live.params.publish_clock:
             sec, nanosec = divmod(t_ns, 1_000_000_000)
             self.pub_clock.publish(Clock(clock=Time(sec=sec, nanosec=nanosec)))
         self._window["samples"] += 1
         self.published += 1
+
+    def _publish_tip_timing(self, t0: float, steps) -> None:
+        failed = self.tip.failure
+        for topic, t_ns, data in self.tip.feed(t0, steps):
+            self._send(self.pub_tip[topic], topic, data, t_ns)
+        if self.tip.failure and not failed:          # once, until a revolution succeeds
+            self.get_logger().warn(f"tip timing paused until the twist is back in range: "
+                                   f"{self.tip.failure}")
 
     def _stamp_ns(self) -> int:
         return int(round(self.sim_time_s * 1e9))
@@ -285,7 +336,8 @@ class RotorNode(Node):
     def _publish_model(self) -> None:
         self._publish_eig()
         config = {"node": self.get_fully_qualified_name(), "params": self.live.params.as_dict(),
-                  "model": self.live.describe()}
+                  "model": self.live.describe(),
+                  **({} if self.tip is None else {"tip_timing": self.tip.metadata})}
         self._send(self.pub_config, TOPIC_CONFIG, encode_string(json.dumps(config)),
                    self._stamp_ns())
 
@@ -355,7 +407,8 @@ def main(args=None) -> int:
                         for f in fields(RotorParams)},
                      "qos": ("reliable", BLADE_QOS_HELP + "; start-up only"),
                      "foxglove_port": (0, FOXGLOVE_PORT_HELP),
-                     "foxglove_host": ("127.0.0.1", FOXGLOVE_HOST_HELP)}, args)
+                     "foxglove_host": ("127.0.0.1", FOXGLOVE_HOST_HELP),
+                     "tip_timing_probes": ("", PROBES_HELP)}, args)
     if code is not None:
         return code
     planner = Planner()

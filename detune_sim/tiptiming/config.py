@@ -135,6 +135,15 @@ def parse_probes(text: str, name: str = "--tip-timing") -> TipTimingConfig:
     return TipTimingConfig.from_dict({"probes_deg": angles}, name)
 
 
+def with_probes(config: "TipTimingConfig | None", text: str,
+                name: str = "--tip-timing") -> TipTimingConfig:
+    """``config`` (a rotor file's rig; None: the defaults) with the probes of ``text``
+    ('0,37,95,162', deg): what ``run --tip-timing`` and the node's tip_timing_probes give."""
+    probes = parse_probes(text, name).probes_deg
+    base = config.as_dict() if config is not None else {}
+    return TipTimingConfig.from_dict({**base, "probes_deg": list(probes)}, name)
+
+
 def _fail(source: str, key: str, reason: str, message: str | None = None):
     """ConfigKeyError '<source>.<key> <reason>' (or ``message``)."""
     raise ConfigKeyError(message or f"{source}.{key} {reason}", key, reason)
