@@ -348,3 +348,72 @@ def test_btt_analyse_without_a_verdict_exits_4(tmp_path, capsys):
     captured = capsys.readouterr()
     assert json.loads(captured.out)["verdict"]["stable"] is None
     assert captured.err.strip().startswith("detune-sim btt: error: no verdict: d =")
+
+
+# ---------------------------------------------------------------- streaming synthesis
+
+def test_streamed_blocks_give_the_whole_records_data():
+    """Blocks of uneven length through MotionStream: the same pulses, arrival times and
+    deflections as one synthesize() of the whole record (noise, missing pulses and a speed
+    ramp drawn per revolution), and the motion kept stays about a revolution plus a block."""
+    from detune_sim.tiptiming.probes import MotionStream, Synthesizer, TipTimingData
+    motion, _, dt = _wave_motion(20, revolutions=40)
+    cfg = TipTimingConfig(noise_um=3.0, noise_us=0.01, missing=0.05, ramp_per_rev=1e-3, seed=5)
+    whole = synthesize(motion, SECTION, cfg, OMEGA_0)
+    stream = MotionStream(Synthesizer(SECTION, cfg, N, OMEGA_0, float(motion.time_s[0])))
+    rng = np.random.default_rng(1)
+    cuts = np.unique(np.r_[0, np.cumsum(rng.integers(1, 400, 200)), motion.time_s.size])
+    cuts = cuts[cuts <= motion.time_s.size]
+    blocks, kept = [], []
+    for lo, hi in zip(cuts, cuts[1:]):
+        data = stream.feed(motion.time_s[lo:hi], motion.angle[lo:hi], motion.rate[lo:hi])
+        kept.append((stream.samples, hi - lo))
+        if data is not None:
+            blocks.append(data)
+    joined = TipTimingData.join(blocks)
+    assert joined.revolutions == whole.revolutions == 41          # the ramp: 41 in the 40.9 s
+    assert_allclose(joined.once_per_rev_s, whole.once_per_rev_s, rtol=1e-15)
+    assert np.array_equal(np.isnan(joined.toa_s), np.isnan(whole.toa_s))
+    assert_allclose(joined.toa_s, whole.toa_s, rtol=1e-14)
+    assert_allclose(joined.deflection_um, whole.deflection_um, rtol=0, atol=1e-6)
+    per_rev = 7.3 * 2 * np.pi / OMEGA_0 / dt
+    assert max(k - b for k, b in kept) < 1.1 * per_rev          # a revolution (and the margin)
+
+
+def test_rig_checks_before_a_run():
+    from detune_sim.tiptiming.rig import Rig
+    rig = Rig.of(TipTimingConfig(), 1.0, 0.05 / 400)
+    assert_allclose(rig.revolution_s, 7.3 * 2 * np.pi / 8000, rtol=1e-12)
+    assert_allclose(rig.revolution_tau, 7.3 * 2 * np.pi, rtol=1e-12)
+    assert rig.check(5520)["revolutions"] == 120
+    with pytest.raises(BadInput, match=r"--duration 300 tau holds 6 revolution\(s\).*>= 368"):
+        rig.check(300)
+    square = Rig.of(TipTimingConfig(probes_deg=(0, 90, 180, 270)), 1.0, 1.0)
+    with pytest.raises(BadInput, match="tip timing: probes at 0, 90, 180, 270 deg cannot resolve"):
+        square.check(5520)
+    # a ramp widens the engine orders the probes must resolve: 2 probes 360/23 deg apart
+    # resolve 3.65-10.95 (shifts up to 21; they fail at 23), not once the speed falls by 48 %
+    pair = TipTimingConfig(probes_deg=(0, 360 / 23), ramp_per_rev=-0.004)
+    Rig.of(replace_config(pair, ramp_per_rev=0.0), 1.0, 1.0).check(5520)
+    with pytest.raises(BadInput, match="cannot resolve"):
+        Rig.of(pair, 1.0, 1.0).check(5520)
+
+
+def replace_config(config, **changes):
+    return TipTimingConfig.from_dict({**config.as_dict(), **changes})
+
+
+def test_a_term_is_matched_to_its_model_mode():
+    """Period 2 (case 5): the waves sigma and sigma + 180 deg are one pair phase beta = 2
+    sigma; the frequency picks the mode of the pair group."""
+    from detune_sim.tiptiming.analysis import TipMode, model_mode
+    labels = ["beta=-60/1", "beta=-60/2", "beta=+0/2", "sigma=+30"]
+    damping, frequency = [-6.3e-3, 1.01e-3, -1.9e-5, 0.0], [0.973, 1.0505, 1.052, 1.0]
+
+    def term(ibpa, nu, d):
+        return TipMode(ibpa, 0, nu, d, 0, 0, 1, 1, 1, "forward")
+    assert model_mode(term(-30.0, 1.0506, 1.0e-3), labels, damping, frequency, 2) == (1, True)
+    assert model_mode(term(150.0, 1.0506, 1.0e-3), labels, damping, frequency, 2) == (1, True)
+    assert model_mode(term(-30.0, 0.9731, -6e-3), labels, damping, frequency, 2) == (0, True)
+    assert model_mode(term(30.0, 1.0, 0.0), labels, damping, frequency, 1) == (3, True)
+    assert model_mode(term(90.0, 1.0506, 1.0e-3), labels, damping, frequency, 2) == (1, False)
