@@ -545,6 +545,133 @@ def bending_study():
     return "\n".join(rows)
 
 
+TIP_FACTORS = (("probes", "probes", lambda v: f"{v} probes"),
+               ("noise_um", "noise", lambda v: f"{v:g} um"),
+               ("revolutions", "record", lambda v: f"R = {v}"))
+TIP_RANGES = {"probes": lambda a, b: f"{a}-{b} probes", "noise_um": lambda a, b: f"{a:g}-{b:g} um",
+              "revolutions": lambda a, b: f"R = {a}-{b}"}
+
+
+def _tip_holds(factor, fmt, rows):
+    """The values of a sweep where every seed is right, consecutive ones as ranges."""
+    groups, cur = [], []
+    for r in rows:
+        if r["right"] == r["seeds"]:
+            cur.append(r[factor])
+        elif cur:
+            groups.append(cur)
+            cur = []
+    if cur:
+        groups.append(cur)
+    return ", ".join(fmt(g[0]) if len(g) == 1 else TIP_RANGES[factor](g[0], g[-1])
+                     for g in groups) or "none"
+
+
+def _tip_errors(row, key):
+    """Largest |error| over the seeds whose least-stable interblade phase is the model's."""
+    errors = [abs(r[key]) for r in row["runs"] if r.get("ibpa_right")]
+    return max(errors) if errors else None
+
+
+def _fmt(x, spec):
+    return "-" if x is None else format(x, spec)
+
+
+def _tip_ibpas(row):
+    """The identified least-stable interblade phases of a point: '+150 (ND 5) x7, ...'."""
+    seen = {}
+    for r in row["runs"]:
+        if "ibpa_deg" in r:
+            key = (r["ibpa_deg"], r["nodal_diameter"])
+            seen[key] = seen.get(key, 0) + 1
+    return ", ".join(f"{a:+g} (ND {nd}) x{n}" for (a, nd), n in
+                     sorted(seen.items(), key=lambda kv: -kv[1])) or "-"
+
+
+def _tip_failures(row):
+    """Why the seeds of a point that are not right fail, in a few words."""
+    runs, n = row["runs"], len(row["runs"])
+    none = sum("damping" not in r for r in runs)
+    wrong = sum("damping" in r and not r["ibpa_right"] for r in runs)
+    outside = sum(r["ibpa_right"] and not r["right"] for r in runs)
+    flagged = sum(bool(r.get("ambiguous")) and not r["right"] for r in runs)
+    why = [f"no mode identified in {none}" if none else "",
+           f"ibpa wrong in {wrong}" + (f" ({flagged} flagged ambiguous)" if flagged else "")
+           if wrong else "",
+           f"d outside the tolerance in {outside}" if outside else ""]
+    return f"{row['right']} of {n} right: " + ", ".join(w for w in why if w)
+
+
+def tiptiming_study():
+    data = _load("tiptiming.json")
+    if data is None:
+        return None
+    setup = data["setup"]
+    base = setup["base"]
+    verified = {}
+    td = _load("timedomain_verification.json")
+    for r in (td or {}).get("results", []):
+        verified[(r["case"], round(r["k_ref"], 6))] = r["max_dd_converged"]
+    out = []
+    summary = []
+    for name, case in data["cases"].items():
+        m, nxt = case["model"], case["model"]["next"]
+        dd = verified.get((case["case"], round(case["k_ref"], 6)))
+        base_run = next(r for r in case["sweeps"]["noise_um"] if r["noise_um"] == 0.0)["runs"][0]
+        out += [f"**Case {case['case']} at k = {case['k_ref']:g} ({name})**: the model's "
+                f"least-stable mode {m['label']}, d = {m['damping']:+.3e}, omega/omega_0 = "
+                f"{m['frequency']:.5f}; the next {nxt['label']}, d = {nxt['damping']:+.3e}, "
+                f"{nxt['frequency']:.5f}"
+                + (f" (the model's modes are within {dd:.1e} in d of the exact continued "
+                   "roots: [verification](verification.md#time-domain-model-against-the-exact-"
+                   "continued-roots))" if dd is not None else "")
+                + f".  Tolerance on d: {case['tolerance']:.1e}.  Plucked on blade 0 with "
+                f"{case['pluck_rad']:g} rad: the least-stable wave's tip amplitude goes from "
+                f"{base_run['amplitude_start_um']:.3g} um to {base_run['amplitude_end_um']:.3g} "
+                f"um over the first {base_run['revolutions']} revolutions (noise-free fit).", "",
+                "| factor | value | right | ibpa right | identified least-stable ibpa "
+                "(deg, nodal diameter) x seeds | omega/omega_0 (mean, ibpa right) | "
+                "max \\|nu - nu_model\\| (ibpa right) | d (mean, ibpa right) | "
+                "max \\|d - d_model\\| (ibpa right) | "
+                "verdicts stable / unstable / none |",
+                "|---|---|---|---|---|---|---|---|---|---|"]
+        for factor, label, fmt in TIP_FACTORS:
+            for r in case["sweeps"][factor]:
+                v = r["verdicts"]
+                out.append(
+                    f"| {label} | {fmt(r[factor])} | {r['right']}/{r['seeds']} | "
+                    f"{r['ibpa_right']}/{r['seeds']} | {_tip_ibpas(r)} | "
+                    f"{_fmt(r['frequency_mean'], '.5f')} | "
+                    f"{_fmt(_tip_errors(r, 'frequency_error'), '.1e')} | "
+                    f"{_fmt(r['damping_mean'], '+.3e')} | "
+                    f"{_fmt(_tip_errors(r, 'damping_error'), '.1e')} | "
+                    f"{v.count(True)} / {v.count(False)} / {v.count(None)} |")
+        margins = {r["probes"]: r["runs"][0].get("layout_margin")
+                   for r in case["sweeps"]["probes"]}
+        out += ["", "Layout margin (1 - max mu over the aliasing shifts; 0: the nodal diameter "
+                "cannot be told): " + ", ".join(f"{p} probes {_fmt(x, '.3g')}"
+                                               for p, x in margins.items())
+                + f".  Gap in d to the next mode: {m['damping'] - nxt['damping']:.2e}.", ""]
+        holds, fails = [], []
+        for factor, label, fmt in TIP_FACTORS:
+            rows = case["sweeps"][factor]
+            holds.append(_tip_holds(factor, fmt, rows))
+            fails += [f"{fmt(r[factor])}: {_tip_failures(r)}" for r in rows
+                      if r["right"] < r["seeds"]]
+        summary.append(f"- **Case {case['case']} ({name})**: every seed right at "
+                       + "; ".join(holds) + ".  Where it fails: "
+                       + ("; ".join(fails) if fails else "nowhere in the ranges studied") + ".")
+    seeds = setup["seeds"]
+    return "\n".join(
+        [f"Base: {base['probes']} probes ({', '.join(f'{a:g}' for a in setup['layouts_deg'][str(base['probes'])])} deg), "
+         f"{base['noise_um']:g} um of deflection noise plus {setup['jitter_us'] * 1e3:g} ns of "
+         f"arrival jitter, R = {base['revolutions']} revolutions; one factor varied at a time, "
+         f"{seeds} noise seeds per point.  A point is right when: {setup['criterion']}.", ""]
+        + summary + [""] + out
+        + [f"Generated by `{data['command']}` ({data['seconds']:.0f} s on {data['machine']}, "
+           "both rotors, figure docs/images/tiptiming.png)."])
+
+
 RENDERERS = {"paper-comparison": paper_comparison,
              "exit-statuses": exit_statuses,
              "rotor-verification": rotor_verification,
@@ -563,7 +690,8 @@ RENDERERS = {"paper-comparison": paper_comparison,
                  "timedomain_verification_bending.json"),
              "bending-cost": bending_cost,
              "bending-study": bending_study,
-             "telemetry-speed": telemetry_speed}
+             "telemetry-speed": telemetry_speed,
+             "tiptiming-study": tiptiming_study}
 
 
 def render(text: str) -> str:
