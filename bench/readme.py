@@ -602,6 +602,17 @@ def _tip_failures(row):
     return f"{row['right']} of {n} right: " + ", ".join(w for w in why if w)
 
 
+def _tip_waves(label, n_blades):
+    """The travelling waves sigma (deg) and nodal diameters a model's mode label holds:
+    'sigma=S' one wave, 'beta=B/..' (a pair group of a rotor of period 2) B / 2 and B / 2 + 180."""
+    kind, _, rest = label.partition("=")
+    phase = float(rest.split("/")[0])
+    waves = [phase] if kind == "sigma" else [phase / 2, phase / 2 + 180.0]
+    waves = [(w + 180.0) % 360.0 - 180.0 if (w + 180.0) % 360.0 else 180.0 for w in waves]
+    return " and ".join(f"sigma = {w:+g} deg (ND {round(w * n_blades / 360.0):d})"
+                        for w in waves)
+
+
 def tiptiming_study():
     data = _load("tiptiming.json")
     if data is None:
@@ -619,7 +630,9 @@ def tiptiming_study():
         dd = verified.get((case["case"], round(case["k_ref"], 6)))
         base_run = next(r for r in case["sweeps"]["noise_um"] if r["noise_um"] == 0.0)["runs"][0]
         out += [f"**Case {case['case']} at k = {case['k_ref']:g} ({name})**: the model's "
-                f"least-stable mode {m['label']}, d = {m['damping']:+.3e}, omega/omega_0 = "
+                f"least-stable mode {m['label']} "
+                f"({_tip_waves(m['label'], setup['n_blades'])}), d = {m['damping']:+.3e}, "
+                "omega/omega_0 = "
                 f"{m['frequency']:.5f}; the next {nxt['label']}, d = {nxt['damping']:+.3e}, "
                 f"{nxt['frequency']:.5f}"
                 + (f" (the model's modes are within {dd:.1e} in d of the exact continued "
