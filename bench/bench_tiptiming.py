@@ -7,9 +7,9 @@ scales (5 cm chord, 400 m/s: omega_0 = 8000 rad/s; 7.3 cycles of omega_0 per rev
 174 rev/s; tip radius 0.3 m, probes at 90 % chord):
 
 * UNSTABLE: paper case 5 (alternating frequencies and spacings), plucked on blade 0 with
-  PLUCK["unstable"] rad: its least-stable mode grows out of the noise;
+  CASES["unstable"]["pluck"] rad: its least-stable mode grows out of the noise;
 * STABLE: paper case 2 (alternating frequencies, regular spacing; stable at k = 1), plucked with
-  PLUCK["stable"] rad: everything decays.
+  CASES["stable"]["pluck"] rad: everything decays.
 
 The model's modes are the Simulator's eigenvalues (within ~1e-5 of the exact continued roots:
 docs/verification.md, "Time-domain model against the exact continued roots").  Each run is
@@ -17,7 +17,7 @@ synthesised per probe layout and noise (deflection noise in um plus JITTER_US of
 3.3 um at this tip speed) and analysed from the probes alone
 (detune_sim.tiptiming.analysis.analyse, what `detune-sim btt analyse` does) on its first R
 revolutions.  One factor at a time around the base (4 probes at 0, 37, 95, 162 deg, 5 um,
-R = 120), SEEDS noise seeds per point.  A point is right when the least-stable mode's
+R = 120), --seeds noise seeds per point.  A point is right when the least-stable mode's
 interblade phase is the model's (analysis.model_mode, as the run's report) and
 |d - d_model| <= max(10 % |d_model|, 2e-4).
 

@@ -676,7 +676,8 @@ def tiptiming_study():
                        + ("; ".join(fails) if fails else "nowhere in the ranges studied") + ".")
     seeds = setup["seeds"]
     return "\n".join(
-        [f"Base: {base['probes']} probes ({', '.join(f'{a:g}' for a in setup['layouts_deg'][str(base['probes'])])} deg), "
+        [f"Base: {base['probes']} probes "
+         f"({', '.join(f'{a:g}' for a in setup['layouts_deg'][str(base['probes'])])} deg), "
          f"{base['noise_um']:g} um of deflection noise plus {setup['jitter_us'] * 1e3:g} ns of "
          f"arrival jitter, R = {base['revolutions']} revolutions; one factor varied at a time, "
          f"{seeds} noise seeds per point.  A point is right when: {setup['criterion']}.", ""]
