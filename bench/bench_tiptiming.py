@@ -195,6 +195,7 @@ def figure(doc, path=FIGURE):
     from matplotlib.lines import Line2D
 
     names = list(doc["cases"])
+    any_clipped = False
     fig, axes = plt.subplots(len(FACTORS), len(names), figsize=(11, 10), squeeze=False)
     for col, name in enumerate(names):
         case = doc["cases"][name]
@@ -220,6 +221,7 @@ def figure(doc, path=FIGURE):
                         continue
                     d = float(np.clip(run["damping"], lo + 0.03 * (hi - lo), hi - 0.03 * (hi - lo)))
                     clipped = d != run["damping"]
+                    any_clipped |= clipped
                     if run["ibpa_right"]:
                         ax.plot(x, d, marker="^" if clipped and d > d0 else "v" if clipped
                                 else "o", ls="", ms=5, mfc="tab:blue" if run["right"] else "none",
@@ -251,9 +253,10 @@ def figure(doc, path=FIGURE):
                       label="ibpa right, d outside"),
                Line2D([], [], marker="x", ls="", color="tab:red", label="ibpa wrong"),
                Line2D([], [], marker="s", ls="", color="grey", mfc="none",
-                      label="no mode identified"),
-               Line2D([], [], marker="^", ls="", color="tab:blue", mfc="none",
-                      label="beyond the axis (clipped)")]
+                      label="no mode identified")]
+    if any_clipped:
+        handles.append(Line2D([], [], marker="^", ls="", color="tab:blue", mfc="none",
+                              label="beyond the axis (clipped)"))
     fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
     fig.suptitle("Tip timing against the model (one marker per noise seed; n/m: right of seeds)",
                  fontsize=10)
