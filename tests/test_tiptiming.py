@@ -306,6 +306,27 @@ def test_simulated_flutter_identified_from_4_probes(unstable_run):
     assert result.stable is False
 
 
+def test_a_flutter_grown_past_the_linear_view_is_analysed_where_it_was_linear(monkeypatch):
+    """Plucked 5x harder (1e-2 rad) the sigma = +30 deg flutter grows to ~0.1 rad in 120
+    revolutions, where the probes' view is 17 % nonlinear: only the revolutions within
+    NONLINEAR_LIMIT are analysed (said in a warning), and d is the model's; over the whole record
+    the same data give a d off the model's."""
+    import detune_sim.tiptiming.analysis as analysis
+    record = simulate(RotorStructure.tuned(N), demo_aero(N), 1.0, 0.2, 45.9 * 120,
+                      initial=pluck(N, 0, 1e-2), scales=Scales(0.05, 400.0))
+    data = _tt(record)
+    result = analyse(data)
+    _check_least(result, record)
+    cut = [w for w in result.warnings if "analysed: in the others" in w]
+    assert len(cut) == 1 and result.revolutions < data.revolutions, result.warnings
+    monkeypatch.setattr(analysis, "NONLINEAR_LIMIT", np.inf)
+    whole = analyse(data)
+    eig = _least(record)
+    assert whole.revolutions == data.revolutions
+    assert abs(whole.least_stable.damping - eig.damping) > max(0.1 * abs(eig.damping), 2e-4) \
+        or f"sigma={whole.least_stable.ibpa_deg:+.4g}" != eig.label
+
+
 def test_simulated_stable_decay_identified_from_4_probes():
     record = simulate(RotorStructure.tuned(N, damping=0.003), demo_aero(N), 1.0, 0.2,
                       45.9 * 60, initial=pluck(N, 0, 0.02), scales=Scales(0.05, 400.0))

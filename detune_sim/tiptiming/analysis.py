@@ -522,6 +522,8 @@ def analyse(data, band=DEFAULT_BAND, max_terms: int | None = None) -> TipTimingR
     if data.revolutions > MAX_REVOLUTIONS:
         cut = [f"the first {MAX_REVOLUTIONS} of {data.revolutions} revolutions analysed"]
         data = data.head(MAX_REVOLUTIONS)
+    data, cut_linear = _linear_span(data)
+    cut += cut_linear
     layout = check_record(data, band)
     r, n = data.revolutions, data.n_blades
     max_terms = 2 * n if max_terms is None else max_terms
@@ -563,22 +565,64 @@ def _prune(s: Samples, fit: Fit) -> Fit:
 
 
 NONLINEAR_WARNING = 0.01     # relative second-order term of the probes' view
+NONLINEAR_LIMIT = 0.05       # revolutions beyond it are not analysed when enough others remain:
+                             # a flutter that grew to 0.19 rad (39 % here) gave d = +0.27 for
+                             # +1.0e-3 (case 5, the default 0.01 rad pluck, 122 revolutions)
 
 
-def _nonlinearity_warning(data) -> list:
-    """A warning when the twist the deflections imply makes the probes' view nonlinear
-    (second order alpha tan(xi), probes.TipSection), if the log says the section."""
+def _view_gain(data):
+    """(|um of deflection per rad of twist| at the probes' station, tan(stagger)) from the
+    record's rig description, or None if the log does not say the section."""
     from .probes import TipSection
     c = data.config
     try:
         section = TipSection(float(c["chord_m"]), float(c["x0"]), float(c["stagger_deg"]))
         gain = abs(section.gain(float(c["station"])))
     except (KeyError, TypeError, ValueError):
+        return None
+    return (1e6 * gain, float(np.tan(np.radians(section.stagger_deg)))) if gain > 0 else None
+
+
+def _linear_span(data) -> tuple:
+    """(the longest run of revolutions whose deflections keep the probes' view within
+    NONLINEAR_LIMIT, a warning) when some revolutions exceed it and the run has at least
+    MIN_REVOLUTIONS; else (data, [])."""
+    view = _view_gain(data)
+    if view is None or data.revolutions == 0:
+        return data, []
+    um_per_rad, tan_xi = view
+    with np.errstate(invalid="ignore"):
+        peak = np.nanmax(np.abs(data.deflection_um).reshape(data.revolutions, -1), axis=1)
+    level = np.nan_to_num(peak, nan=0.0) / um_per_rad * tan_xi
+    ok = level <= NONLINEAR_LIMIT
+    if ok.all():
+        return data, []
+    best, start = (0, 0), None
+    for i, good in enumerate(np.append(ok, False)):
+        if good and start is None:
+            start = i
+        elif not good and start is not None:
+            best, start = max(best, (start, i), key=lambda b: b[1] - b[0]), None
+    if best[1] - best[0] < MIN_REVOLUTIONS:
+        return data, []
+    a, b = best
+    first = data.first_revolution
+    return data.span(a, b), [
+        f"revolutions {first + a}..{first + b - 1} of {first}..{first + data.revolutions - 1} "
+        f"analysed: in the others the deflections (up to {np.nanmax(peak):.4g} um, twist "
+        f"{np.nanmax(peak) / um_per_rad:.3g} rad if torsion) make the probes' view nonlinear "
+        f"by more than {100 * NONLINEAR_LIMIT:g} %"]
+
+
+def _nonlinearity_warning(data) -> list:
+    """A warning when the twist the deflections imply makes the probes' view nonlinear
+    (second order alpha tan(xi), probes.TipSection), if the log says the section."""
+    view = _view_gain(data)
+    if view is None:
         return []
-    if gain == 0:
-        return []
-    alpha = 1e-6 * np.nanmax(np.abs(data.deflection_um)) / gain
-    level = alpha * np.tan(np.radians(section.stagger_deg))
+    um_per_rad, tan_xi = view
+    alpha = np.nanmax(np.abs(data.deflection_um)) / um_per_rad
+    level = alpha * tan_xi
     if level <= NONLINEAR_WARNING:
         return []
     return [f"deflections up to {np.nanmax(np.abs(data.deflection_um)):.4g} um (twist "

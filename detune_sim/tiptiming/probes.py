@@ -225,10 +225,16 @@ class TipTimingData:
 
     def head(self, revolutions: int) -> "TipTimingData":
         """The first ``revolutions`` revolutions (all if fewer)."""
-        r = min(int(revolutions), self.revolutions)
-        return replace(self, once_per_rev_s=self.once_per_rev_s[:r + 1], toa_s=self.toa_s[:r],
-                       deflection_um=self.deflection_um[:r],
-                       exact_um=None if self.exact_um is None else self.exact_um[:r])
+        return self.span(0, revolutions)
+
+    def span(self, start: int, stop: int) -> "TipTimingData":
+        """Revolutions start .. stop - 1 (clipped to the record)."""
+        r = min(int(stop), self.revolutions)
+        a = max(0, min(int(start), r))
+        return replace(self, once_per_rev_s=self.once_per_rev_s[a:r + 1], toa_s=self.toa_s[a:r],
+                       deflection_um=self.deflection_um[a:r],
+                       exact_um=None if self.exact_um is None else self.exact_um[a:r],
+                       first_revolution=self.first_revolution + a)
 
     @classmethod
     def join(cls, blocks) -> "TipTimingData":
