@@ -41,7 +41,9 @@ from ros_node.common import SENSOR_QUEUE  # noqa: E402
 pytestmark = pytest.mark.ros
 
 ROOT = Path(__file__).resolve().parents[1]
-FIRST_DOMAIN = 1 + 12 * (os.getpid() % 7)     # 1..84 (test_ros_cli: 91-98)
+# 1..84 by process (test_ros_tiptiming: 85-90, test_ros_cli: 91-98); a repeated-runs loop beside
+# other ROS work pins its own with DETUNE_TEST_ROS_FIRST_DOMAIN
+FIRST_DOMAIN = int(os.environ.get("DETUNE_TEST_ROS_FIRST_DOMAIN", 1 + 12 * (os.getpid() % 7)))
 _domains = itertools.count(FIRST_DOMAIN)
 RATE_HZ, RTF = 100.0, 50.0           # 0.5 s simulated per message
 SAMPLE_S = RTF / RATE_HZ
