@@ -61,3 +61,16 @@ def collect(url, topics, done, connect_timeout=120.0, timeout=300.0):
     """(serverInfo, advertised channels by id, {topic: [(log_time_ns, payload)]}) once
     done(messages) is true; subscribes to `topics` in one request."""
     return asyncio.run(_collect(url, list(topics), done, connect_timeout, timeout))
+
+
+def watch_run(proc, port, topics, done, timeout=120.0):
+    """collect() from a `detune-sim run --foxglove PORT` child until done, then its end:
+    (server info, channels, messages, stdout, stderr); the child killed if it outlives this."""
+    try:
+        info, channels, live = collect(f"ws://127.0.0.1:{port}", topics, done)
+        out, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return info, channels, live, out, err

@@ -2,12 +2,10 @@
 traceback, checked before any work, no existing file changed.  Plus --help / --version of every
 console script."""
 import os
-import shutil
 import signal
 import socket
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -143,28 +141,14 @@ def test_replay_writes_a_recording_only_when_asked(place, tmp_path):
 
 
 def test_out_in_a_folder_this_user_cannot_enter(tmp_path):
-    """--out under a folder closed to the user (pytest's tmp_path, root's only, seen as nobody):
-    one line naming --out, exit 2, in a forked child with the effective uid of nobody."""
-    import detune_sim.cli as cli
+    """--out under a folder closed to the user (pytest's tmp_path, root's only, seen as nobody:
+    tests/as_nobody.py): one line naming --out, exit 2."""
+    from as_nobody import main_as_nobody, open_folder
     if os.geteuid() != 0:
         pytest.skip("needs root to become nobody")
-    log = Path(tempfile.mkdtemp(prefix="detune-out-", dir="/tmp")) / "stderr"
-    os.chmod(log.parent, 0o777)
-    try:
-        pid = os.fork()
-        if pid == 0:                                        # the child: never returns
-            code = 99
-            try:
-                sys.stderr = open(log, "w")
-                os.seteuid(65534)
-                code = cli.main(["run", "--case", "1", "--out", str(tmp_path / "x")])
-            finally:
-                sys.stderr.flush()
-                os._exit(code)
-        _, status = os.waitpid(pid, 0)
-        err = log.read_text()
-        assert os.waitstatus_to_exitcode(status) == 2 and err.count("\n") == 1, err
-        assert f"--out: cannot reach {tmp_path / 'x'} (Permission denied)" in err, err
-        assert list(tmp_path.iterdir()) == []
-    finally:
-        shutil.rmtree(log.parent, ignore_errors=True)
+    with open_folder() as logs:
+        code, err = main_as_nobody(["run", "--case", "1", "--out", tmp_path / "x"],
+                                   logs / "stderr")
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"--out: cannot reach {tmp_path / 'x'} (Permission denied)" in err, err
+    assert list(tmp_path.iterdir()) == []

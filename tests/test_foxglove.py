@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 pytest.importorskip("foxglove")
 pytest.importorskip("websockets")
 
-from foxglove_client import collect, free_port  # noqa: E402
+from foxglove_client import collect, free_port, watch_run  # noqa: E402
 
 from detune_sim.telemetry.foxglove_live import exposure_line, parse_address  # noqa: E402
 from detune_sim.telemetry.ros2_schemas import decode_joint_states  # noqa: E402
@@ -52,15 +52,9 @@ def test_400_tau_run_watched_live_every_message_same_bytes(tmp_path):
     prefix = tmp_path / "live"
     proc = _cli(["--case", "5", "--duration", "400", "--out", str(prefix), "--foxglove",
                  str(port), "--foxglove-wait", "300", "--json"])
-    try:
-        # the run's last message is the model's eigenvalues at its end (the second one)
-        info, channels, live = collect(f"ws://127.0.0.1:{port}", TOPICS,
-                                       lambda m: len(m["/modal_damping_eig"]) >= 2)
-        out, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    # the run's last message is the model's eigenvalues at its end (the second one)
+    info, channels, live, out, err = watch_run(proc, port, TOPICS,
+                                               lambda m: len(m["/modal_damping_eig"]) >= 2)
     assert proc.returncode == 0, err
     assert f"foxglove: ws://127.0.0.1:{port}" in err and "listening on" not in err
     assert info["name"] == "detune_sim"
@@ -115,40 +109,15 @@ def test_port_in_use_refused_before_work(tmp_path):
 
 
 def test_privileged_port_refused_for_a_non_root_user(tmp_path):
-    """`detune-sim run --foxglove 80` in a child of this process whose effective uid is nobody's
-    (65534; the tests run as root, and /root, where the interpreter lives, is closed to nobody,
-    so the child is forked with everything imported rather than started afresh)."""
-    import shutil
-    import tempfile
-
-    import detune_sim.cli as cli
-    import detune_sim.run  # noqa: F401 - what `run` imports before its checks
-    out = Path(tempfile.mkdtemp(prefix="detune-fox-", dir="/tmp"))   # nobody may enter it
-    os.chmod(out, 0o777)                                    # (pytest's tmp_path is root's only)
-    try:
-        _privileged_port_child(cli, tmp_path / "stderr", out)
-        assert sorted(p.name for p in out.iterdir()) == []              # nothing written
-    finally:
-        shutil.rmtree(out, ignore_errors=True)
-
-
-def _privileged_port_child(cli, log, out):
-    pid = os.fork()
-    if pid == 0:                                            # the child: never returns
-        code = 99
-        try:
-            sys.stderr = open(log, "w")                     # (pytest captures sys.stderr)
-            if os.geteuid() == 0:
-                os.seteuid(65534)
-            code = cli.main(["run", "--case", "1", "--out", str(out / "x"),
-                             "--foxglove", "80"])
-        finally:
-            sys.stderr.flush()
-            os._exit(code)
-    _, status = os.waitpid(pid, 0)
-    err = log.read_text()
-    assert os.waitstatus_to_exitcode(status) == 2 and err.count("\n") == 1, err
-    assert "--foxglove: port 80 is privileged (below 1024) and this process is not root" in err
+    """`detune-sim run --foxglove 80` as nobody (tests/as_nobody.py): one line, exit 2, nothing
+    written."""
+    from as_nobody import main_as_nobody, open_folder
+    with open_folder() as out:
+        code, err = main_as_nobody(["run", "--case", "1", "--out", out / "x", "--foxglove", "80"],
+                                   tmp_path / "stderr")
+        assert code == 2 and err.count("\n") == 1, err
+        assert "--foxglove: port 80 is privileged (below 1024) and this process is not root" in err
+        assert list(out.iterdir()) == []                                # nothing written
 
 
 @pytest.mark.parametrize("value, words", [("eighty", "expected [HOST:]PORT"),

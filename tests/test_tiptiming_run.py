@@ -173,7 +173,7 @@ def test_live_foxglove_view_carries_the_tip_timing_topics(tmp_path):
     and log times as the MCAP's."""
     pytest.importorskip("foxglove")
     pytest.importorskip("websockets")
-    from foxglove_client import collect, free_port
+    from foxglove_client import free_port, watch_run
     port = free_port()
     prefix = tmp_path / "live"
     topics = list(TIP_TIMING_TOPICS) + ["/modal_damping_eig", "/blade_states"]  # the run
@@ -184,14 +184,8 @@ def test_live_foxglove_view_carries_the_tip_timing_topics(tmp_path):
          str(prefix), "--foxglove", str(port), "--foxglove-wait", "300"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    try:
-        _, channels, live = collect(f"ws://127.0.0.1:{port}", topics,
-                                    lambda m: len(m["/modal_damping_eig"]) >= 2)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    _, channels, live, _, err = watch_run(proc, port, topics,
+                                          lambda m: len(m["/modal_damping_eig"]) >= 2)
     assert proc.returncode == 0, err
     with open(prefix.with_suffix(".mcap"), "rb") as f:
         reader = make_reader(f)
