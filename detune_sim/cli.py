@@ -806,7 +806,8 @@ def _print_run(cfg, result):
           f"(tau {span[0]:g}..{span[1]:.6g}); aerodynamic fit on k = {fit['band'][0]:.3f}.."
           f"{fit['band'][1]:.3f}, {fit['n_states']} states, max in-band error "
           f"{fit['max_error']:.1e} of max |C_M|")
-    print(f"{'mode':14} {'d (model)':>11} {'d (exact)':>11} {'d (p-k)':>11} {'d (k-meth.)':>11} "
+    w = max([14] + [len(m["label"]) for m in out["modes"]])   # bending: '(torsion 94 %)'
+    print(f"{'mode':{w}} {'d (model)':>11} {'d (exact)':>11} {'d (p-k)':>11} {'d (k-meth.)':>11} "
           f"{'d (ident.)':>11} {'nu (model)':>10}")
     fmt = lambda v: f"{v:+11.3e}" if v is not None else f"{'-':>11}"
 
@@ -817,7 +818,7 @@ def _print_run(cfg, result):
         return f"{v:+10.3e}?"
 
     for m in out["modes"]:
-        print(f"{m['label']:14} {fmt(m['damping_eig'])} {exact(m)} "
+        print(f"{m['label']:{w}} {fmt(m['damping_eig'])} {exact(m)} "
               f"{fmt(m.get('damping_pk'))} {fmt(m.get('damping_k_method'))} "
               f"{fmt(m['damping_identified'])} {m['frequency_eig']:10.5f}")
     loose = [m for m in out["modes"] if m.get("damping_exact") is not None

@@ -132,3 +132,30 @@ class Scales:
         if self.density_kg_m3 is None:
             return 1.0
         return 0.5 * self.density_kg_m3 * self.speed_m_s ** 2 * self.chord_m ** 2
+
+    @property
+    def lift_unit(self) -> str:
+        """The lift's unit (bending and torsion): C_L, or N/m with a density."""
+        return "C_L" if self.density_kg_m3 is None else "N/m"
+
+    @property
+    def lift_factor(self) -> float:
+        """C_L -> the lift unit: 1, or 1/2 rho U^2 c (N per metre span) with a density."""
+        if self.density_kg_m3 is None:
+            return 1.0
+        return 0.5 * self.density_kg_m3 * self.speed_m_s ** 2 * self.chord_m
+
+    @property
+    def dimensional(self) -> bool:
+        """Scales given (not the nondimensional default c = 1 m, U = 1 m/s, no density): a
+        bending displacement is then told in metres (h c), else on the chord (h/c)."""
+        return self != Scales()
+
+    @property
+    def bending_unit(self) -> str:
+        return "m" if self.dimensional else "h/c"
+
+    @property
+    def bending_factor(self) -> float:
+        """h/c -> the bending unit: the chord (m) when dimensional, else 1."""
+        return self.chord_m if self.dimensional else 1.0

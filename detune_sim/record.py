@@ -51,7 +51,14 @@ class SimulationRecord:
     bending_velocity: np.ndarray | None = None  # (nt, n_blades) d(h/c)/dt, 1/s
     lift: np.ndarray | None = None              # (nt, n_blades)
     lift_unit: str | None = None
+    bending_shares: list | None = None          # each model mode's kinetic energy in bending
 
     @property
     def n_blades(self) -> int:
         return self.angle.shape[1]
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(nt, N) angles, or (nt, 2N) (h, alpha) of a bending-torsion run (identify's input)."""
+        return self.angle if self.bending is None else np.concatenate([self.bending, self.angle],
+                                                                      axis=1)

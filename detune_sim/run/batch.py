@@ -11,7 +11,8 @@ from .config import RunConfig
 from .online import modal_basis, mode_band
 from .outputs import FORMATS, check_outputs
 from .setup import WORKERS, prepare
-from .summary import RunResult, locus_json, mode_summaries, references, verdict
+from .summary import (RunResult, bending_shares, locus_json, mode_summaries, references,
+                      verdict)
 
 
 def run(cfg: RunConfig, tables=None):
@@ -20,10 +21,11 @@ def run(cfg: RunConfig, tables=None):
     from ..aero.tables import RotorAero
     rotor, k_ref = cfg.rotor, cfg.k_ref
     tables = {} if tables is None else tables
-    if rotor.cascade not in tables:                      # keyed by the full cascade
-        tables[rotor.cascade] = RotorAero(rotor.cascade, rotor.n_blades, cfg.disc,
-                                          cache_dir=cfg.cache)
-    aero = tables[rotor.cascade]
+    key = rotor.cascade if rotor.dofs == 1 else (rotor.cascade, rotor.dofs)
+    if key not in tables:                                # keyed by the full cascade
+        tables[key] = RotorAero(rotor.cascade, rotor.n_blades, cfg.disc, cache_dir=cfg.cache,
+                                dofs=rotor.dofs)
+    aero = tables[key]
     ex = cfg.excite()
     rec = simulate_record(rotor.structure, aero, k_ref, cfg.dt, cfg.duration,
                           initial=ex.initial, kicks=ex.kicks, noise_intensity=ex.noise,
@@ -35,12 +37,13 @@ def run(cfg: RunConfig, tables=None):
     else:
         options = {} if cfg.method == "noise" else {"band": mode_band(rotor.structure)}
         ident = identify_noise if cfg.method == "noise" else identify_decay
-        rec.modes_identified = ident(rec.angle, cfg.dt, k_ref, basis, **options)
+        rec.modes_identified = ident(rec.positions, cfg.dt, k_ref, basis, **options)
         if cfg.track_window < cfg.duration:
-            rec.track = damping_track(rec.angle, cfg.dt, k_ref, cfg.track_window,
+            rec.track = damping_track(rec.positions, cfg.dt, k_ref, cfg.track_window,
                                       method=cfg.method, basis=basis,
                                       seconds_per_tau=cfg.scales.seconds_per_tau, **options)
     rec.references = references(rotor.structure, aero, k_ref, rec.modes_eig, rec.mode_shapes)
+    rec.bending_shares = bending_shares(rotor.structure, rec.mode_shapes)
     rec.root_locus = locus_json(rotor.structure, aero, k_ref)
     rec.params.update({"rotor": rotor.as_dict(), "case": rotor.paper_case(),
                        "rotor_name": rotor.name, "mach": rotor.cascade.mach, "k": k_ref,
@@ -52,7 +55,8 @@ def run(cfg: RunConfig, tables=None):
 
 def result_of(rec, files=()) -> RunResult:
     """The RunResult of an in-memory record (run())."""
-    modes = mode_summaries(rec.modes_eig, rec.modes_identified, rec.references)
+    modes = mode_summaries(rec.modes_eig, rec.modes_identified, rec.references,
+                           rec.bending_shares)
     return RunResult(modes=modes, verdict=verdict(modes), fit=rec.params.get("fit"),
                      files=[str(p) for p in files], rotor=rec.params.get("rotor"),
                      span_tau=[0.0, float(rec.tau[-1])],
@@ -68,9 +72,11 @@ def save(rec, prefix, overwrite=False, formats=FORMATS) -> list:
     paths["npz"].parent.mkdir(parents=True, exist_ok=True)
     written = []
     if "npz" in formats:
+        bending = {} if rec.bending is None else {
+            "bending": rec.bending, "bending_velocity": rec.bending_velocity, "lift": rec.lift}
         np.savez_compressed(paths["npz"], time_s=rec.time_s, tau=rec.tau, angle=rec.angle,
                             velocity=rec.velocity, moment=rec.moment,
-                            params=json.dumps(rec.params, default=float))
+                            params=json.dumps(rec.params, default=float), **bending)
         written.append(paths["npz"])
     if "mcap" in formats:
         written.append(write_mcap(rec, paths["mcap"], overwrite=overwrite))

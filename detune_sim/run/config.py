@@ -56,10 +56,10 @@ class RunConfig:
     def __post_init__(self):
         if not isinstance(self.rotor, Rotor):
             raise TypeError(f"rotor must be a detune_sim Rotor, got {type(self.rotor).__name__}")
-        if self.rotor.dofs != 1:       # the streaming run, its sinks and the node: torsion only
-            raise ValueError("a bending-torsion rotor (model = \"bending-torsion\") is not yet "
-                             "supported by run: use `detune-sim stability`, or "
-                             "detune_sim.timedomain.simulate and identify for its time domain")
+        if self.rotor.dofs != 1 and self.rotor.tip_timing is not None:
+            raise ValueError("[tip_timing]: a tip-timing rig reads the torsion alone; it is not "
+                             "yet supported with model = \"bending-torsion\" (remove "
+                             "[tip_timing] or use a torsion rotor)")
         if self.excitation not in EXCITATIONS:
             raise ValueError(f"excitation must be one of {', '.join(EXCITATIONS)}, "
                              f"got {self.excitation!r}")
@@ -114,8 +114,9 @@ class RunConfig:
 
     def excite(self) -> Excitation:
         n, k_ref = self.rotor.n_blades, self.k_ref
-        if self.excitation == "pluck":
-            return Excitation(initial=pluck(n, self.blade, self.amplitude))
+        if self.excitation == "pluck":         # bending and torsion: both motions, h/c = rad
+            return Excitation(initial=pluck(n, self.blade, self.amplitude,
+                                            None if self.rotor.dofs == 1 else self.amplitude))
         if self.excitation == "wave":
             return Excitation(initial=travelling_wave(n, self.ibpa_deg, self.amplitude, k_ref))
         if self.excitation == "random":

@@ -8,6 +8,8 @@ import numpy as np
 
 from .outputs import PARTS_META
 
+COLUMNS = ("tau", "time_s", "angle", "velocity", "moment")
+BENDING_COLUMNS = ("bending", "bending_velocity", "lift")     # bending-torsion runs only
 PART_SAMPLES = 25_000       # samples per .npz part of PREFIX.parts (12 blades: 7.6 MB)
 RESERVE = ".meta-reserve"   # a file of RESERVE_BYTES while the run goes (see fail)
 RESERVE_BYTES = 1 << 17
@@ -46,11 +48,12 @@ class PartsWriter:
             tmp.unlink(missing_ok=True)
             raise
 
-    def append(self, tau, time_s, angle, velocity, moment) -> bool:
+    def append(self, tau, time_s, angle, velocity, moment, *bending) -> bool:
         """Copy one block into the part being filled (one preallocated buffer of part_samples
         rows per column, no list of blocks and no concatenation); True when a part was
-        written.  Parts hold exactly part_samples samples (the last one fewer)."""
-        block = (tau, time_s, angle, velocity, moment)
+        written.  Parts hold exactly part_samples samples (the last one fewer).  bending: a
+        bending-torsion run's (bending h/c, bending_velocity 1/s, lift), columns of their own."""
+        block = (tau, time_s, angle, velocity, moment, *bending)
         if self._cols is None:
             self._cols = [np.empty((self.part_samples,) + np.shape(c)[1:]) for c in block]
         written, i, n = False, 0, np.shape(tau)[0]
@@ -77,7 +80,7 @@ class PartsWriter:
         tmp = self.path / f".part-{self.parts:06d}.tmp"
         try:
             with open(tmp, "wb") as f:
-                np.savez(f, **dict(zip(("tau", "time_s", "angle", "velocity", "moment"), cols)))
+                np.savez(f, **dict(zip(COLUMNS + BENDING_COLUMNS, cols)))
             os.replace(tmp, name)
         except OSError:
             tmp.unlink(missing_ok=True)
@@ -105,7 +108,8 @@ class PartsWriter:
 
 
 def load_parts(path) -> dict:
-    """PREFIX.parts -> {tau, time_s, angle, velocity, moment: concatenated arrays, meta}.
+    """PREFIX.parts -> {tau, time_s, angle, velocity, moment: concatenated arrays, meta}; a
+    bending-torsion run's bending, bending_velocity and lift too.
 
     An unfinished run's parts (status running or failed: killed, or a write failed) are read
     as they are, every complete part, with a warning saying what was recovered."""
@@ -120,9 +124,11 @@ def load_parts(path) -> dict:
                       + f"): {len(files)} complete part(s), tau 0..{span[1]:.6g}; "
                       "`detune-sim repair` marks it recovered", stacklevel=2)
     out = {"meta": meta}
-    cols = {k: [] for k in ("tau", "time_s", "angle", "velocity", "moment")}
+    cols = {k: [] for k in COLUMNS}
     for f in files:
         with np.load(f) as z:
+            if len(cols) == len(COLUMNS) and BENDING_COLUMNS[0] in z.files:
+                cols.update({k: [] for k in BENDING_COLUMNS})
             for k in cols:
                 cols[k].append(z[k])
     for k, v in cols.items():

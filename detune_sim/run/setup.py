@@ -33,7 +33,8 @@ def prepare(cfg: RunConfig, progress=None) -> Setup:
     """The tables on the fit band (workers.process_pool; Ctrl-C keeps what is computed), the
     fit and the Simulator.  progress(done, total) per table sample."""
     rotor, k_ref = cfg.rotor, cfg.k_ref
-    aero = RotorAero(rotor.cascade, rotor.n_blades, cfg.disc, cache_dir=cfg.cache)
+    aero = RotorAero(rotor.cascade, rotor.n_blades, cfg.disc, cache_dir=cfg.cache,
+                     dofs=rotor.dofs)
     prefetch(aero, sample_points(band_for(rotor.structure.freq_ratio, k_ref)), WORKERS, progress)
     excitation = cfg.excite()
     sim = Simulator(rotor.structure, aero, k_ref, cfg.dt, forcing=excitation.forcing,

@@ -17,9 +17,10 @@ import numpy as np
 from ..telemetry.mcap_writer import (CONFIG_TOPIC, FRAME_ID, TIP_TIMING_CHANNEL_METADATA,
                                      TIP_TIMING_TOPICS, TOPIC_BLADES, TOPIC_CONFIG,
                                      TOPIC_DAMPING, TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS, TOPICS,
-                                     TelemetryWriter, assess_damping, blade_names,
-                                     channel_metadata, config_json, damping_message,
-                                     diagnostics_message, tip_timing_messages, to_ns)
+                                     TelemetryWriter, assess_damping, bending_arrays,
+                                     bending_channel_metadata, blade_names, channel_metadata,
+                                     config_json, damping_message, diagnostics_message,
+                                     joint_names, tip_timing_messages, to_ns)
 from ..telemetry.ros2_schemas import JointStateEncoder, encode_string, tip_timing_layout
 from .parts import PartsWriter
 
@@ -32,13 +33,22 @@ RERUN_BATCH = 5_000         # decimated samples per Rerun send (per entity): few
 @dataclass(frozen=True)
 class Block:
     """Consecutive samples: time (n,) tau and s; angle (n, N) rad; velocity rad/s; moment in
-    the run's moment unit."""
+    the run's moment unit; a bending-torsion run's bending, its rate and the lift too."""
 
     tau: np.ndarray
     time_s: np.ndarray
     angle: np.ndarray
     velocity: np.ndarray
     moment: np.ndarray
+    bending: np.ndarray | None = None           # bending-torsion: h/c (n, N)
+    bending_velocity: np.ndarray | None = None  # d(h/c)/dt, 1/s
+    lift: np.ndarray | None = None              # the lift in the run's lift unit (C_L, N/m)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, N) angles, or (n, 2N) (h, alpha): what the identification takes."""
+        return self.angle if self.bending is None else np.concatenate([self.bending, self.angle],
+                                                                      axis=1)
 
 
 @dataclass(frozen=True)
@@ -53,6 +63,7 @@ class RunStart:
     eig: tuple              # (labels, damping, frequency)
     rrd_step: int
     tip_timing: dict | None = None
+    bending: dict | None = None     # bending-torsion: mcap_writer.bending_units(scales)
 
 
 @dataclass(frozen=True)
@@ -96,7 +107,8 @@ class PartsSink:
 
     def states(self, b: Block) -> bool:
         """True when a part was completed (the other sinks flush then)."""
-        return self.writer.append(b.tau, b.time_s, b.angle, b.velocity, b.moment)
+        return self.writer.append(b.tau, b.time_s, b.angle, b.velocity, b.moment,
+                                  *_bending_columns(b))
 
     def identified(self, *window):
         pass
@@ -147,13 +159,15 @@ class McapSink:
                                       params=run.params, overwrite=self.overwrite,
                                       handle_signals=False, compression="zstd",
                                       compression_level=MCAP_ZSTD_LEVEL, chunk_size=MCAP_CHUNK,
-                                      rotor_config=rotor_config(run), tip_timing=run.tip_timing)
+                                      rotor_config=rotor_config(run), tip_timing=run.tip_timing,
+                                      bending=run.bending)
         self.eig, self.eig_status = run.eig, assess_damping("eigen", *run.eig)
         self.writer.write_damping(0.0, *run.eig, eig=True)
         self.writer.write_diagnostics(0.0, [self.eig_status])
 
     def states(self, b: Block):
-        self.writer.write_states(b.time_s, b.angle, b.velocity, b.moment)
+        self.writer.write_states(b.time_s, b.angle, b.velocity, b.moment,
+                                 *_bending_columns(b))
 
     def identified(self, t, labels, d, f):
         self.writer.write_damping(t, labels, d, f)
@@ -198,8 +212,12 @@ class FoxgloveSink:
         self.waited = None                  # True: a client was there at the start
 
     def start(self, run: RunStart):
-        self.encoder = JointStateEncoder(blade_names(run.n_blades), FRAME_ID)
-        channels = [(t.name, t.schema, channel_metadata(t, run.moment_unit))
+        self.encoder = JointStateEncoder(joint_names(run.n_blades, run.bending is not None),
+                                         FRAME_ID)
+        self.bending = run.bending
+        channels = [(t.name, t.schema, channel_metadata(
+                        t, run.moment_unit, None if run.bending is None or t.name != TOPIC_BLADES
+                        else bending_channel_metadata(run.bending)))
                     for t in (*TOPICS.values(), CONFIG_TOPIC)] + tip_timing_channels(run)
         if run.tip_timing is not None:
             self.layout = tip_timing_layout(run.tip_timing["probes_deg"],
@@ -219,7 +237,9 @@ class FoxgloveSink:
 
     def states(self, b: Block):
         t_ns = to_ns(b.time_s)
-        block = self.encoder.encode(t_ns, b.angle, b.velocity, b.moment)
+        arrays = (b.angle, b.velocity, b.moment) if self.bending is None else bending_arrays(
+            self.bending, b.angle, b.velocity, b.moment, *_bending_columns(b))
+        block = self.encoder.encode(t_ns, *arrays)
         self.live.log_many(TOPIC_BLADES, block, self.encoder.size, t_ns, self.stopped)
 
     def identified(self, t, labels, d, f):
@@ -382,6 +402,11 @@ class Sinks:
     @property
     def bytes(self) -> int:
         return sum(s.bytes for s in self.all)
+
+
+def _bending_columns(b: Block) -> tuple:
+    """(bending, bending_velocity, lift) of a bending-torsion block, () for torsion."""
+    return () if b.bending is None else (b.bending, b.bending_velocity, b.lift)
 
 
 def _size(path) -> int:

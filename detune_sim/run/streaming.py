@@ -8,12 +8,14 @@ what was simulated; during the final analysis the analysis is dropped.  A failin
 is a warning, never a lost simulation.
 """
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from .. import __version__
 from ..record import ModeEstimate
+from ..telemetry.mcap_writer import bending_units
+from ..timedomain.simulator import _block as output_block
 from ..tiptiming.probes import TipSection
 from .config import MODE_MARGIN, RunConfig
 from .online import OnlineIdentification, modal_basis, mode_band
@@ -23,7 +25,8 @@ from .setup import Setup, prepare
 from .signals import RunInterrupted, SignalGuard
 from .sinks import (RERUN_SAMPLES_PER_PERIOD, Block, FoxgloveSink, RunEnd, RunStart, Sinks,
                     rerun_decimation)
-from .summary import RunResult, locus_json, mode_summaries, references, verdict
+from .summary import (RunResult, bending_shares, locus_json, mode_summaries, references,
+                      verdict)
 from .tip_timing import TipTimingSink
 
 BLOCK_STEPS = 5_000         # steps per simulated block: ~0.05-0.1 s, the interrupt latency
@@ -105,8 +108,11 @@ def run_params(cfg: RunConfig, setup: Setup, n_steps: int) -> dict:
         "omega_0_rad_s": float(setup.k_ref) / to_s, "period": sim.model.period,
         "fit": {**sim.fit.as_json(), "n_states": sim.model.n_states},
         "structure": rotor.structure.as_dict(),
-        "initial": None if ex.initial is None else {"angle": ex.initial.angle.tolist(),
-                                                    "rate": ex.initial.rate.tolist()},
+        "initial": None if ex.initial is None else {
+            "angle": ex.initial.angle.tolist(), "rate": ex.initial.rate.tolist(),
+            **({"bending": ex.initial.bending_or_zero.tolist(),
+                "bending_rate": ex.initial.bending_rate_or_zero.tolist()}
+               if ex.initial.has_bending else {})},
         "kicks": [asdict(k) for k in ex.kicks], "noise_intensity": float(ex.noise),
         "forcing": None if ex.forcing is None else asdict(ex.forcing), "seed": cfg.seed,
         "scales": asdict(scales), "seconds_per_tau": to_s,
@@ -145,9 +151,16 @@ def run_start(cfg: RunConfig, setup: Setup, n_steps: int,
         params["tip_timing"] = tip.rig.describe()
         params["records"]["tip_timing"] = ("MCAP /tip_timing/*: every revolution, stamped at "
                                            "its end")
+    bending = None
+    if sim.dofs != 1:
+        bending = bending_units(cfg.scales)
+        params["records"]["parts"] += ("; bending (h/c), bending_velocity (1/s) and lift "
+                                       f"({cfg.scales.lift_unit}) beside angle, velocity, moment")
+        params["records"]["mcap"] += (f"; joints blade_NN/bending ({bending['position']}) "
+                                      "and blade_NN/torsion (rad)")
     return RunStart(params, sim.n_blades, cfg.scales.moment_unit,
                     n_steps * sim.dt_tau * cfg.scales.seconds_per_tau, eig_args, rr_step,
-                    None if tip is None else tip.metadata)
+                    None if tip is None else tip.metadata, bending)
 
 
 def _online(cfg, setup, n_steps, start) -> OnlineIdentification | None:
@@ -157,7 +170,7 @@ def _online(cfg, setup, n_steps, start) -> OnlineIdentification | None:
     sim, dt, window = setup.sim, setup.sim.dt_tau, cfg.track_window
     labels, damping, frequency = start.eig
     return OnlineIdentification(
-        sim.n_blades, dt, setup.k_ref,
+        sim.n_blades * sim.dofs, dt, setup.k_ref,
         modal_basis(setup.structure, sim.model.period, sim.modes.shapes, sim.modes.labels),
         cfg.method, window, window / 2,
         min(n_steps + 1, int(round(min(ID_SPAN_TAU, cfg.duration) / dt)) + 1),
@@ -181,21 +194,23 @@ def _step(setup, sinks, ident, guard, n_steps, block_steps, progress):
     sim, n, scales = setup.sim, setup.sim.n_blades, setup.rotor.scales
     to_s, factor = scales.seconds_per_tau, scales.moment_factor
 
-    def emit(tau, angle, velocity, moment):
-        sinks.states(Block(tau, tau * to_s, angle, velocity / to_s, moment * factor))
+    def emit(b):
+        block = Block(b.tau, b.tau * to_s, b.angle, b.velocity / to_s, b.moment * factor)
+        if b.bending is not None:        # h/c, 1/s and the lift unit (the record's)
+            block = replace(block, bending=b.bending, bending_velocity=b.bending_velocity / to_s,
+                            lift=b.lift * scales.lift_factor)
+        sinks.states(block)
         if ident is not None:
-            ident.feed(angle)
+            ident.feed(block.positions)
             sinks.identified(ident.poll())
 
     ex = setup.excitation
     sim.reset(ex.initial)
     for k in ex.kicks:               # run's kicks are at tau = 0
         sim.kick(k.blade, k.amplitude)
-    first = sim.output()
-    emit(np.zeros(1), first[None, :n], first[None, n:2 * n], first[None, 2 * n:])
+    emit(output_block(np.zeros(1), sim.output()[None], n, sim.dofs))
     while sim.steps < n_steps and not guard.stopped:
-        b = sim.step(min(block_steps, n_steps - sim.steps), ex.noise)
-        emit(b.tau, b.angle, b.velocity, b.moment)
+        emit(sim.step(min(block_steps, n_steps - sim.steps), ex.noise))
         if progress:
             progress(sim.tau, n_steps * sim.dt_tau, sinks.bytes)
 
@@ -294,7 +309,8 @@ def _result(cfg, setup, sinks, ident, done, start, n_steps, guard, t_start) -> R
                      "sparsest_step_tau": ident.stride_tau, "due": ident.windows,
                      "identified": ident.identified, "skipped": ident.skipped,
                      "seconds_per_window": ident.cost}
-    modes = mode_summaries(sim.eigen_modes(), done.identified, done.refs)
+    modes = mode_summaries(sim.eigen_modes(), done.identified, done.refs,
+                           bending_shares(setup.structure, sim.modes.shapes))
     elapsed = time.perf_counter() - t_start
     return RunResult(
         modes=modes, verdict=verdict(modes), fit=start.params["fit"],

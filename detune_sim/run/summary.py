@@ -13,7 +13,7 @@ import numpy as np
 
 from ..aero.resonance import resonance_crossings
 from ..identify import match_modes
-from ..stability import k_method, root_locus
+from ..stability import k_method, participation, root_locus
 
 
 @dataclass(frozen=True)
@@ -34,6 +34,12 @@ class ModeSummary:
     frequency_pk: float | None = None
     damping_k_method: float | None = None
     frequency_k_method: float | None = None
+    bending_share: float | None = None  # bending-torsion: the mode's kinetic energy in bending
+
+    def as_json(self) -> dict:
+        """The mode's JSON (bending_share only for a bending-torsion rotor)."""
+        return {k: v for k, v in asdict(self).items()
+                if not (k == "bending_share" and v is None)}
 
 
 @dataclass(frozen=True)
@@ -89,7 +95,7 @@ class RunResult:
         return self.verdict.line()
 
     def as_json(self) -> dict:
-        out = {"outputs": list(self.files), "modes": [asdict(m) for m in self.modes],
+        out = {"outputs": list(self.files), "modes": [m.as_json() for m in self.modes],
                "fit": self.fit, "verdict": asdict(self.verdict)}
         for f in fields(self):
             if f.name not in ("modes", "verdict", "fit", "record", "root_locus"):
@@ -100,18 +106,32 @@ class RunResult:
         return out
 
 
-def mode_summaries(eig, identified=(), refs=None) -> list:
-    """[ModeSummary] of the model's modes, with the identified ones and references by label."""
+def mode_summaries(eig, identified=(), refs=None, shares=None) -> list:
+    """[ModeSummary] of the model's modes, with the identified ones and references by label.
+    shares: each mode's bending share (bending_shares; None for torsion): the label then
+    carries the participation as analyses.stability's ('beta=+60/1 (bending 97 %)')."""
     ident = {m.label: m for m in identified}
     refs = refs or {}
     out = []
-    for m in eig:
+    for j, m in enumerate(eig):
         i = ident.get(m.label)
+        b = None if shares is None else float(shares[j])
         out.append(ModeSummary(
-            m.label, m.damping, m.frequency,
+            m.label if b is None else f"{m.label} ({participation(b)})", m.damping, m.frequency,
             None if i is None else i.damping, None if i is None else i.damping_std,
-            None if i is None else i.frequency, **refs.get(m.label, {})))
+            None if i is None else i.frequency, **refs.get(m.label, {}), bending_share=b))
     return out
+
+
+def bending_shares(structure, shapes):
+    """Each model mode's kinetic-energy fraction in bending, sum_h m |q|^2 / sum m |q|^2 with
+    m = dof_mass (stability.participation's share) from the (2N, M) mode shapes; None for a
+    torsion structure."""
+    if structure.dofs == 1 or shapes is None:
+        return None
+    e = structure.dof_mass[:, None] * np.abs(np.asarray(shapes)) ** 2
+    n = structure.n_blades
+    return (e[:n].sum(axis=0) / e.sum(axis=0)).tolist()
 
 
 def verdict(modes) -> Verdict:

@@ -119,6 +119,64 @@ def blade_names(n_blades: int) -> list:
     return [f"blade_{i:0{width}d}" for i in range(n_blades)]
 
 
+BENDING, TORSION = "bending", "torsion"       # a bending-torsion run's joint suffixes
+
+
+def joint_names(n_blades: int, bending: bool = False) -> list:
+    """/blade_states joints: blade_NN (torsion), or for bending and torsion blade_NN/bending of
+    every blade then blade_NN/torsion of every blade (the model's motion-major order)."""
+    names = blade_names(n_blades)
+    if not bending:
+        return names
+    return [f"{n}/{BENDING}" for n in names] + [f"{n}/{TORSION}" for n in names]
+
+
+def split_joints(names) -> tuple:
+    """(blade names, bending: bool) of a /blade_states joint list (joint_names' inverse).
+    ValueError for a list that is neither layout."""
+    names = list(names)
+    n = len(names) // 2
+    if names and all("/" not in x for x in names):
+        return names, False
+    blades = [x.removesuffix(f"/{BENDING}") for x in names[:n]]
+    if (len(names) == 2 * n and names[:n] == [f"{b}/{BENDING}" for b in blades]
+            and names[n:] == [f"{b}/{TORSION}" for b in blades]):
+        return blades, True
+    raise ValueError(f"joints {names[:4]}...: neither blade_NN nor blade_NN/bending, "
+                     "blade_NN/torsion")
+
+
+def bending_units(scales) -> dict:
+    """A bending-torsion run's /blade_states units (conventions.Scales): bending position in
+    h/c, or m (h c) with [scales]; its rate 1/s or m/s; the lift C_L or N/m; factor: h/c ->
+    the position unit.  The torsion joints keep rad, rad/s and the moment unit."""
+    dimensional = scales.dimensional
+    return {"position": scales.bending_unit, "velocity": "m/s" if dimensional else "1/s",
+            "effort": scales.lift_unit, "factor": scales.bending_factor}
+
+
+def bending_channel_metadata(bending: dict) -> dict:
+    """The /blade_states channel metadata a bending-torsion run adds (effort_unit stays the
+    torsion joints' moment unit)."""
+    return {"joints": "blade_NN/bending of every blade, then blade_NN/torsion",
+            "position_unit": f"{BENDING}: {bending['position']}, {TORSION}: rad",
+            "velocity_unit": f"{BENDING}: {bending['velocity']}, {TORSION}: rad/s",
+            "bending_position_unit": bending["position"],
+            "bending_velocity_unit": bending["velocity"],
+            "bending_effort_unit": bending["effort"],
+            "bending_effort": "aerodynamic lift, positive +y (towards the next blade)"}
+
+
+def bending_arrays(bending: dict, angle, velocity, moment, h, h_velocity, lift) -> list:
+    """[position, velocity, effort] (n, 2N) of a bending-torsion block: bending in h/c, 1/s
+    and the lift unit (the record's) scaled to bending_units', then the torsion."""
+    f = float(bending["factor"])
+    return [np.concatenate([np.asarray(h, float) * f, np.asarray(angle, float)], axis=1),
+            np.concatenate([np.asarray(h_velocity, float) * f, np.asarray(velocity, float)],
+                           axis=1),
+            np.concatenate([np.asarray(lift, float), np.asarray(moment, float)], axis=1)]
+
+
 def to_ns(time_s) -> np.ndarray:
     """Simulated seconds -> int64 nanoseconds (MCAP log time and header stamp)."""
     t = np.atleast_1d(np.asarray(time_s, dtype=float))
@@ -641,14 +699,15 @@ class TelemetryWriter:
                  compression_level: int = ZSTD_LEVEL, chunk_size: int = 1 << 20,
                  thresholds: DampingThresholds = DampingThresholds(),
                  handle_signals: bool = True, tip_timing: dict | None = None,
-                 rotor_config: str | None = None):
+                 rotor_config: str | None = None, bending: dict | None = None):
         if compression not in COMPRESSION:
             raise ValueError(f"compression must be one of {sorted(COMPRESSION)}")
         if compression == "zstd" and not -7 <= compression_level <= 22:
             raise ValueError(f"compression_level must be in -7..22, got {compression_level}")
         self.path = Path(path)
         self.names = blade_names(n_blades)
-        self._encoder = JointStateEncoder(self.names, FRAME_ID)
+        self.bending = bending
+        self._encoder = JointStateEncoder(joint_names(n_blades, bending is not None), FRAME_ID)
         try:
             self._file = _DiskFile(open(self.path, "wb" if overwrite else "xb", buffering=0))
         except FileExistsError:
@@ -659,8 +718,10 @@ class TelemetryWriter:
         self._writer.start(profile="ros2", library=LIBRARY)
         self._results = {"moment_unit": moment_unit, "n_blades": n_blades,
                          "thresholds": asdict(thresholds)}
+        if bending is not None:
+            self._results["bending"] = {k: v for k, v in bending.items() if k != "factor"}
         self._schema_ids = {}
-        self._channels = {name: self._register(topic, moment_unit)
+        self._channels = {name: self._register(topic, moment_unit, self._blade_extra(name))
                           for name, topic in TOPICS.items()}
         self._sequence = dict.fromkeys(TOPICS, 0)
         self._tip_timing = None
@@ -680,6 +741,12 @@ class TelemetryWriter:
         self._signals = _SignalFinisher(self.close) if handle_signals else None
         if rotor_config is not None:
             self._add(TOPIC_CONFIG, 0, encode_string(rotor_config))
+
+    def _blade_extra(self, name: str) -> dict | None:
+        """None (torsion: the channels as before), or the bending joints' units."""
+        if self.bending is None or name != TOPIC_BLADES:
+            return None
+        return bending_channel_metadata(self.bending)
 
     def _register(self, topic: Topic, moment_unit: str, extra: dict | None = None) -> int:
         schema_id = self._schema_ids.get(topic.schema.name) if extra is not None else None
@@ -719,8 +786,11 @@ class TelemetryWriter:
         self._sequence[topic] += 1
         self.message_count += 1
 
-    def write_states(self, time_s, angle, velocity, moment):
-        """One block of blade states: time (n,), angle/velocity/moment (n, n_blades)."""
+    def write_states(self, time_s, angle, velocity, moment, bending=None,
+                     bending_velocity=None, lift=None):
+        """One block of blade states: time (n,), angle/velocity/moment (n, n_blades); a
+        bending-torsion writer (bending=units) also takes bending (h/c), its rate (1/s) and
+        the lift (its unit) and writes them as the blade_NN/bending joints."""
         t_ns = to_ns(time_s)
         if np.any(np.diff(t_ns) < 0) or t_ns[0] < self._last_state_ns:
             raise ValueError("blade-state times must not decrease")
@@ -728,6 +798,14 @@ class TelemetryWriter:
         arrays = [np.asarray(a, dtype=float) for a in (angle, velocity, moment)]
         if any(a.shape != shape for a in arrays):
             raise ValueError(f"angle, velocity and moment must have shape {shape}")
+        if (self.bending is None) != (bending is None):
+            raise ValueError("bending states go to a bending-torsion writer (bending=units) "
+                             "and only there")
+        if self.bending is not None:
+            extra = [np.asarray(a, dtype=float) for a in (bending, bending_velocity, lift)]
+            if any(a.shape != shape for a in extra):
+                raise ValueError(f"bending, bending_velocity and lift must have shape {shape}")
+            arrays = bending_arrays(self.bending, *arrays, *extra)
         with self._writing():
             self._writer.add_fixed_messages(self._channels[TOPIC_BLADES],
                                             self._state_records(t_ns, arrays), reused=True)
@@ -876,10 +954,15 @@ def write_mcap(record, path, *, overwrite: bool = False, block: int = 10_000,
     t = np.asarray(record.time_s, dtype=float)
     if t.size == 0:
         raise ValueError("the record has no time steps")
+    bending = None
+    if record.bending is not None:
+        from ..conventions import Scales
+        scales = Scales(**record.params["scales"]) if record.params.get("scales") else Scales()
+        bending = bending_units(scales)
     with TelemetryWriter(path, record.n_blades, moment_unit=record.moment_unit,
                          params=record.params, overwrite=overwrite, thresholds=thresholds,
                          tip_timing=None if tip_timing is None else tip_timing_metadata(tip_timing),
-                         **writer_options) as writer:
+                         bending=bending, **writer_options) as writer:
         writer.set_results(root_locus=record.root_locus,
                            modes_eig=[asdict(m) for m in record.modes_eig],
                            modes_identified=[asdict(m) for m in record.modes_identified])
@@ -891,8 +974,12 @@ def write_mcap(record, path, *, overwrite: bool = False, block: int = 10_000,
                 events[k][2]()
                 k += 1
             if stop > start:
+                more = () if bending is None else (
+                    record.bending[start:stop], record.bending_velocity[start:stop],
+                    record.lift[start:stop])
                 writer.write_states(t[start:stop], record.angle[start:stop],
-                                    record.velocity[start:stop], record.moment[start:stop])
+                                    record.velocity[start:stop], record.moment[start:stop],
+                                    *more)
                 start = stop
         for _, _, write in events[k:]:
             write()

@@ -274,8 +274,8 @@ def simulate(structure: RotorStructure, aero, k_ref: float, dt_tau: float, durat
     extra = {}
     if sim.dofs != 1:
         extra = {"bending": series["bending"], "bending_velocity": series["bending_velocity"] / to_s,
-                 "lift": series["lift"] * scales.moment_factor / scales.chord_m,  # 1/2 rho U^2 c
-                 "lift_unit": "C_L" if scales.density_kg_m3 is None else "N/m"}
+                 "lift": series["lift"] * scales.lift_factor,        # 1/2 rho U^2 c
+                 "lift_unit": scales.lift_unit}
     return SimulationRecord(time_s=tau * to_s, tau=tau, angle=angle, velocity=velocity / to_s,
                             moment=moment * scales.moment_factor, moment_unit=scales.moment_unit,
                             params=params, modes_eig=sim.eigen_modes(),
