@@ -223,3 +223,62 @@ def test_torsion_mcap_is_what_main_wrote(cache, main_tree, tmp_path):
         for name in ("detune_sim.results",):
             meta0[name].pop("warnings"), meta1[name].pop("warnings")
         assert meta0 == meta1
+
+
+def _rrd_series(path, entity):
+    """(sim_time ns, values) of a Scalars entity of a .rrd, by Rerun's RrdReader."""
+    import pyarrow as pa
+    from rerun.chunk import RrdReader
+    t, v = [], []
+    for chunk in RrdReader(path).stream():
+        if chunk.entity_path == entity and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            t.append(batch.column("sim_time").cast(pa.int64()).to_numpy())
+            v.append(np.concatenate(batch.column("Scalars:scalars").to_pylist()))
+    t, v = np.concatenate(t), np.concatenate(v)
+    order = np.argsort(t)
+    return t[order], v[order]
+
+
+def _entities(path):
+    from rerun.chunk import RrdReader
+    return {chunk.entity_path for chunk in RrdReader(path).stream()}
+
+
+def test_bending_dashboard_and_its_replay_carry_both_motions(cache, tmp_path):
+    """The run's .rrd: bending and lift series per blade (every rrd_decimation-th sample and the
+    last, as the angle), the drawn bending plot, the rotor's key; `detune-sim replay` of the
+    MCAP to a .rrd: the same series from the joints, every sample."""
+    rotor = tmp_path / "bt.toml"
+    rotor.write_text(bending_text())
+    prefix = tmp_path / "bt"
+    p = _run([str(rotor), "--duration", "40", "--excitation", "kick", "--out", str(prefix)],
+             cache)
+    assert p.returncode == 0, p.stderr
+    parts = load_parts(f"{prefix}.parts")
+    step = parts["meta"]["rrd_decimation"]
+    keep = np.union1d(np.arange(0, parts["tau"].size, step), [parts["tau"].size - 1])
+    t_ns = np.rint(parts["time_s"] * 1e9).astype(np.int64)
+    rrd = f"{prefix}.rrd"
+    for j in (0, 7):
+        t, h = _rrd_series(rrd, f"/blades/bending/blade_{j:02d}")
+        np.testing.assert_array_equal(t, t_ns[keep])
+        np.testing.assert_array_equal(h, parts["bending"][keep, j])
+        t, lift = _rrd_series(rrd, f"/blades/lift/blade_{j:02d}")
+        np.testing.assert_array_equal(lift, parts["lift"][keep, j])
+        t, a = _rrd_series(rrd, f"/blades/angle/blade_{j:02d}")
+        np.testing.assert_array_equal(a, parts["angle"][keep, j])
+    ents = _entities(rrd)
+    assert any(e.startswith("/plots/bending/series/blade_00") for e in ents)
+    assert "/rotor/key_bending" in ents
+    replayed = tmp_path / "replayed.rrd"
+    p = subprocess.run([sys.executable, "-m", "detune_sim.cli", "replay", f"{prefix}.mcap",
+                        "--rrd", str(replayed)], capture_output=True, text=True, cwd=ROOT,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    t, h = _rrd_series(str(replayed), "/blades/bending/blade_00")
+    np.testing.assert_array_equal(t, t_ns)
+    np.testing.assert_array_equal(h, parts["bending"][:, 0])
+    t, a = _rrd_series(str(replayed), "/blades/angle/blade_00")
+    np.testing.assert_array_equal(a, parts["angle"][:, 0])
+    assert "/rotor/key_bending" in _entities(str(replayed))

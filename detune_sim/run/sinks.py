@@ -280,13 +280,18 @@ class RerunSink:
         from ..telemetry.rerun_log import RerunLogger, open_recording
         self.rec = open_recording(self.path, overwrite=self.overwrite, name=self.path.stem)
         self.logger = RerunLogger(self.rec, run.n_blades, moment_unit=run.moment_unit,
-                                  span_s=run.span_s)
+                                  span_s=run.span_s, bending=run.bending)
+        self.bending = run.bending
         self.feed = _RerunFeed(self.logger, run.rrd_step)
         self.logger.log_params(run.params)
         self.logger.log_eig(*run.eig)
 
     def states(self, b: Block):
-        self.feed.add(b.time_s, b.angle, b.moment)
+        if b.bending is None:
+            self.feed.add(b.time_s, b.angle, b.moment)
+        else:                      # the bending in the MCAP's unit (h/c, or m with [scales])
+            self.feed.add(b.time_s, b.angle, b.moment, self.bending["factor"] * b.bending,
+                          b.lift)
 
     def identified(self, t, labels, d, f):
         self.logger.log_identified([t], labels, [d], [f])
@@ -452,15 +457,17 @@ class _RerunFeed:
         self.last = None                # the latest sample (t, angle, moment) not yet sent
         self.sent_last = -1             # index of the latest sample sent
 
-    def add(self, t, angle, moment):
+    def add(self, t, *columns):
+        """A block: times (n,) and the columns (n, N) log_states takes (angle, moment[,
+        bending, lift])."""
         first = (-self.count) % self.step
         if first < t.size:
             sel = slice(first, None, self.step)
-            self.buf.append((t[sel], angle[sel], moment[sel]))
+            self.buf.append((t[sel],) + tuple(c[sel] for c in columns))
             self.n_buf += self.buf[-1][0].size
             self.sent_last = self.count + first + ((t.size - 1 - first) // self.step) * self.step
         self.count += t.size
-        self.last = (t[-1:].copy(), angle[-1:].copy(), moment[-1:].copy())
+        self.last = (t[-1:].copy(),) + tuple(c[-1:].copy() for c in columns)
         if self.n_buf >= RERUN_BATCH:
             self.flush()
 
@@ -469,6 +476,6 @@ class _RerunFeed:
             self.buf.append(self.last)
             self.sent_last = self.count - 1
         if self.buf:
-            t, angle, moment = (np.concatenate(c) for c in zip(*self.buf))
+            t, *columns = (np.concatenate(c) for c in zip(*self.buf))
             self.buf, self.n_buf = [], 0
-            self.logger.log_states(t, angle, moment)
+            self.logger.log_states(t, *columns)

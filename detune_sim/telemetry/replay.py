@@ -19,7 +19,8 @@ from mcap_ros2.decoder import DecoderFactory
 
 from .mcap_writer import (METADATA_PARAMS, METADATA_RESULTS, METADATA_TIP_TIMING, TIP_TIMING_TOPICS,
                           TOPIC_BLADES, TOPIC_DAMPING, TOPIC_DAMPING_EIG, TOPIC_TT_DEFLECTION,
-                          TOPIC_TT_ONCE_PER_REV, TOPIC_TT_TOA, TOPICS, DampingThresholds)
+                          TOPIC_TT_ONCE_PER_REV, TOPIC_TT_TOA, TOPICS, DampingThresholds,
+                          split_joints)
 from .ros2_schemas import (decode_float64_multiarrays, decode_joint_states, modal_labels,
                            parse_qos_yaml, tip_timing_labels)
 
@@ -502,17 +503,36 @@ class _Converter:
             raise TelemetryFormatError(f"{self.summary.path}: {TOPIC_BLADES} messages cannot "
                                        f"be decoded ({_describe(exc)})") from None
         self.states = []
-        if self.logger is not None and len(names) != len(self.logger.names):
+        try:
+            blades, bending = split_joints(names)
+        except ValueError as exc:
+            raise TelemetryFormatError(f"{self.summary.path}: {TOPIC_BLADES}: {exc}") from None
+        if self.logger is not None and (len(blades), bending) != (
+                len(self.logger.names), self.logger.bending is not None):
             raise TelemetryFormatError(f"{self.summary.path}: the number of joints changes "
                                        f"({len(self.logger.names)} -> {len(names)})")
         if self.logger is None:
             from .rerun_log import RerunLogger
-            self.logger = RerunLogger(self.rec, len(names), moment_unit=self.unit,
+            self.logger = RerunLogger(self.rec, len(blades), moment_unit=self.unit,
                                       options=self.options, thresholds=self.thresholds,
-                                      span_s=self.summary.duration_s or None)
+                                      span_s=self.summary.duration_s or None,
+                                      bending=self._bending_units() if bending else None)
             self.logger.log_params(self.summary.params)
             self.logger.log_root_locus(_json(self.summary.results, "root_locus"))
-        self.logger.log_states(t_ns * 1e-9, pos, effort)
+        if bending:            # blade_NN/bending of every blade, then blade_NN/torsion
+            n = len(blades)
+            self.logger.log_states(t_ns * 1e-9, pos[:, n:], effort[:, n:], pos[:, :n],
+                                   effort[:, :n])
+        else:
+            self.logger.log_states(t_ns * 1e-9, pos, effort)
+
+    def _bending_units(self) -> dict:
+        """The bending joints' units: the channel's metadata, else the results'."""
+        info = self.summary.topics.get(TOPIC_BLADES)
+        meta = info.metadata if info is not None else {}
+        stored = _json(self.summary.results, "bending", {}) or {}
+        return {"position": meta.get("bending_position_unit") or stored.get("position", ""),
+                "effort": meta.get("bending_effort_unit") or stored.get("effort", "")}
 
     def finish(self, problem: str | None):
         if self.states:

@@ -58,6 +58,10 @@ TAU = "tau"
 VERDICT = "/verdict"
 ANGLE = "/blades/angle"
 MOMENT = "/blades/moment"
+BENDING = "/blades/bending"         # bending-torsion runs: h (h/c, or m) and the lift
+LIFT = "/blades/lift"
+BENDING_DISPLAY = 0.3               # the rotor view: each frame's largest |h| drawn as this
+                                    # fraction of the blade spacing
 DAMPING = "/damping"
 ROTOR = "/rotor"
 LOCUS = "/root_locus"
@@ -441,8 +445,10 @@ class RerunLogger:
     def __init__(self, rec: rr.RecordingStream, n_blades: int, *, moment_unit: str,
                  options: RerunOptions = RerunOptions(),
                  thresholds: DampingThresholds = DampingThresholds(), span_s: float | None = None,
-                 seconds_per_tau: float | None = None, timeline: str | None = None):
+                 seconds_per_tau: float | None = None, timeline: str | None = None,
+                 bending: dict | None = None):
         self.rec = rec
+        self.bending = bending      # bending-torsion: {"position": unit, "effort": unit}
         self.names = blade_names(n_blades)
         self.colors = blade_colors(n_blades)
         self.moment_unit = moment_unit
@@ -463,7 +469,9 @@ class RerunLogger:
         self._plots = {"angle": _Plot(rec, f"{PLOTS}/angle"),
                        "moment": _Plot(rec, f"{PLOTS}/moment"),
                        "damping": _Plot(rec, f"{PLOTS}/damping", fy=_asinh)}
-        self._peak = {"angle": 0.0, "moment": 0.0, "spike": 0.0}
+        if bending is not None:
+            self._plots["bending"] = _Plot(rec, f"{PLOTS}/bending")
+        self._peak = {"angle": 0.0, "moment": 0.0, "spike": 0.0, "bending": 0.0}
         self._early = []        # moment strips within SPIKE_TAU of the start: (sub, pts, colour)
         self._track = {}        # identified: label -> ([t s], [d])
         self._cursor_t = []     # rotor frame times (s): the plots' time cursor
@@ -490,12 +498,16 @@ class RerunLogger:
                      if self._amp is None else f"α drawn × {self._amp:g}")],
             colors=[_INK, (200, 120, 10), _INK, _INK], radii=_radius(0.01), show_labels=True),
             static=True)
+        if bending is not None:          # under the first key: the chords' shift
+            rec.log(f"{ROTOR}/key_bending", rr.Points2D(
+                [[-2.75, -1.6]], labels=[f"chords moved by h, largest {BENDING_DISPLAY:g} pitch"],
+                colors=[_INK], radii=_radius(0.01), show_labels=True), static=True)
         rec.log(PLANE, rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
         for name, color in (("unstable", _UNSTABLE), ("warn", _WARN)):
             rec.log(f"{DAMPING}/limits/{name}", rr.SeriesLines(colors=[color], widths=[1.0]),
                     static=True)
         for j, name in enumerate(self.names):
-            for path in (ANGLE, MOMENT):
+            for path in (ANGLE, MOMENT) + (() if bending is None else (BENDING, LIFT)):
                 rec.log(f"{path}/{name}", rr.SeriesLines(colors=[self.colors[j]], names=[name],
                                                          widths=[1.0]), static=True)
 
@@ -556,10 +568,16 @@ class RerunLogger:
 
     # ---- time series
 
-    def log_states(self, t, angle, moment):
-        """One block: time (n,) in seconds, angle and moment (n, n_blades)."""
+    def log_states(self, t, angle, moment, bending=None, lift=None):
+        """One block: time (n,) in seconds, angle and moment (n, n_blades); a bending-torsion
+        logger's bending (its position unit) and lift too."""
         t = np.asarray(t, float)
         angle, moment = np.asarray(angle, float), np.asarray(moment, float)
+        if (bending is None) != (self.bending is None):
+            raise ValueError("bending goes to a bending-torsion logger (bending=units), only")
+        if bending is not None:
+            bending, lift = np.asarray(bending, float), np.asarray(lift, float)
+            self._peak["bending"] = max(self._peak["bending"], float(np.max(np.abs(bending))))
         self._t_range = [min(self._t_range[0], t[0]), max(self._t_range[1], t[-1])]
         tau = t / self._to_s
         early = tau < self._t_range[0] / self._to_s + SPIKE_TAU
@@ -576,7 +594,11 @@ class RerunLogger:
             sub, pts = self._plots["moment"].add(name, tau, moment[:, j], self.colors[j])
             if early.any():                  # redrawn clipped if the spike turns out large
                 self._early.append((sub, pts, self.colors[j]))
-        self._log_frames(t, angle)
+            if bending is not None:
+                self._series(f"{BENDING}/{name}", t, bending[:, j])
+                self._series(f"{LIFT}/{name}", t, lift[:, j])
+                self._plots["bending"].add(name, tau, bending[:, j], self.colors[j])
+        self._log_frames(t, angle, bending)
         if not self._drawn:              # provisional axes for a live viewer; redrawn at finish
             self._draw_time_plots(cursor=False)
             self._drawn = True
@@ -599,7 +621,7 @@ class RerunLogger:
         self.rec.send_columns(f"{PLANE}/identified", indexes=_indexes(t, self._to_s),
                               columns=columns.partition([len(labels)] * t.size))
 
-    def _log_frames(self, t, angle):
+    def _log_frames(self, t, angle, bending=None):
         if self._frame_dt is None:
             self._start_animation(t, angle)
         frame_times = np.arange(self._next_frame, t[-1] + 0.5 * self._frame_dt, self._frame_dt)
@@ -619,7 +641,15 @@ class RerunLogger:
         turn = np.clip(amp * frames, -limit, limit)                      # (frames, blades)
         psi = self._theta + 0.5 * math.pi - _STAGGER_RAD + turn
         half = 0.5 * self._chord * np.stack([np.cos(psi), np.sin(psi)], axis=-1)
-        strips = np.stack([self._centres + half, self._centres - half], axis=-2)
+        centres = self._centres
+        if bending is not None:      # h along the rotation (towards blade j + 1), per frame
+            h = bending[idx]
+            peak = np.max(np.abs(h), axis=1, keepdims=True)
+            spacing = 2.0 * math.pi * 1.25 * _DISK_RADIUS / len(self.names)
+            shift = BENDING_DISPLAY * spacing * h / np.where(peak > 0, peak, 1.0)
+            tangent = np.column_stack([-np.sin(self._theta), np.cos(self._theta)])
+            centres = centres + shift[..., None] * tangent
+        strips = np.stack([centres + half, centres - half], axis=-2)
         strips[..., 1] *= -1.0                                           # y down on screen
         share = np.clip(turn / math.radians(self.options.max_display_deg), -1.0, 1.0)
         colors = _blade_colors(share)
@@ -697,7 +727,14 @@ class RerunLogger:
         self._plots["moment"].frame(xr, (-m, m), ticks, self._xlabel(),
                                     f"C_M [{self.moment_unit}]" if self.moment_unit != "C_M"
                                     else "C_M", notes)
-        for name in ("angle", "moment") if cursor else ():
+        if self.bending is not None:
+            b = 1.08 * self._peak["bending"] or 1.0
+            unit = self.bending["position"]
+            self._plots["bending"].frame(xr, (-b, b), [(v, tick_label(v)) for v in
+                                                        nice_ticks(-b, b)],
+                                         self._xlabel(), f"h [{unit}]", legend)
+        for name in ("angle", "moment") + (("bending",) if self.bending else ()) if cursor \
+                else ():
             self._cursor(self._plots[name])
 
     def _cursor(self, plot):
@@ -802,7 +839,8 @@ class RerunLogger:
                               timeline=self.default_timeline, time_range=self._time_range(),
                               angle_range=1.08 * self._peak["angle"] or None,
                               moment_range=m if t0 <= t1 else None,
-                              spike=spike is not None)
+                              spike=spike is not None, bending=self.bending,
+                              bending_range=1.08 * self._peak["bending"] or None)
         self.rec.send_blueprint(blueprint, make_active=True, make_default=True)
         return blueprint
 
@@ -901,7 +939,8 @@ def _cut(title: str) -> str:
 def dashboard(moment_unit: str, playback_speed: float = 1.0, locus_bounds=None, *,
               timeline: str = SIM_TIME, fps: float | None = None, time_range=None,
               angle_range: float | None = None, moment_range: float | None = None,
-              spike: bool = False) -> rrb.Blueprint:
+              spike: bool = False, bending: dict | None = None,
+              bending_range: float | None = None) -> rrb.Blueprint:
     """Default layout: the verdict and the run parameters on top; the drawn time plots (tab 1)
     or Rerun's interactive time series (tab 2) left; rotor and root locus right.
     locus_bounds: the root-locus view's ((x0, x1), (y0, y1)) in view units; timeline: the time
@@ -919,9 +958,13 @@ def dashboard(moment_unit: str, playback_speed: float = 1.0, locus_bounds=None, 
     def y(r):
         return {} if not r else {"axis_y": rrb.ScalarAxis(range=[-r, r])}
 
+    flap = () if bending is None else (
+        rrb.Spatial2DView(origin=f"{PLOTS}/bending", name=_cut(
+            f"Bending h [{bending['position']}] (colour: blade)"), visual_bounds=plot_bounds),)
     drawn = rrb.Vertical(
         rrb.Spatial2DView(origin=f"{PLOTS}/angle", name="Blade angle α (colour: blade)",
                           visual_bounds=plot_bounds),
+        *flap,
         rrb.Spatial2DView(origin=f"{PLOTS}/moment",
                           name=_cut("Aerodynamic moment" + (" (t = 0 spike clipped)"
                                                             if spike else "")),
@@ -929,9 +972,16 @@ def dashboard(moment_unit: str, playback_speed: float = 1.0, locus_bounds=None, 
         rrb.Spatial2DView(origin=f"{PLOTS}/damping", name="Modal damping d (> 0 unstable)",
                           visual_bounds=plot_bounds),
         name="Plots (time in tau)")
+    flap = () if bending is None else (
+        rrb.TimeSeriesView(origin=BENDING, name=_cut(
+            f"Bending h [{bending['position']}] vs {timeline}"), **x, **y(bending_range),
+            plot_legend=rrb.PlotLegend(visible=False)),
+        rrb.TimeSeriesView(origin=LIFT, name=_cut(f"Lift [{bending['effort']}] vs {timeline}"),
+                           **x, plot_legend=rrb.PlotLegend(visible=False)))
     interactive = rrb.Vertical(
         rrb.TimeSeriesView(origin=ANGLE, name=_cut(f"Blade angle [rad] vs {timeline}"), **x,
                            **y(angle_range), plot_legend=rrb.PlotLegend(visible=False)),
+        *flap,
         rrb.TimeSeriesView(origin=MOMENT, name=_cut(f"Moment [{moment_unit}] vs {timeline}"),
                            **x, **y(moment_range), plot_legend=rrb.PlotLegend(visible=False)),
         rrb.TimeSeriesView(origin=DAMPING, name=_cut(f"Damping d vs {timeline} ({unit})"), **x,
@@ -948,7 +998,8 @@ def dashboard(moment_unit: str, playback_speed: float = 1.0, locus_bounds=None, 
             rrb.Horizontal(
                 rrb.Tabs(drawn, interactive, active_tab=0),
                 rrb.Vertical(
-                    rrb.Spatial2DView(origin=ROTOR, name="Rotor: blade angles, amplified",
+                    rrb.Spatial2DView(origin=ROTOR, name="Rotor: blade angles, amplified"
+                                      if bending is None else "Rotor: α and h, amplified",
                                       visual_bounds=rrb.VisualBounds2D(
                                           x_range=[-3.9, 3.9], y_range=[-2.25, 2.25])),
                     rrb.Spatial2DView(origin=LOCUS, name="Root locus: d vs ω/ω₀",
@@ -993,8 +1044,14 @@ def log_record(rec: rr.RecordingStream, record, *, options: RerunOptions = Rerun
                thresholds: DampingThresholds = DampingThresholds(), block: int = 50_000):
     """Log a whole SimulationRecord to ``rec``."""
     t = np.asarray(record.time_s, float)
+    bending = None
+    if record.bending is not None:
+        from ..conventions import Scales
+        from .mcap_writer import bending_units
+        bending = bending_units(Scales(**record.params["scales"]) if record.params.get("scales")
+                                else Scales())
     logger = RerunLogger(rec, record.n_blades, moment_unit=record.moment_unit, options=options,
-                         thresholds=thresholds, span_s=float(t[-1] - t[0]))
+                         thresholds=thresholds, span_s=float(t[-1] - t[0]), bending=bending)
     logger.log_params(record.params)
     logger.log_root_locus(record.root_locus)
     if record.modes_eig:
@@ -1002,7 +1059,10 @@ def log_record(rec: rr.RecordingStream, record, *, options: RerunOptions = Rerun
                        [m.frequency for m in record.modes_eig])
     for start in range(0, t.size, block):
         stop = start + block
-        logger.log_states(t[start:stop], record.angle[start:stop], record.moment[start:stop])
+        more = () if bending is None else (bending["factor"] * record.bending[start:stop],
+                                           record.lift[start:stop])
+        logger.log_states(t[start:stop], record.angle[start:stop], record.moment[start:stop],
+                          *more)
     if record.track is not None:
         logger.log_identified(record.track.time_s, record.track.labels, record.track.damping,
                               record.track.frequency)
