@@ -112,8 +112,12 @@ def format_joint_state(msg) -> str:
     col = lambda v, i: f"{v[i]:+.6e}" if i < len(v) else "-"  # noqa: E731
     rows = [(msg.name[i], col(msg.position, i), col(msg.velocity, i), col(msg.effort, i))
             for i in range(n)]
+    head = ("joint", "position [rad]", "velocity [rad/s]", "effort (moment)")
+    if any(str(x).endswith("/bending") for x in msg.name):     # a bending-torsion rotor
+        head = ("joint", "position [h/c | rad]", "velocity [1/s | rad/s]",
+                "effort (lift | moment)")
     return (f"stamp {_stamp(msg.header)}, frame {msg.header.frame_id or '-'}, {n} joints\n"
-            + table(("joint", "position [rad]", "velocity [rad/s]", "effort (moment)"), rows))
+            + table(head, rows))
 
 
 def format_diagnostics(msg) -> str:

@@ -21,7 +21,7 @@ from detune_sim.conventions import Scales
 from detune_sim.rotor import Rotor
 from detune_sim.timedomain.excitation import BladeState, pluck
 from detune_sim.timedomain.integrate import BLOCK
-from detune_sim.timedomain.plan import fit_aero
+from detune_sim.timedomain.plan import band_frequencies, fit_aero
 from detune_sim.timedomain.rfa import RotorFit, band_for, sample_points
 from detune_sim.timedomain.simulator import Simulator, StateBlock
 
@@ -48,12 +48,15 @@ class ModelSpec:
     def tables(self, cache_dir="default"):
         """The aerodynamic tables (detune_sim.aero.tables.RotorAero), or the synthetic model."""
         if self.aero_model == "synthetic":
-            from detune_sim.timedomain.synthetic import demo_aero
-            return demo_aero(self.rotor.n_blades, period=self.rotor.cascade.period)
-        return RotorAero(self.rotor.cascade, self.rotor.n_blades, SWEEP_DISC, cache_dir=cache_dir)
+            from detune_sim.timedomain.synthetic import demo_aero, demo_motion_aero
+            demo = demo_aero if self.rotor.dofs == 1 else demo_motion_aero
+            return demo(self.rotor.n_blades, period=self.rotor.cascade.period)
+        return RotorAero(self.rotor.cascade, self.rotor.n_blades, SWEEP_DISC, cache_dir=cache_dir,
+                         dofs=self.rotor.dofs)
 
     def sample_points(self) -> np.ndarray:
-        return sample_points(band_for(self.rotor.structure.freq_ratio, self.k))
+        """The fit band's samples (bending and torsion: both motions' frequencies)."""
+        return sample_points(band_for(band_frequencies(self.rotor.structure), self.k))
 
 
 def model_spec(params) -> ModelSpec:
@@ -127,7 +130,7 @@ class LiveRotor:
         structure = self.spec.rotor.structure
         self.sample_s = params.real_time_factor / params.publish_rate_hz
         self.sample_tau = self.sample_s / scales.seconds_per_tau
-        dt_max = 2 * math.pi / (STEPS_PER_PERIOD * params.k * structure.freq_ratio.max())
+        dt_max = 2 * math.pi / (STEPS_PER_PERIOD * params.k * band_frequencies(structure).max())
         self.substeps = max(1, math.ceil(self.sample_tau / dt_max - 1e-9))
         self.sim = Simulator(structure, fit, params.k, self.sample_tau / self.substeps)
         self.modes = self.sim.eigen_modes()
@@ -140,9 +143,16 @@ class LiveRotor:
     def n_blades(self) -> int:
         return self.sim.n_blades
 
+    @property
+    def bending(self) -> bool:
+        """A bending-torsion rotor: /blade_states has blade_NN/bending and blade_NN/torsion."""
+        return self.sim.dofs != 1
+
     def reset(self) -> None:
-        """Rest, or blade 0 plucked (excitation=pluck)."""
-        initial = (pluck(self.n_blades, 0, self.params.pluck_rad)
+        """Rest, or blade 0 plucked (excitation=pluck; bending and torsion: both motions, h/c
+        = pluck_rad, as `detune-sim run`'s pluck)."""
+        initial = (pluck(self.n_blades, 0, self.params.pluck_rad,
+                         self.params.pluck_rad if self.bending else None)
                    if self.params.excitation == "pluck" else None)
         self.sim.reset(initial)
 
@@ -152,6 +162,8 @@ class LiveRotor:
     def blade_state(self) -> BladeState:
         n = self.n_blades
         y = self.sim.output()
+        if self.bending:                     # (h, alpha), rates, loads: motion-major
+            return BladeState(y[n:2 * n], y[3 * n:4 * n], y[:n], y[2 * n:3 * n])
         return BladeState(y[:n], y[n:2 * n])
 
     def advance(self, every_step: bool = False) -> StateBlock:
@@ -163,13 +175,17 @@ class LiveRotor:
             b = self.sim.step(min(left, CHUNK), noise_intensity=noise)
             left -= min(left, CHUNK)
             blocks.append(b if every_step else None)
+        names = ("tau", "angle", "velocity", "moment") + (
+            ("bending", "bending_velocity", "lift") if self.bending else ())
         if every_step:
-            b = StateBlock(*(np.concatenate([getattr(x, f) for x in blocks])
-                             for f in ("tau", "angle", "velocity", "moment")))
+            b = StateBlock(*(np.concatenate([getattr(x, f) for x in blocks]) for f in names))
         keep = slice(None) if every_step else slice(-1, None)
-        spt = self.scales.seconds_per_tau
+        spt, sc = self.scales.seconds_per_tau, self.scales
+        extra = {} if not self.bending else {      # h/c, 1/s and the lift unit (the record's)
+            "bending": b.bending[keep], "bending_velocity": b.bending_velocity[keep] / spt,
+            "lift": b.lift[keep] * sc.lift_factor}
         return StateBlock(b.tau[keep] - tau0, b.angle[keep], b.velocity[keep] / spt,
-                          b.moment[keep] * self.scales.moment_factor)
+                          b.moment[keep] * self.scales.moment_factor, **extra)
 
     def describe(self) -> dict:
         """Derived run configuration for /rotor_config."""

@@ -16,7 +16,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from detune_sim.rotor import Rotor, RotorStructure
+from detune_sim.rotor import BendingTorsionStructure, Rotor, RotorStructure
 
 from .model import model_spec
 
@@ -172,6 +172,10 @@ class RotorParams:
             freq = RotorStructure.alternate(n, self.freq_detuning, high).freq_ratio
         structure = RotorStructure(values["mass_ratio"], values["r_alpha"], freq,
                                    values["damping"])
+        if base.structure.dofs != 1:           # a bending-torsion rotor file keeps its bending
+            b = base.structure
+            structure = BendingTorsionStructure.from_torsion(
+                structure, b.bending_freq_ratio, b.x_alpha, b.bending_damping)
         return base.replace(cascade=cascade, structure=structure, k=self.k)
 
     def update(self, changes: dict) -> "RotorParams":

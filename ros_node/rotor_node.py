@@ -10,6 +10,8 @@ Topics (layouts as in the MCAP log, detune_sim.telemetry):
                       the MCAP logs; a reliable publisher serves reliable and best-effort
                       subscribers), or best effort keep last 5 with ``qos:=sensor_data``:
                       blade_00.., position rad, velocity rad/s, effort = aerodynamic moment C_M
+                      (a bending-torsion rotor file: blade_NN/bending of every blade, h/c,
+                      1/s and the lift C_L, then blade_NN/torsion; a pluck moves both motions)
   /modal_damping_eig  std_msgs/msg/Float64MultiArray, reliable, transient local, depth 1: the
                       model's eigenvalues, data = [d per mode..., omega/omega_0 per mode...],
                       mode labels in layout.dim[1].label; on every re-plan and at 1 Hz
@@ -68,7 +70,9 @@ from std_srvs.srv import SetBool, Trigger
 from detune_sim.telemetry.mcap_writer import (CONFIG_TOPIC, FRAME_ID, HARDWARE_ID,
                                               TIP_TIMING_TOPICS, TOPIC_BLADES, TOPIC_CONFIG,
                                               TOPIC_DAMPING_EIG, TOPIC_DIAGNOSTICS, TOPICS,
-                                              assess_damping, blade_names, channel_metadata)
+                                              assess_damping, bending_arrays,
+                                              bending_channel_metadata, bending_units,
+                                              channel_metadata, joint_names)
 from detune_sim.tiptiming.config import rig_scales
 from detune_sim.telemetry.ros2_schemas import (ERROR, OK, WARN, DiagnosticStatus,
                                                JointStateEncoder, encode_diagnostic_array,
@@ -112,7 +116,7 @@ class RotorNode(Node):
         self.paused = False
         self.published = 0              # samples published since start (diagnostics: at source)
         self.sim_time_s = 0.0           # monotone across resets and re-plans
-        self.encoder = JointStateEncoder(blade_names(self.live.n_blades), FRAME_ID)
+        self.encoder = self._encoder()
         self.pub_states = self.create_publisher(JointState, TOPIC_BLADES, BLADE_QOS[self.qos])
         self.pub_eig = self.create_publisher(Float64MultiArray, TOPIC_DAMPING_EIG, LATCHED)
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, STREAM)
@@ -159,10 +163,18 @@ class RotorNode(Node):
             self.get_logger().warn(line)
         return LiveView(host, port, name=NODE_NAME, latched=(TOPIC_CONFIG, TOPIC_DAMPING_EIG))
 
+    def _encoder(self) -> JointStateEncoder:
+        """/blade_states' joints: blade_NN, or blade_NN/bending then blade_NN/torsion."""
+        return JointStateEncoder(joint_names(self.live.n_blades, self.live.bending), FRAME_ID)
+
     def _start_foxglove(self) -> None:
         topics = [TOPICS[TOPIC_BLADES], TOPICS[TOPIC_DAMPING_EIG], TOPICS[TOPIC_DIAGNOSTICS],
                   CONFIG_TOPIC]
-        self.foxglove.start([(t.name, t.schema, channel_metadata(t, self.scales.moment_unit))
+        bending = (bending_channel_metadata(bending_units(self.scales)) if self.live.bending
+                   else None)
+        self.foxglove.start([(t.name, t.schema, channel_metadata(
+                                 t, self.scales.moment_unit,
+                                 bending if t.name == TOPIC_BLADES else None))
                              for t in topics] + (channels() if self.tip is not None else []))
 
     def _send(self, publisher, topic: str, data: bytes, t_ns: int) -> None:
@@ -195,6 +207,9 @@ class RotorNode(Node):
         except (ValueError, OSError) as exc:
             raise ValueError(f"rotor_file: {exc}" if rotor_file else str(exc)) from None
         self.tip_config = rig_config(rotor, probes)
+        if self.tip_config is not None and rotor.dofs != 1:
+            raise ValueError("tip_timing_probes / [tip_timing]: a tip-timing rig reads the "
+                             "torsion alone; not yet with model = \"bending-torsion\"")
         self.scales = SCALES if self.tip_config is None else rig_scales(rotor.scales)
         # the default pace: as many tau per second whatever the scales
         base = replace(base, real_time_factor=base.real_time_factor * self.scales.seconds_per_tau
@@ -246,7 +261,11 @@ class RotorNode(Node):
             fit = live.fit if spec == live.spec else self.planner.fit(spec)
             if fit is None:
                 return                                   # still sampling: keep the old model
-            self.live = LiveRotor(target, fit, carry=live.blade_state(), scales=self.scales)
+            carry = live.blade_state()
+            if live.bending != (spec.rotor.dofs != 1):      # another rotor file's motions
+                carry = None
+            self.live = LiveRotor(target, fit, carry=carry, scales=self.scales)
+            self.encoder = self._encoder()
             if self.tip is not None:
                 self.tip = NodeTipTiming(self.tip_config, target.rotor(), target.k, self.scales)
         except (ValueError, ArithmeticError) as exc:
@@ -308,8 +327,11 @@ class RotorNode(Node):
         steps = self.live.advance(every_step=self.tip is not None)
         self.sim_time_s += self.live.sample_s
         t_ns = self._stamp_ns()
-        self._send(self.pub_states, TOPIC_BLADES, self.encoder.encode(
-            [t_ns], steps.angle[-1:], steps.velocity[-1:], steps.moment[-1:]), t_ns)
+        arrays = (steps.angle[-1:], steps.velocity[-1:], steps.moment[-1:])
+        if self.live.bending:              # h/c, 1/s, the lift: the MCAP's bending joints
+            arrays = bending_arrays(bending_units(self.scales), *arrays, steps.bending[-1:],
+                                    steps.bending_velocity[-1:], steps.lift[-1:])
+        self._send(self.pub_states, TOPIC_BLADES, self.encoder.encode([t_ns], *arrays), t_ns)
         if self.tip is not None:
             self._publish_tip_timing(t0, steps)
         if abs(steps.angle[-1]).max() > MAX_ANGLE_RAD:

@@ -117,6 +117,13 @@ def test_bending_rotor_file_runs_with_both_motions_in_every_file(cache, tmp_path
     assert json.loads(results["detune_sim.results"]["bending"])["position"] == "h/c"
     summary = json.loads(results["detune_sim.results"]["summary"])
     assert summary["verdict"] == out["verdict"]
+    # the size estimate --max-size and the free-space check use (2N series): an upper bound,
+    # not far above what was written
+    from detune_sim.run.outputs import estimate_size
+    written = sum(f.stat().st_size for f in Path(f"{prefix}.parts").iterdir()) + sum(
+        Path(f"{prefix}.{e}").stat().st_size for e in ("mcap", "rrd"))
+    estimate = estimate_size(out["samples"], 24, out["rrd_decimation"])["total"]
+    assert written <= estimate <= 2.5 * written, (written, estimate)
 
 
 def test_bending_run_with_scales_is_in_metres_and_newtons(cache, tmp_path):
@@ -282,3 +289,18 @@ def test_bending_dashboard_and_its_replay_carry_both_motions(cache, tmp_path):
     t, a = _rrd_series(str(replayed), "/blades/angle/blade_00")
     np.testing.assert_array_equal(a, parts["angle"][:, 0])
     assert "/rotor/key_bending" in _entities(str(replayed))
+
+
+@pytest.mark.parametrize("study", ["map", "mistuning"])
+def test_studies_refuse_a_bending_rotor_in_one_line(tmp_path, study):
+    pytest.importorskip("dask")
+    rotor = tmp_path / "bt.toml"
+    rotor.write_text(bending_text())
+    out = tmp_path / "study"
+    p = subprocess.run([sys.executable, "-m", "detune_sim.cli", "study", study, "--rotor",
+                        str(rotor), "--out", str(out)], capture_output=True, text=True,
+                       cwd=ROOT, timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--rotor" in lines[0] and "bending-torsion" in lines[0], lines
+    assert not out.exists()

@@ -47,8 +47,9 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     paths = check_outputs(prefix, overwrite, STREAM_FORMATS)
     n_total = int(round(cfg.duration / cfg.dt))
     step = rerun_decimation(cfg.dt, cfg.k_ref, [MODE_MARGIN * cfg.rotor.structure.freq_ratio.max()])
-    check_space(paths["mcap"], estimate_size(n_total + 1, cfg.rotor.n_blades, step)["total"],
-                max_size)
+    # bending and torsion: 2N series of each (the parts' columns, the joints, the dashboard)
+    check_space(paths["mcap"], estimate_size(n_total + 1, cfg.rotor.n_blades * cfg.rotor.dofs,
+                                             step)["total"], max_size)
     setup = setup or set_up(cfg, guard, setup_progress)
     t_start = time.perf_counter()
     sim = setup.sim

@@ -88,6 +88,11 @@ def study_rotor(rotor, case, params):
         from ..rotor import Rotor
         if not isinstance(rotor, Rotor):
             raise ValueError(f"rotor must be a detune_sim Rotor, got {type(rotor).__name__}")
+        if rotor.dofs != 1:        # the kernel and the perturbations are torsion's
+            from ..errors import BadInput
+            raise BadInput(f"--rotor: {rotor.source or rotor.name} is a bending-torsion rotor "
+                           "(model = \"bending-torsion\"); the studies take torsion rotors only "
+                           "(use `detune-sim stability` or `detune-sim run` for it)")
         n = rotor.paper_case()
         if n is not None:
             return rotor, f"case{n}", n

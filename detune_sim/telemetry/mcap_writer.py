@@ -6,6 +6,12 @@ metadata ``offered_qos_profiles`` plus ``topic_type_hash``):
 * /blade_states, sensor_msgs/msg/JointState, reliable/volatile/keep_last 10: joints
   blade_00..NN, position = angle [rad], velocity [rad/s], effort = aerodynamic moment (unit in
   channel metadata ``effort_unit``), header.stamp = simulated time, frame_id "rotor".
+  A bending-torsion run (``bending=bending_units(scales)``): joints blade_00/bending ..
+  blade_NN/bending, then blade_00/torsion .. blade_NN/torsion; the bending joints' position
+  h/c (m, h c, with [scales]), velocity 1/s (m/s), effort the aerodynamic lift (C_L, or N/m
+  with a density); channel metadata ``bending_position_unit``, ``bending_velocity_unit``,
+  ``bending_effort_unit`` beside ``effort_unit`` (the torsion joints' moment).  A torsion
+  run's channels and bytes are as before.
 * /modal_damping, std_msgs/msg/Float64MultiArray, reliable/volatile/keep_last 10: identified
   damping d and frequency omega/omega_0 per mode at each sliding-window end.
 * /modal_damping_eig, std_msgs/msg/Float64MultiArray, reliable/transient_local/keep_last 1
