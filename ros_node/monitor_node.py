@@ -108,7 +108,8 @@ class MonitorNode(Node):
                 description=DESCRIPTIONS[f.name])).value
             for f in fields(MonitorParams)}).validate()
         self.add_on_set_parameters_callback(self._validate)
-        self.samples = deque()          # (stamp ns, angles (N,))
+        self.samples = deque()          # (stamp ns, angles (N,), or (h, alpha) (2N,))
+        self.dofs = 1                   # 2: a bending-torsion rotor's joints
         self.received_at = time.monotonic()
         self.pub_damping = self.create_publisher(Float64MultiArray, "~/modal_damping", STREAM)
         self.pub_diag = self.create_publisher(DiagnosticArray, TOPIC_DIAGNOSTICS, STREAM)
@@ -216,6 +217,10 @@ class MonitorNode(Node):
         t = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.samples and t <= self.samples[-1][0]:
             self.samples.clear()        # time went back: a new run or a replay
+        dofs = 2 if msg.name and str(msg.name[0]).endswith("/bending") else 1
+        if self.samples and (dofs != self.dofs or len(msg.position) != self.samples[-1][1].size):
+            self.samples.clear()        # another rotor: bending-torsion or not, other blades
+        self.dofs = dofs                # bending and torsion: (h, alpha) per sample
         self.samples.append((t, np.array(msg.position)))
         self.received_at = time.monotonic()
         horizon = t - int(self.params.window_s * 1e9)
@@ -248,7 +253,8 @@ class MonitorNode(Node):
         stamp = self.samples[-1][0] if self.samples else 0
         try:
             angle, dt_tau, stamp = self._window()
-            basis = ModalBasis.travelling_waves(angle.shape[1], p.period)
+            basis = ModalBasis.travelling_waves(angle.shape[1] // self.dofs, p.period,
+                                                self.dofs)
             modes = METHODS[p.method](angle, dt_tau, p.k, basis)
         except (ValueError, np.linalg.LinAlgError) as exc:
             status = DiagnosticStatus(STALE, f"{HARDWARE_ID}: modal damping (identified)",

@@ -70,3 +70,47 @@ def test_node_publishes_bending_and_torsion_joints_of_the_model(node):
     np.testing.assert_allclose(got, _model_samples(rotor_file, config, 6), rtol=1e-9,
                                atol=1e-15)
     assert np.abs(got[:, 0]).max() > 1e-3 and np.abs(got[:, 12]).max() > 1e-3
+
+
+def test_bending_log_replayed_onto_ros_reaches_the_monitor(tmp_path):
+    """A bending-torsion run's MCAP republished (`python -m ros_node.replay_ros`): the joints as
+    written, and the monitor identifies from both motions the model's least damping."""
+    import subprocess
+    import sys
+    import time
+
+    from detune_sim.rotor import BendingTorsionStructure, RotorStructure
+    from detune_sim.telemetry.mcap_writer import write_mcap
+    from detune_sim.timedomain.excitation import pluck
+    from detune_sim.timedomain.simulator import simulate
+    from detune_sim.timedomain.synthetic import demo_motion_aero
+    from test_ros_node import MONITOR, ROOT
+
+    structure = BendingTorsionStructure.from_torsion(RotorStructure.tuned(12, damping=0.003),
+                                                     0.7, 0.1, 0.003)
+    record = simulate(structure, demo_motion_aero(12), 1.0, 0.25, 400.0,
+                      initial=pluck(12, 0, 0.01, 0.01))
+    log = write_mcap(record, tmp_path / "bt.mcap")
+    d_eig = max(m.damping for m in record.modes_eig)
+    g = Graph(rotor=None, monitor=MONITOR, domain=DOMAIN + 1)
+    try:
+        start = time.monotonic()
+        replay = subprocess.run([sys.executable, "-m", "ros_node.replay_ros", str(log),
+                                 "--rate", "100", "--wait-for-subscribers", "2"], cwd=ROOT,
+                                env=g.processes.env, capture_output=True, text=True, timeout=120)
+        said = replay.stdout + replay.stderr
+        assert replay.returncode == 0 and "replayed" in said, said
+        states = [m for _, m in list(g.probe.got["states"])]
+        assert states and list(states[0].name[:1]) == ["blade_00/bending"]
+        got = {round(stamp_s(m) * 4): np.array(m.position) for m in states}   # tau = 0.25 i
+        for i, pos in list(got.items())[:50]:
+            np.testing.assert_array_equal(pos, record.positions[i])
+        found = lambda: [s for s in g.probe.statuses("detune_sim/monitor", since=start)  # noqa: E731,E501
+                         if any(kv.key == "least_damping" for kv in s.values)]
+        assert wait_until(found, 30), g.probe.statuses("detune_sim/monitor", since=start)
+        values = {kv.key: kv.value for kv in found()[-1].values}
+        # the monitor's window from both motions against the model: measured -0.00200779 vs
+        # -0.0020077850 (the status' 6 digits); 1e-6 is a few times the noise-free bound
+        assert float(values["least_damping"]) == pytest.approx(d_eig, abs=1e-6)
+    finally:
+        g.close()
