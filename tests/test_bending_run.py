@@ -304,3 +304,39 @@ def test_studies_refuse_a_bending_rotor_in_one_line(tmp_path, study):
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and "--rotor" in lines[0] and "bending-torsion" in lines[0], lines
     assert not out.exists()
+
+
+def test_bending_run_watched_live_on_foxglove_same_bytes(cache, tmp_path):
+    """--foxglove: the live /blade_states are the MCAP's messages byte for byte (24 joints),
+    advertised with the MCAP's channel metadata (the bending units)."""
+    pytest.importorskip("foxglove")
+    pytest.importorskip("websockets")
+    from foxglove_client import collect, free_port
+    rotor = tmp_path / "bt.toml"
+    rotor.write_text(bending_text())
+    prefix = tmp_path / "live"
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "detune_sim.cli", "run"] + COARSE + [
+        str(rotor), "--duration", "40", "--out", str(prefix), "--foxglove", str(port),
+        "--foxglove-wait", "300"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        cwd=ROOT, env=_env(cache))
+    try:
+        _, channels, live = collect(f"ws://127.0.0.1:{port}", ["/blade_states",
+                                                               "/modal_damping_eig"],
+                                    lambda m: len(m["/modal_damping_eig"]) >= 2)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    with open(f"{prefix}.mcap", "rb") as f:
+        reader = make_reader(f)
+        channel = next(c for c in reader.get_summary().channels.values()
+                       if c.topic == "/blade_states")
+        recorded = [(m.log_time, m.data) for _, _, m in reader.iter_messages(
+            topics=["/blade_states"])]
+    assert live["/blade_states"] == recorded and len(recorded) == 801
+    advertised = next(c for c in channels.values() if c["topic"] == "/blade_states")
+    assert advertised["metadata"] == dict(channel.metadata)
+    assert advertised["metadata"]["bending_position_unit"] == "h/c"
