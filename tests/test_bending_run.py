@@ -340,3 +340,28 @@ def test_bending_run_watched_live_on_foxglove_same_bytes(cache, tmp_path):
     advertised = next(c for c in channels.values() if c["topic"] == "/blade_states")
     assert advertised["metadata"] == dict(channel.metadata)
     assert advertised["metadata"]["bending_position_unit"] == "h/c"
+
+
+def test_bending_foxglove_layout_is_a_valid_export_of_the_bending_joints():
+    """docs/foxglove/detune_sim_bending.json: what foxglove_layout generates for a 12-blade
+    bending-torsion rotor, every panel valid in Foxglove's layout schema (as the torsion layout,
+    tests/test_foxglove.py), the torsion angles at position[12 + j], the bending at [j]."""
+    pytest.importorskip("foxglove")
+    pytest.importorskip("websockets")
+    from test_foxglove import _config_classes, _leaves, _typed
+
+    from detune_sim.telemetry.foxglove_layout import layout_json
+    text = (ROOT / "docs" / "foxglove" / "detune_sim_bending.json").read_text()
+    assert text == layout_json(12, bending=True)
+    data = json.loads(text)
+    assert sorted(_leaves(data["layout"])) == sorted(data["configById"])
+    classes = _config_classes()
+    for panel_id, config in data["configById"].items():
+        cls, nested = classes[panel_id.partition("!")[0]]
+        config = dict(config)
+        config.pop("foxglovePanelTitle")
+        _typed(cls, config, nested)
+    paths = lambda panel: [p["value"] for p in data["configById"][panel]["paths"]]  # noqa: E731
+    assert paths("Plot!bladeangles") == [f"/blade_states.position[{12 + j}]" for j in range(12)]
+    assert paths("Plot!bladebending") == [f"/blade_states.position[{j}]" for j in range(12)]
+    assert len(paths("Plot!modaldamping")) == 2 * 24 + 1

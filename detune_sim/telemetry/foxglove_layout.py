@@ -11,7 +11,10 @@ the rotor node's foxglove_port) and from an MCAP log:
 * the rotor config: /rotor_config (JSON text).
 
 ``python -m detune_sim.telemetry.foxglove_layout > docs/foxglove/detune_sim.json`` regenerates
-the file (tests/test_foxglove.py holds them equal).
+the file (tests/test_foxglove.py holds them equal); ``... --bending >
+docs/foxglove/detune_sim_bending.json`` the bending-torsion rotor's (the torsion angles from
+/blade_states.position[N + j], the bending h from position[j], 2N modes;
+tests/test_bending_run.py).
 """
 import json
 
@@ -36,15 +39,19 @@ def _plot(title, paths, y_label):
             "yAxisLabel": y_label}
 
 
-def layout(n_blades: int = 12) -> dict:
-    """The layout for a rotor of n_blades (the modes are as many as the blades)."""
-    color = [PALETTE[j % len(PALETTE)] for j in range(n_blades)]
-    angles = [_series(f"/blade_states.position[{j}]", name, color[j])
+def layout(n_blades: int = 12, bending: bool = False) -> dict:
+    """The layout for a rotor of n_blades (the modes are as many as the blades); bending: a
+    bending-torsion rotor's (joints blade_NN/bending then blade_NN/torsion, 2N modes; the
+    bending in h/c, m with [scales])."""
+    n_modes = 2 * n_blades if bending else n_blades
+    color = [PALETTE[j % len(PALETTE)] for j in range(n_modes)]
+    first = n_blades if bending else 0          # the torsion joints' index
+    angles = [_series(f"/blade_states.position[{first + j}]", name, color[j])
               for j, name in enumerate(blade_names(n_blades))]
     damping = [_series(f"/modal_damping.data[{j}]", f"mode {j} (identified)", color[j])
-               for j in range(n_blades)]
+               for j in range(n_modes)]
     damping += [_series(f"/modal_damping_eig.data[{j}]", f"mode {j} (model)", color[j],
-                        lineStyle="dotted") for j in range(n_blades)]
+                        lineStyle="dotted") for j in range(n_modes)]
     damping.append(_series("/modal_damping_eig.layout.data_offset",
                            "d = 0: flutter boundary (d > 0 unstable)", "#000000",
                            lineStyle="dashed", lineSize=2))
@@ -65,9 +72,17 @@ def layout(n_blades: int = 12) -> dict:
                                     "diffMethod": "custom", "diffTopicPath": "",
                                     "showFullMessageForDiff": False, "expansion": "all"},
     }
+    plots = {"direction": "column", "first": "Plot!bladeangles", "second": "Plot!modaldamping"}
+    if bending:
+        config["Plot!bladebending"] = _plot(
+            "Blade bending h", [_series(f"/blade_states.position[{j}]", name, color[j])
+                                for j, name in enumerate(blade_names(n_blades))],
+            "h [h/c, or m with [scales]], +y towards the next blade")
+        plots = {"direction": "column", "splitPercentage": 33, "first": "Plot!bladeangles",
+                 "second": {"direction": "column", "first": "Plot!bladebending",
+                            "second": "Plot!modaldamping"}}
     tree = {"direction": "row", "splitPercentage": 62,
-            "first": {"direction": "column", "first": "Plot!bladeangles",
-                      "second": "Plot!modaldamping"},
+            "first": plots,
             "second": {"direction": "column", "splitPercentage": 40,
                        "first": "DiagnosticSummary!rotor",
                        "second": {"direction": "column", "first": "DiagnosticStatusPanel!margin",
@@ -76,10 +91,10 @@ def layout(n_blades: int = 12) -> dict:
             "playbackConfig": {"speed": 1}, "layout": tree}
 
 
-def layout_json(n_blades: int = 12) -> str:
-    return json.dumps(layout(n_blades), indent=2) + "\n"
+def layout_json(n_blades: int = 12, bending: bool = False) -> str:
+    return json.dumps(layout(n_blades, bending), indent=2) + "\n"
 
 
 if __name__ == "__main__":
     import sys
-    sys.stdout.write(layout_json())
+    sys.stdout.write(layout_json(bending="--bending" in sys.argv[1:]))
