@@ -1149,7 +1149,7 @@ def openers():
     py, rerun, ros2 = _program("python"), _program("rerun"), _program("ros2")
     sim = _program("detune-sim") or "detune-sim"
     mcap = [f"{sim} replay {{p}}", "Foxglove / Lichtblick: open the file (layout: "
-            "docs/foxglove/detune_sim.json)"]
+            "docs/foxglove/detune_sim.json, a bending-torsion rotor's detune_sim_bending.json)"]
     notes = []
     if ros2:
         mcap.insert(1, f"{ros2} bag play {{p}}")

@@ -747,8 +747,8 @@ def test_non_finite_aerodynamics_is_a_computation_failure(tmp_path):
     """The tables turn to NaN (injected): exit 4 'a computation failed', not 2 'bad input'."""
     patch = ("import detune_sim.aero.tables as t\n"
              "_orig = t._rotor_matrices\n"
-             "def nan_matrices(*a):\n"          # a def: the set-up's forked pool pickles it
-             "    return {x0: m * np.nan for x0, m in _orig(*a).items()}\n"
+             "def nan_matrices(*a, **kw):\n"    # a def: the set-up's forked pool pickles it
+             "    return {x0: m * np.nan for x0, m in _orig(*a, **kw).items()}\n"
              "t._rotor_matrices = nan_matrices")
     r = _cli_patched(patch, *RUN, "--cache", "none", "--out", tmp_path / "r")
     assert r.returncode == errors.EXIT_COMPUTATION == 4, r.stderr

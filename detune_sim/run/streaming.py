@@ -159,6 +159,9 @@ def run_start(cfg: RunConfig, setup: Setup, n_steps: int,
                                        f"({cfg.scales.lift_unit}) beside angle, velocity, moment")
         params["records"]["mcap"] += (f"; joints blade_NN/bending ({bending['position']}) "
                                       "and blade_NN/torsion (rad)")
+        params["records"]["rrd"] = params["records"]["rrd"].replace(
+            "blade angle and moment", f"blade angle, bending ({bending['position']}), lift and "
+            "moment")
     return RunStart(params, sim.n_blades, cfg.scales.moment_unit,
                     n_steps * sim.dt_tau * cfg.scales.seconds_per_tau, eig_args, rr_step,
                     None if tip is None else tip.metadata, bending)

@@ -191,7 +191,7 @@ def verdict_markdown(summary: dict, params: dict | None = None, n_rows: int = 3)
     params = params or {}
     verdict, modes = summary.get("verdict"), summary.get("modes") or []
     what = []
-    if params.get("case") is not None:
+    if params.get("case") not in (None, "null"):      # an MCAP's metadata: JSON text
         what.append(f"case {params['case']}")
     for key, name in (("mach", "M"), ("k", "k")):
         if params.get(key) is not None:
