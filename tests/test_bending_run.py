@@ -163,8 +163,10 @@ def test_bending_rotor_in_memory_and_saved(cache, tmp_path, monkeypatch):
     assert rec.positions.shape == (2001, 24) and rec.bending[0, 0] == pytest.approx(0.01)
     assert len(result.modes) == 24 and all(m.bending_share is not None for m in result.modes)
     assert max(abs(m.damping_identified - m.damping_eig) for m in result.modes) < 5e-4
-    written = save(rec, tmp_path / "mem", formats=("npz", "mcap"))
+    written = save(rec, tmp_path / "mem", formats=("npz", "mcap", "rrd"))
     _, msgs, _ = _joint_states(written[1])
+    t, h = _rrd_series(str(written[2]), "/blades/bending/blade_00")     # every sample
+    np.testing.assert_array_equal(h, rec.bending[:, 0])
     pos, _, eff = _columns(msgs)
     np.testing.assert_array_equal(pos, rec.positions)
     np.testing.assert_array_equal(eff, np.hstack([rec.lift, rec.moment]))
