@@ -760,15 +760,21 @@ def pk_on_windows(problem: Problem, pk, assign) -> dict:
         # outside its window, which took case 5 at k_ref 0.9 to a wrong root)
         tries = [(on_fit, 1e-13, (1.0,)), (on_aero, 1e-12, (1.0,)),
                  (on_aero, 1e-12, PK_RELAXATION), (on_fit, 1e-13, PK_RELAXATION)]
-        for n_try, (g_of_k, tol_pk, relax) in enumerate(tries):
+        for g_of_k, tol_pk, relax in tries:
             try:
                 with np.errstate(all="ignore"):
                     p, v = _pk_group(problem.mass, problem.stiff_h, g_of_k, problem.k_ref,
                                      tol=tol_pk, relaxation=relax)
                 break
-            except (np.linalg.LinAlgError, RuntimeError):
-                if n_try == len(tries) - 1:
-                    raise
+            except (np.linalg.LinAlgError, RuntimeError, ValueError):
+                pass
+        else:
+            # no p-k on this window (e.g. case 5 at k_ref 0.85: a fit's iteration met NaN, aero
+            # did not converge): the mode keeps its seed, from which the root's Newton either
+            # converges (a root of the continued aerodynamics all the same) or the mode is
+            # reported not converged, instead of failing every mode
+            out[mid] = pk[mid]
+            continue
         # the group's root on this window that tracks mode i
         j = int(np.argmax(np.abs(pk[mid][1].conj() @ v) - 1e-3 * np.abs(p - pk[mid][0])))
         out[mid] = (p[j], v[:, j])

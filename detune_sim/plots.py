@@ -286,15 +286,22 @@ METHOD_STYLE = {"exact": dict(color="tab:green", marker="o", label="exact contin
 
 def stability_figures(report, outdir: Path) -> list:
     """`detune-sim stability --out DIR` figures: the root locus of every mode by the three
-    methods at each point (a single k, or the range's least and most stable points), and the
-    least-stable d against k of each method over a range; written paths."""
+    methods at each point (a single k; over a range, its least-stable point by p-k and the
+    rotor's operating k when the file gives one inside the range), and the least-stable d
+    against k of each method over a range; written paths."""
     outdir = Path(outdir)
     written = []
     points = report.points
     if report.sweep is not None and len(points) > 2:
-        s = report.sweep
-        worst = int(np.argmax(s.damping_pk))
-        points = (points[worst],)
+        worst = int(np.argmax([p.damping for p in points]))
+        picked = {worst: "least-stable point"}
+        k_op = report.rotor.k
+        ks = np.array([p.k_ref for p in points])
+        if k_op is not None and ks.min() <= k_op <= ks.max():
+            picked.setdefault(int(np.argmin(np.abs(ks - k_op))), "operating point")
+        for i, why in picked.items():
+            written.append(_stability_locus(report.rotor, points[i], outdir, why))
+        points = ()
     for p in points:
         written.append(_stability_locus(report.rotor, p, outdir))
     if report.sweep is not None:
@@ -311,7 +318,7 @@ def _room(ax, values):
                 max(pad(v.max()), LINTHRESH) if v.max() > 0 else LINTHRESH)
 
 
-def _stability_locus(rotor, point, outdir: Path) -> Path:
+def _stability_locus(rotor, point, outdir: Path, why: str = "") -> Path:
     fig, ax = plt.subplots(figsize=(7.2, 5.0))
     _room(ax, [getattr(m, f"damping_{k}") for m in point.modes for k in METHOD_STYLE])
     for method, style in METHOD_STYLE.items():
@@ -325,7 +332,8 @@ def _stability_locus(rotor, point, outdir: Path) -> Path:
     _damping_axes(ax)
     ax.set(xlabel="frequency ν = ω / ω₀ (mode)",
            ylabel=f"d of each mode (symlog, linear within ±{LINTHRESH:g})")
-    ax.set_title(_wrap(f"{rotor.name}: every mode at k = {point.k_ref:g} by the three methods "
+    ax.set_title(_wrap(f"{rotor.name}: every mode at k = {point.k_ref:g}"
+                       f"{f' ({why})' if why else ''} by the three methods "
                        f"({'STABLE' if point.stable else 'UNSTABLE'})", 70), fontsize=10)
     _legend_below(ax, ncol=3)
     fig.tight_layout()

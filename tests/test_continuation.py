@@ -299,3 +299,17 @@ def test_puiseux_window_below_a_branch_point_stays_at_positive_k():
     assert window.sample_k(14).min() > 0
     near = _puiseux_window(0.78, 0.005, np.array([0.8]), 0.04)        # the usual case: unchanged
     assert abs(near.k_range[0] - 0.76) < 1e-12
+
+
+def test_a_window_without_p_k_keeps_its_seed_and_the_roots_converge():
+    """Case 5 at k_ref = 0.85: no p-k iteration converges on one mode's window (its fit meets
+    NaN, aero itself does not converge); that mode keeps its global p-k seed and Newton on the
+    continued aerodynamics still converges, so every mode has its root (before, the whole
+    analysis failed: `detune-sim stability --case 5 --k 0.8:1.2:0.02` exited 4)."""
+    from detune_sim.aero.resonance import resonance_crossings
+    from detune_sim.aero.tables import SWEEP_DISC, RotorAero
+    cascade, structure = cases.build(5, cases.CALIBRATED)
+    aero = RotorAero(cascade, 12, SWEEP_DISC)           # (the default cache: shared with runs)
+    res = continued_roots(structure, aero, 0.85, aero_many=aero.many,    # as analyses does
+                          branch_points=resonance_crossings(cascade, 12, 0.5 * 0.85, 1.6 * 0.85))
+    assert res.all_converged and res.least_stable().estimate < 1e-6

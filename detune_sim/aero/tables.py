@@ -138,10 +138,20 @@ def source_fingerprint(paths) -> str:
     return h.hexdigest()[:16]
 
 
-_FINGERPRINT = source_fingerprint([*(Path(__file__).parent / name for name in
-                                    ("cascade.py", "kernels.py", "special.py", "tail.py",
-                                     "influence.py")),
-                                   Path(__file__).parent.parent / "conventions.py"])  # V(x)
+def _conventions_text() -> str:
+    """What the solver takes from conventions.py (the motions, V(x), the time factor), not the
+    rest of that file: an edit to Scales or to a summary text keeps the tables."""
+    import inspect
+
+    from .. import conventions as c
+    return "\n".join([repr((c.TIME_FACTOR, c.MOTIONS, c.UNIT)),
+                      inspect.getsource(c.check_motion), inspect.getsource(c.normal_velocity)])
+
+
+_FINGERPRINT = hashlib.sha256((source_fingerprint(
+    [Path(__file__).parent / name for name in ("cascade.py", "kernels.py", "special.py",
+                                               "tail.py", "influence.py")])
+    + _conventions_text()).encode()).hexdigest()[:16]
 
 
 def _key(cascade, n_blades, disc, dofs=1) -> dict:
