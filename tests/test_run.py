@@ -194,3 +194,20 @@ def test_modes_where_p_k_cycles_next_to_a_cusp():
                            band=mode_band(structure))
     for m in found:
         assert abs(m.damping - model[m.label].real) < 1e-5, m
+
+
+def test_a_growing_aerodynamic_eigenvalue_of_the_fit_is_a_warning(tmp_path, capsys):
+    """Case 5 at k_ref = 0.85 (next to the sigma crossing at k = 0.826): after the planner's
+    refits its group-2 fit keeps an eigenvalue d = +2.17e-3 at omega/omega_0 = 0.972 that is no
+    structural mode (the continued roots' least-stable is beta=-60/2, +1.907e-3, the model's
+    +1.908e-3); the run says so (stderr and JSON warnings).  (A run without one has no
+    warning: test_streaming.test_complete_run_files_and_summary.)"""
+    def warned(k):
+        code = cli.main(["run", "--case", "5", "--k", str(k), "--duration", "10", "--json",
+                         "--out", str(tmp_path / f"k{k}"), "--quiet"])
+        assert code == 0
+        out = json.loads(capsys.readouterr().out)
+        return [w for w in out["warnings"] if "growing eigenvalue that is no structural" in w]
+
+    said = warned(0.85)
+    assert len(said) == 1 and "d = +0.00217" in said[0] and "0.9718" in said[0], said

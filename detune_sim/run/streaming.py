@@ -16,6 +16,7 @@ from .. import __version__
 from ..record import ModeEstimate
 from ..telemetry.mcap_writer import bending_units
 from ..timedomain.simulator import _block as output_block
+from ..timedomain.statespace import spurious_growth
 from ..tiptiming.probes import TipSection
 from .config import MODE_MARGIN, RunConfig
 from .online import OnlineIdentification, modal_basis, mode_band
@@ -313,6 +314,13 @@ def _result(cfg, setup, sinks, ident, done, start, n_steps, guard, t_start) -> R
                      "sparsest_step_tau": ident.stride_tau, "due": ident.windows,
                      "identified": ident.identified, "skipped": ident.skipped,
                      "seconds_per_window": ident.cost}
+    grows = spurious_growth(sim.model)
+    if grows is not None:
+        warnings.append(
+            f"time-domain model: its fitted aerodynamics keeps a growing eigenvalue that is no "
+            f"structural mode (d = {grows.real:+.3g}, omega/omega_0 = {grows.imag:.4g}) after "
+            f"the planner's refits; a long run grows from it (the modes, their exact roots and "
+            f"`detune-sim stability` are not affected)")
     modes = mode_summaries(sim.eigen_modes(), done.identified, done.refs,
                            bending_shares(setup.structure, sim.modes.shapes))
     elapsed = time.perf_counter() - t_start

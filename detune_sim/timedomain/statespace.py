@@ -203,6 +203,17 @@ def unstable_groups(model: StateSpaceModel) -> set:
             for i in np.flatnonzero(spurious(ev))}
 
 
+def spurious_growth(model: StateSpaceModel) -> complex | None:
+    """The fastest-growing eigenvalue that is no structural mode, as p = s / k_ref (d + i nu),
+    or None: what the fit left unstable after its refits (plan.MAX_REFITS)."""
+    structural = model.modes().s
+    tol = 1e-9 * np.abs(structural).max()
+    ev = model.eigenvalues()
+    ev = ev[(ev.real > 0) & (ev.imag >= 0)
+            & (np.abs(ev[:, None] - structural[None, :]).min(axis=1) > tol)]
+    return None if ev.size == 0 else complex(ev[np.argmax(ev.real)] / model.k_ref)
+
+
 def _seeded(parts, seeds):
     """(s, angle shapes) of the eigenvalues nearest the seeds, one each, if every seed is an
     eigenvalue (to SEED_MATCH relative) and no eigenvalue is taken twice; else None."""
