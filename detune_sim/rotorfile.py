@@ -250,35 +250,13 @@ def _structure(f, s, n) -> RotorStructure:
                                               "pattern, not both")
     pattern = "per-blade" if "frequencies" in s else _choice(
         f, "structure", "pattern", s.get("pattern", "tuned"), PATTERNS)
-    for key in ("detuning", "high", "std", "seed"):
-        if key in s and key not in PATTERN_KEYS.get(pattern, ()):
-            owner = next(p for p, keys in PATTERN_KEYS.items() if key in keys)
-            raise f.error("structure", key, f"belongs to pattern = \"{owner}\", the file's "
-                                            f"frequencies are {pattern!r}")
+    freq = _pattern_factors(f, s, n, pattern, PATTERN_KEYS)
     if pattern == "per-blade":
         value = s["frequencies"]
         if not isinstance(value, list):
             raise f.error("structure", "frequencies", f"must be a list of {n} numbers > 0 "
                                                       f"(one per blade), got {value!r}")
         freq = _per_blade(f, "structure", "frequencies", value, n, lo=0.0, lo_open=True)
-    elif pattern == "tuned":
-        freq = np.ones(n)
-    elif pattern == "alternate":
-        if n % 2:
-            raise f.error("structure", "pattern", f"alternate needs an even blade count, got "
-                                                  f"blades = {n}")
-        if "detuning" not in s:
-            raise f.error("structure", "pattern", "alternate needs detuning = (a number in "
-                                                  "[0, 2): frequencies 1 +- detuning / 2)")
-        detuning = _number(f, "structure", "detuning", s["detuning"], 0.0, 2.0)
-        high = _choice(f, "structure", "high", s.get("high", "odd"), ("odd", "even"))
-        freq = RotorStructure.alternate(n, detuning, high).freq_ratio
-    else:
-        if "std" not in s:
-            raise f.error("structure", "pattern", "random needs std = (a number in [0, 0.3))")
-        std = _number(f, "structure", "std", s["std"], 0.0, 0.3)
-        seed = _integer(f, "structure", "seed", s.get("seed", 0), 0, 2 ** 63 - 1)
-        freq = random_mistuning(n, std, seed).freq_ratio
     model = _choice(f, "structure", "model", s.get("model", TORSION), MODELS)
     if model == TORSION:
         for key in BENDING_KEYS:
@@ -287,6 +265,41 @@ def _structure(f, s, n) -> RotorStructure:
                                                 f"(the file's model is torsion)")
         return RotorStructure(mass, r_alpha, freq, g)
     return _bending(f, s, n, mass, r_alpha, freq, g)
+
+
+def _pattern_factors(f, s, n, pattern, owners, prefix="") -> np.ndarray:
+    """The (n,) frequency factors of a tuned / alternate / random pattern (None for
+    "per-blade"), from the [structure] keys prefix + detuning, high, std, seed (prefix
+    "bending_" for the bending frequencies); a key of another pattern is named with the
+    pattern it belongs to."""
+    what = "frequencies" if not prefix else "bending frequencies"
+    key = lambda name: prefix + name  # noqa: E731
+    for name in ("detuning", "high", "std", "seed"):
+        if key(name) in s and key(name) not in owners.get(pattern, ()):
+            owner = next(p for p, keys in owners.items() if key(name) in keys)
+            raise f.error("structure", key(name), f"belongs to {key('pattern')} = \"{owner}\", "
+                                                  f"the file's {what} are {pattern!r}")
+    if pattern == "per-blade":
+        return None
+    if pattern == "tuned":
+        return np.ones(n)
+    if pattern == "alternate":
+        if n % 2:
+            raise f.error("structure", key("pattern"), f"alternate needs an even blade count, "
+                                                       f"got blades = {n}")
+        if key("detuning") not in s:
+            raise f.error("structure", key("pattern"), f"alternate needs {key('detuning')} = "
+                                                       f"(a number in [0, 2): {what} 1 +- "
+                                                       f"{key('detuning')} / 2)")
+        detuning = _number(f, "structure", key("detuning"), s[key("detuning")], 0.0, 2.0)
+        high = _choice(f, "structure", key("high"), s.get(key("high"), "odd"), ("odd", "even"))
+        return RotorStructure.alternate(n, detuning, high).freq_ratio
+    if key("std") not in s:
+        raise f.error("structure", key("pattern"), f"random needs {key('std')} = (a number in "
+                                                   "[0, 0.3))")
+    std = _number(f, "structure", key("std"), s[key("std")], 0.0, 0.3)
+    seed = _integer(f, "structure", key("seed"), s.get(key("seed"), 0), 0, 2 ** 63 - 1)
+    return random_mistuning(n, std, seed).freq_ratio
 
 
 def _bending(f, s, n, mass, r_alpha, freq, g) -> BendingTorsionStructure:
@@ -312,30 +325,9 @@ def _bending(f, s, n, mass, r_alpha, freq, g) -> BendingTorsionStructure:
                       lo=0.0, lo_open=True)
     pattern = "per-blade" if listed else _choice(
         f, "structure", "bending_pattern", s.get("bending_pattern", "tuned"), PATTERNS)
-    for key in ("bending_detuning", "bending_high", "bending_std", "bending_seed"):
-        if key in s and key not in BENDING_PATTERN_KEYS.get(pattern, ()):
-            owner = next(p for p, keys in BENDING_PATTERN_KEYS.items() if key in keys)
-            raise f.error("structure", key, f"belongs to bending_pattern = \"{owner}\", the "
-                                            f"file's bending frequencies are {pattern!r}")
-    if pattern == "alternate":
-        if n % 2:
-            raise f.error("structure", "bending_pattern", f"alternate needs an even blade "
-                                                          f"count, got blades = {n}")
-        if "bending_detuning" not in s:
-            raise f.error("structure", "bending_pattern", "alternate needs bending_detuning = "
-                                                          "(a number in [0, 2))")
-        detuning = _number(f, "structure", "bending_detuning", s["bending_detuning"], 0.0, 2.0)
-        high = _choice(f, "structure", "bending_high", s.get("bending_high", "odd"),
-                       ("odd", "even"))
-        base = base * RotorStructure.alternate(n, detuning, high).freq_ratio
-    elif pattern == "random":
-        if "bending_std" not in s:
-            raise f.error("structure", "bending_pattern", "random needs bending_std = (a number "
-                                                          "in [0, 0.3))")
-        std = _number(f, "structure", "bending_std", s["bending_std"], 0.0, 0.3)
-        seed = _integer(f, "structure", "bending_seed", s.get("bending_seed", 0), 0,
-                        2 ** 63 - 1)
-        base = base * random_mistuning(n, std, seed).freq_ratio
+    factors = _pattern_factors(f, s, n, pattern, BENDING_PATTERN_KEYS, "bending_")
+    if factors is not None:
+        base = base * factors
     return BendingTorsionStructure(mass, r_alpha, freq, g, x_alpha, base, g_h)
 
 
