@@ -316,8 +316,25 @@ def test_blade_states_layout_and_config(shared):
     assert config["model"]["n_blades"] == 12 and len(config["model"]["modes_eig"]) == 12
 
 
+def _stamp_rate(probe, start, stop):
+    """Simulated seconds per wall second of the blade states received in [start, stop)."""
+    window = [(t, stamp_s(m)) for t, m in list(probe.got["states"]) if start <= t < stop]
+    return (window[-1][1] - window[0][1]) / (window[-1][0] - window[0][0])
+
+
 def test_publish_rate_and_real_time_factor(shared):
+    """The rate over 3 s of steady state: the shared node keeps running while other tests start
+    nodes of their own, and a node starved by one of those catches up afterwards (late ticks
+    publish up to 10 missed samples: measured 2x the rate over the next 3 s once in 23 runs), so
+    the window starts after a second in which the stamps advanced at the real-time factor."""
     probe = shared.probe
+    deadline = time.monotonic() + 20.0
+    while True:
+        t0 = time.monotonic()
+        time.sleep(1.0)
+        if _stamp_rate(probe, t0, time.monotonic()) == pytest.approx(RTF, rel=0.05):
+            break
+        assert time.monotonic() < deadline, "the node's stamps never advanced at its rate"
     start = time.monotonic()
     time.sleep(3.0)
     window = [(t, m) for t, m in list(probe.got["states"]) if t >= start]
