@@ -23,7 +23,7 @@ run: $(STAMP)
 	$(VENV)/bin/detune-sim logs logs
 
 test: $(STAMP)
-	$(VENV)/bin/python -m pytest -q
+	$(VENV)/bin/python -m pytest -q --durations=25
 
 bench: $(STAMP)
 	$(VENV)/bin/python -m bench

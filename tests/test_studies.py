@@ -285,17 +285,20 @@ def test_killed_worker_study_still_finishes_identically(local, reference_runs, t
 
 
 def test_interrupted_client_resumes_with_identical_results(sync, tmp_path):
+    """Ctrl-C once the first blocks are written (with 60 blocks and the signal sent at the third,
+    a fresh clone's run once finished all of them before the signal arrived: exit 0), then
+    --resume computes only the rest, bit for bit the uninterrupted study."""
     import psutil
 
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "detune_sim.cli", "study", "mistuning", "--case", "1", "--k", K,
-           "--sigma", "0.01,0.02", "--samples", "1200", "--block", "40", "--seed", "5", "--cells", "20",
+           "--sigma", "0.01,0.02", "--samples", "2400", "--block", "40", "--seed", "5", "--cells", "20",
            "--periods", "20", "--workers", "2", "--out", str(out), "--no-plot", "--cache", "none"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     children = []
     try:
         deadline = time.monotonic() + 90
-        while len(list((out / "samples").glob("part-*.parquet"))) < 3:
+        while len(list((out / "samples").glob("part-*.parquet"))) < 1:
             assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()
             if not children:
                 children = psutil.Process(proc.pid).children(recursive=True)
@@ -307,13 +310,13 @@ def test_interrupted_client_resumes_with_identical_results(sync, tmp_path):
         _stop(proc)
     assert proc.returncode == 130, err
     parts = len(list((out / "samples").glob("part-*.parquet")))
-    assert 3 <= parts < 60                               # some, not all, of the 60 blocks
+    assert 1 <= parts < 120                              # some, not all, of the 120 blocks
     time.sleep(1.0)
     assert not [c for c in children if c.is_running() and c.status() != psutil.STATUS_ZOMBIE]
-    kw = dict(case=1, k=K, sigma=(0.01, 0.02), samples=1200, block=40, seed=5, disc=DISC, plot=False,
+    kw = dict(case=1, k=K, sigma=(0.01, 0.02), samples=2400, block=40, seed=5, disc=DISC, plot=False,
               runner=sync, cache_dir=None)
     resumed = study_mistuning(out=out, resume=True, **kw)
-    assert resumed.blocks_reused == parts and resumed.blocks_computed == 60 - parts
+    assert resumed.blocks_reused == parts and resumed.blocks_computed == 120 - parts
     whole = study_mistuning(out=tmp_path / "whole", **kw)
     pd.testing.assert_frame_equal(resumed.samples, whole.samples, check_exact=True)
 
