@@ -70,15 +70,23 @@ def _quiet_dask():
 
 def _terminate_like_interrupt():
     """SIGTERM stops a study as Ctrl-C does (the cluster closed, what is kept said, exit 143):
-    the default action killed the process with the local cluster's semaphores leaked."""
+    the default action killed the process with the local cluster's semaphores leaked.  Both
+    signals are also recorded (cluster.note_signal): an exception raised while the main thread
+    runs a gc callback (distributed's GCDiagnosis) is swallowed, and the study ran to its end
+    with exit 0 (seen in the suite: SIGINT after the first block of 120); the study's loop
+    raises it at its next turn."""
     import signal
 
     from ..errors import Interrupted
+    from .cluster import note_signal
 
     def handler(signum, frame):
-        raise Interrupted("interrupted (SIGTERM)", signum)
-    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-        signal.signal(signal.SIGTERM, handler)
+        note_signal(signum)
+        raise Interrupted(f"interrupted ({signal.Signals(signum).name})", signum)
+    note_signal(None)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) in (signal.SIG_DFL, signal.default_int_handler, None):
+            signal.signal(sig, handler)
 
 
 def _run_kw(args):

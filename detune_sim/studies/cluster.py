@@ -27,6 +27,25 @@ WATCH_S = 1.0              # while waiting for results: is the scheduler there, 
 NO_WORKER_NOTE_S = 5.0     # no worker this long: say so (once) and keep waiting
 
 
+
+_NOTED = [None]          # a signal the CLI's handler saw (studies/cli._terminate_like_interrupt)
+
+
+def note_signal(signum) -> None:
+    """Record a SIGINT / SIGTERM (None: forget)."""
+    _NOTED[0] = signum
+
+
+def raise_noted_signal() -> None:
+    """Raise errors.Interrupted for a recorded signal whose exception was lost (raised inside a
+    gc callback, which Python only prints); the record is cleared."""
+    signum, _NOTED[0] = _NOTED[0], None
+    if signum is not None:
+        import signal
+
+        from ..errors import Interrupted
+        raise Interrupted(f"interrupted ({signal.Signals(signum).name})", signum)
+
 class _Lazy:
     """A task of the synchronous runner: computed by dask's synchronous scheduler when asked."""
 
@@ -101,6 +120,11 @@ class Runner:
             return self.client.scatter(data, broadcast=True, hash=False)
 
     def as_completed(self, futures):
+        for pair in self._as_completed(futures):
+            yield pair
+            raise_noted_signal()
+
+    def _as_completed(self, futures):
         """(future, result) pairs as they complete; a failed task raises its exception.
 
         ClusterLost (one line) when the scheduler goes away (distributed cancels every future
@@ -122,6 +146,7 @@ class Runner:
             ac = _dask_as_completed(futures, loop=self.client.loop, with_results=True)
         next_check = time.monotonic() + WATCH_S
         while True:
+            raise_noted_signal()
             with self._guard():
                 if ac.is_empty():
                     return

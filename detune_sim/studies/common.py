@@ -75,6 +75,9 @@ def stopped(exc, kept: int, total: int, what: str, out):
            f"to continue"
     if isinstance(exc, KeyboardInterrupt):
         import signal
+
+        from .cluster import note_signal
+        note_signal(None)                  # said now: not raised again by the study's loop
         signum = getattr(exc, "signum", signal.SIGINT)
         return Interrupted(f"interrupted ({signal.Signals(signum).name}); {tail}", signum)
     return type(exc)(f"{exc}; {tail}")

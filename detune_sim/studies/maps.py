@@ -232,7 +232,8 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
                 on_point(n_done, int(np.prod(shape)))
         k_solves = tables.computed
     except (ClusterLost, IOFault, KeyboardInterrupt) as exc:
-        raise stopped(exc, n_done, int(np.prod(shape)), "points", out) from None
+        # what is on disk: a signal between a point's write and its count left them apart
+        raise stopped(exc, int(store.done().sum()), int(np.prod(shape)), "points", out) from None
     finally:
         if own:
             runner.close()

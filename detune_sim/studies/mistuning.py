@@ -200,7 +200,9 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
             if on_block:
                 on_block(n_done, len(todo))
     except (ClusterLost, IOFault, KeyboardInterrupt) as exc:
-        raise stopped(exc, n_done, len(todo), "blocks", out) from None
+        # what is on disk: a signal between a block's rename and its count left them apart
+        kept = len(store.done() & set(todo))
+        raise stopped(exc, kept, len(todo), "blocks", out) from None
     finally:
         if own:
             runner.close()
