@@ -294,7 +294,11 @@ def test_interrupted_client_resumes_with_identical_results(sync, tmp_path):
     cmd = [sys.executable, "-m", "detune_sim.cli", "study", "mistuning", "--case", "1", "--k", K,
            "--sigma", "0.01,0.02", "--samples", "2400", "--block", "40", "--seed", "5", "--cells", "20",
            "--periods", "20", "--workers", "2", "--out", str(out), "--no-plot", "--cache", "none"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Ctrl-C as a terminal gives it: SIGINT at its default in the child, whatever pytest was
+    # started with (a background job of a non-interactive shell inherits SIGINT ignored, and so
+    # does the study, which then rightly runs to its end: three fresh-clone suites started so)
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     children = []
     try:
         deadline = time.monotonic() + 90
