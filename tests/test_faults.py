@@ -558,19 +558,30 @@ def test_scheduler_killed_mid_optimise(cluster, tmp_path):
         "continue"], err
 
 
+def _study_args(out):
+    """A 40-block mistuning study (2 sigmas x 20 blocks of 40 samples) into out."""
+    return [*MISTUNING, "--samples", "800", "--block", "40", "--out", out]
+
+
+def _kill_first_worker_mid_study(c, out, blocks, timeout):
+    """_study_args(out) on cluster c, kill -9 of its first worker once `blocks` are written;
+    (the finished client process, its stderr)."""
+    proc = _popen(*_study_args(out), "--scheduler", c.address)
+    try:
+        _wait_for(lambda: len(_parts(out)) >= blocks, proc, what=f"{blocks} blocks")
+        c.workers[0].send_signal(signal.SIGKILL)
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        _stop(proc)
+    return proc, err
+
+
 def test_killed_worker_study_finishes_on_the_others(cluster, tmp_path):
     """kill -9 of one of two workers mid-study: its tasks run again on the other; exit 0, no
     noise, the same samples as an uninterrupted run."""
     c = cluster(workers=2)
     out = tmp_path / "m"
-    args = [*MISTUNING, "--samples", "800", "--block", "40", "--out", out]
-    proc = _popen(*args, "--scheduler", c.address)
-    try:
-        _wait_for(lambda: len(_parts(out)) >= 3, proc, what="3 blocks")
-        c.workers[0].send_signal(signal.SIGKILL)
-        _, err = proc.communicate(timeout=300)
-    finally:
-        _stop(proc)
+    proc, err = _kill_first_worker_mid_study(c, out, blocks=3, timeout=300)
     assert proc.returncode == 0, err
     assert not _error_lines(err), err
     import pandas as pd
@@ -583,21 +594,14 @@ def test_every_worker_killed_exits_6_then_resume(cluster, tmp_path):
     blocks are kept; --resume on a new worker completes, identical."""
     c = cluster(workers=1)
     out = tmp_path / "m"
-    args = [*MISTUNING, "--samples", "800", "--block", "40", "--out", out]
-    proc = _popen(*args, "--scheduler", c.address)
-    try:
-        _wait_for(lambda: len(_parts(out)) >= 2, proc, what="2 blocks")
-        c.workers[0].send_signal(signal.SIGKILL)
-        _, err = proc.communicate(timeout=60)
-    finally:
-        _stop(proc)
+    proc, err = _kill_first_worker_mid_study(c, out, blocks=2, timeout=60)
     assert proc.returncode == 6, err
     lines = _error_lines(err)
     kept = len(_parts(out))
     assert len(lines) == 1 and f"every Dask worker of the scheduler at {c.address} went away" \
         in lines[0] and f"{kept} of 40 blocks are kept" in lines[0], err
     c.add_worker()
-    r = _cli(*args, "--scheduler", c.address, "--resume")
+    r = _cli(*_study_args(out), "--scheduler", c.address, "--resume")
     assert r.returncode == 0, r.stderr
     import pandas as pd
     pd.testing.assert_frame_equal(_frame(out), _whole_mistuning(tmp_path, "800", "40"),
