@@ -188,12 +188,8 @@ def unstable_groups(model: StateSpaceModel) -> set:
     """Indices (into the fit's groups) of the groups owning an eigenvalue with Re s > 0 that is
     not a structural mode: an instability of the fit, not of the rotor.  Per block when the
     model has blocks, else by where the eigenvector's aerodynamic states are largest."""
-    structural = model.modes().s
-    tol = 1e-9 * np.abs(structural).max()
-
     def spurious(ev):
-        return (ev.real > 0) & (ev.imag >= 0) & (
-            np.abs(ev[:, None] - structural[None, :]).min(axis=1) > tol)
+        return _spurious(model, ev)
 
     if model.basis is not None:
         return {g for g, blk in enumerate(model.blocks())
@@ -206,12 +202,18 @@ def unstable_groups(model: StateSpaceModel) -> set:
 def spurious_growth(model: StateSpaceModel) -> complex | None:
     """The fastest-growing eigenvalue that is no structural mode, as p = s / k_ref (d + i nu),
     or None: what the fit left unstable after its refits (plan.MAX_REFITS)."""
+    ev = model.eigenvalues()
+    ev = ev[_spurious(model, ev)]
+    return None if ev.size == 0 else complex(ev[np.argmax(ev.real)] / model.k_ref)
+
+
+def _spurious(model: StateSpaceModel, ev) -> np.ndarray:
+    """Mask of eigenvalues ev with Re s > 0, Im s >= 0 that are no structural mode (to 1e-9
+    relative): what unstable_groups and spurious_growth look for."""
     structural = model.modes().s
     tol = 1e-9 * np.abs(structural).max()
-    ev = model.eigenvalues()
-    ev = ev[(ev.real > 0) & (ev.imag >= 0)
-            & (np.abs(ev[:, None] - structural[None, :]).min(axis=1) > tol)]
-    return None if ev.size == 0 else complex(ev[np.argmax(ev.real)] / model.k_ref)
+    return (ev.real > 0) & (ev.imag >= 0) & (
+        np.abs(ev[:, None] - structural[None, :]).min(axis=1) > tol)
 
 
 def _seeded(parts, seeds):
