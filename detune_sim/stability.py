@@ -4,7 +4,9 @@ Structure (``RotorStructure``), per blade j: inertia I_j = mu_j r_alpha_j^2 (= I
 b = c/2), frequency ratio f_j = omega_alpha_j/omega_0, structural damping g_j.
 Aerodynamics: a complex (N, N) matrix A(k), moment on blade j = sum_l A[j, l] alpha_l as C_M on
 1/2 rho U^2 c^2 (conventions.py: exp(+i omega t), k = omega c/U, leading edge up), given as a fixed
-array or a callable ``aero(k) -> (N, N)`` (``tabulated_aero`` interpolates a table).
+array or a callable ``aero(k) -> (N, N)`` (``tabulated_aero`` interpolates a table); a callable
+with ``batched = True`` takes an array of k at once and returns (len(k), N, N) (a fitted model's
+matrices on the axis, timedomain.statespace), which the methods evaluate once per iteration.
 
 k-method (eqs. 7-8).  Dividing eq. (6), -omega^2 I alpha + (1 + 2ig) I omega_alpha^2 alpha = M, by
 pi rho b^4 omega^2 (M = 2 rho U^2 b^2 A alpha and U/(omega b) = 2/k give the factor 8/(pi k^2)):
@@ -297,7 +299,9 @@ def _range(name: str, lo, hi, n_grid) -> np.ndarray:
 
 def _aero_stack(aero: Aero, ks, shape, name="aero") -> np.ndarray:
     """Aerodynamic input at each k: (len(ks), *shape) complex, from a fixed array or a callable."""
-    if callable(aero):
+    if callable(aero) and getattr(aero, "batched", False):
+        a = np.asarray(aero(np.asarray(ks, dtype=float)), dtype=complex)
+    elif callable(aero):
         a = np.stack([np.asarray(aero(float(k)), dtype=complex) for k in ks])
     else:
         fixed = np.asarray(aero, dtype=complex)
@@ -316,7 +320,7 @@ def _square(aero_matrix) -> np.ndarray:
     return a
 
 
-def _structure_terms(structure: Structure):
+def structure_terms(structure: Structure):
     """(I, (1 + 2ig) I f^2) per blade; bending-torsion: (M_s (2N, 2N), (1 + 2ig) m f^2 (2N,))."""
     if structure.dofs == 1:
         inertia = structure.inertia
@@ -326,12 +330,12 @@ def _structure_terms(structure: Structure):
 
 
 def _mass(mass) -> np.ndarray:
-    """The mass matrix of _structure_terms' first term (diag(I) for torsion)."""
+    """The mass matrix of structure_terms' first term (diag(I) for torsion)."""
     return np.diag(mass) if mass.ndim == 1 else mass
 
 
 def _mass_solve(mass, x) -> np.ndarray:
-    """M^-1 x for _structure_terms' first term (x (..., n, m)): I^-1 x, or M_s^-1 x."""
+    """M^-1 x for structure_terms' first term (x (..., n, m)): I^-1 x, or M_s^-1 x."""
     return x / mass[:, None] if mass.ndim == 1 else np.linalg.solve(mass, x)
 
 
@@ -348,11 +352,11 @@ def _periodic_terms(structure: RotorStructure, period: int):
                          "structures; use k_method for a bending-torsion one")
     if n % period:
         raise ValueError(f"n_blades must be even for period-2 (alternate) inputs, got {n}")
-    for name, x in zip(("I = mu r_alpha^2", "(1 + 2ig) I f^2"), _structure_terms(structure)):
+    for name, x in zip(("I = mu r_alpha^2", "(1 + 2ig) I f^2"), structure_terms(structure)):
         if not np.allclose(x.reshape(-1, period), x[:period], rtol=1e-12, atol=0.0):
             raise ValueError(f"structure must repeat every {period} blade(s) for this reduction "
                              f"({name} does not)")
-    return tuple(x[:period] for x in _structure_terms(structure))
+    return tuple(x[:period] for x in structure_terms(structure))
 
 
 # --------------------------------------------------------------------------- modal post-processing
@@ -407,7 +411,7 @@ def _k_result(k: float, gamma: np.ndarray, shapes: np.ndarray, weights=None) -> 
 def _k_method_batch(structure: RotorStructure, aero: Aero, ks: np.ndarray) -> tuple:
     """k-method at each k, one batched eigen-solve."""
     n = structure.n_dofs
-    inertia, stiffness = _structure_terms(structure)
+    inertia, stiffness = structure_terms(structure)
     a = _aero_stack(aero, ks, (n, n))
     lhs = _mass(inertia) + (AERO_FACTOR / ks ** 2)[:, None, None] * a
     gamma, vec = np.linalg.eig(lhs / stiffness[:, None])
@@ -448,7 +452,7 @@ def unstable_intervals(structure: RotorStructure, aero: Aero, k_min: float, k_ma
 
 # --------------------------------------------------------------------------- p-k method
 
-def _pk_roots(inertia, stiffness, aero, k_ref, nu):
+def pk_roots(inertia, stiffness, aero, k_ref, nu):
     """All p (Im p >= 0) and shapes with A at k_ref * nu_i, one batch per nu_i (inertia: (N,)
     or the mass matrix M_s)."""
     n = stiffness.size
@@ -463,8 +467,9 @@ def p_k_method(structure: RotorStructure, aero: Aero, k_ref: float, tol: float =
     """p-k solution at k_ref = omega_0 c/U: each mode iterated until A(k_ref nu) is consistent.
 
     Starts from the roots with A(k_ref); each mode follows the root whose shape correlates best with
-    its previous shape (MAC), until |dp| <= tol |p|.  RuntimeError if it does not converge or a
-    frequency reaches 0 (static divergence, outside harmonic aerodynamics).
+    its previous shape (MAC), until |dp| <= tol |p|, and stays there while the others go on.
+    RuntimeError if it does not converge or a frequency reaches 0 (static divergence, outside
+    harmonic aerodynamics).
     relaxation r < 1: the frequency at which A is taken moves by r times the change of the root
     (nu <- nu + r (Im p - nu)), converging to the same fixed point where the plain iteration
     (r = 1, the default) cycles next to a cusp (|d Im p / d nu| > 1); converged when also
@@ -473,27 +478,41 @@ def p_k_method(structure: RotorStructure, aero: Aero, k_ref: float, tol: float =
     k_ref = _positive("k_ref", k_ref)
     if not 0.0 < relaxation <= 1.0:
         raise ValueError(f"relaxation must be in (0, 1], got {relaxation}")
-    inertia, stiffness = _structure_terms(structure)
-    p_all, vec_all = _pk_roots(inertia, stiffness, aero, k_ref, np.ones(1))
+    inertia, stiffness = structure_terms(structure)
+    p, vec, nu = p_k_iterate(inertia, stiffness, aero, k_ref, tol, max_iter, relaxation)
+    return _eigen_result("p-k", k_ref * nu, np.full(p.size, k_ref), p, vec, _weights(structure))
+
+
+def p_k_iterate(inertia, stiffness, aero: Aero, k_ref: float, tol: float = 1e-10,
+                max_iter: int = 100, relaxation: float = 1.0) -> tuple:
+    """p_k_method's iteration on structure terms (inertia (n,) or a mass matrix (n, n),
+    stiffness (1 + 2ig) I f^2 (n,); aero k -> (n, n)): (p (n,), shapes (n, n) columns, nu (n,)),
+    or NotConverged.  Also one group of a periodic rotor (timedomain.statespace)."""
+    p_all, vec_all = pk_roots(inertia, stiffness, aero, k_ref, np.ones(1))
     p, vec = p_all[0], vec_all[0].T
-    rows = np.arange(p.size)
-    nu = p.imag
+    nu = p.imag.copy()
+    active = np.arange(p.size)          # modes still iterating; a converged one stays where it is
     for _ in range(max_iter):
         if relaxation == 1.0:
-            nu = p.imag
-        if np.any(nu <= 0.0):
-            raise NotConverged(f"p-k: a mode frequency reached {nu.min():.3g} <= 0 at k_ref = {k_ref}")
-        p_all, vec_all = _pk_roots(inertia, stiffness, aero, k_ref, nu)
-        mac = np.abs(np.einsum("jb,jbi->ji", vec.conj(), vec_all))
+            nu[active] = p[active].imag
+        if np.any(nu[active] <= 0.0):
+            raise NotConverged(f"p-k: a mode frequency reached {nu[active].min():.3g} <= 0 at "
+                               f"k_ref = {k_ref}")
+        p_all, vec_all = pk_roots(inertia, stiffness, aero, k_ref, nu[active])
+        mac = np.abs(np.einsum("jb,jbi->ji", vec[active].conj(), vec_all))
         pick = np.argmax(mac / np.linalg.norm(vec_all, axis=1), axis=1)
-        p_new, vec = p_all[rows, pick], vec_all[rows, :, pick]
-        if np.all(np.abs(p_new - p) <= tol * np.abs(p_new)) and (
-                relaxation == 1.0 or np.all(np.abs(p_new.imag - nu) <= tol * np.abs(p_new))):
-            return _eigen_result("p-k", k_ref * nu, np.full(p.size, k_ref), p_new, vec.T,
-                                 _weights(structure))
-        p = p_new
+        rows = np.arange(active.size)
+        p_new = p_all[rows, pick]
+        vec[active] = vec_all[rows, :, pick]
+        done = np.abs(p_new - p[active]) <= tol * np.abs(p_new)
         if relaxation != 1.0:
-            nu = nu + relaxation * (p.imag - nu)
+            done &= np.abs(p_new.imag - nu[active]) <= tol * np.abs(p_new)
+            go = active[~done]
+            nu[go] += relaxation * (p_new[~done].imag - nu[go])
+        p[active] = p_new
+        active = active[~done]
+        if active.size == 0:
+            return p, vec.T, nu
     raise NotConverged(f"p-k iteration did not converge in {max_iter} iterations at k_ref = {k_ref}")
 
 

@@ -193,10 +193,13 @@ def cut_leans(structure, k, a, k_ref: float, period: int, crossings) -> list:
     carries most of its shape (with non-repeating structure: the nearest mode of any phase)."""
     from ..stability import k_method, p_k_method     # analyses at real k: one floor below
 
-    def interpolated(x):                                     # linear in k, clamped
-        i = int(np.clip(np.searchsorted(k, x) - 1, 0, k.size - 2))
-        w = float(np.clip((x - k[i]) / (k[i + 1] - k[i]), 0.0, 1.0))
+    def interpolated(x):                     # linear in k, clamped; x a k or an array of them
+        x = np.asarray(x, dtype=float)
+        i = np.clip(np.searchsorted(k, x) - 1, 0, k.size - 2)
+        w = np.clip((x - k[i]) / (k[i + 1] - k[i]), 0.0, 1.0)[..., None, None]
         return (1.0 - w) * a[i] + w * a[i + 1]
+
+    interpolated.batched = True              # stability: one call per p-k iteration
 
     try:
         roots = p_k_method(structure, interpolated, k_ref, tol=1e-8)

@@ -41,7 +41,7 @@ from ..errors import BadNumbers
 from ..identify import label_modes
 from ..record import ModeEstimate
 from ..rotor import RotorStructure, Structure
-from ..stability import AERO_FACTOR
+from ..stability import AERO_FACTOR, group_slots, p_k_iterate, pk_roots, structure_terms
 from .rfa import RotorFit
 
 BLOCK_CHECK = 1e-9      # largest off-block coupling (relative) accepted for the block form
@@ -235,7 +235,7 @@ def _seeded(parts, seeds):
     return values[pick], shapes[:, pick]
 
 
-def structural_roots(structure: RotorStructure, fit: RotorFit, k_ref: float):
+def structural_roots(structure: Structure, fit: RotorFit, k_ref: float):
     """Roots s (1/tau) of the model's own characteristic matrix
     Z(s) = I (s^2 + 2 g kappa s + kappa^2) - (8/pi) A_fit(s), one per p-k root of the same
     fitted aerodynamics on the real axis: from it, Newton on the eigenvalue mu(s) of Z(s) that
@@ -243,32 +243,64 @@ def structural_roots(structure: RotorStructure, fit: RotorFit, k_ref: float):
     u^H v = 1), which leaves the other modes' roots out of the step.  The exact reference
     (continuation.py) defines a structural mode the same way.  A mode next to a resolved branch
     cut shares its residue with a root of the cut, so the residue alone can pick the wrong one.
-    Where p-k does not converge, the k-method roots at k_ref start Newton.  None if a Newton
-    iteration does not converge."""
-    from ..stability import k_method, p_k_method     # analyses at real k: one floor below
-
-    if structure.dofs == 1:
-        inertia = structure.inertia
-        kappa = structure.freq_ratio * k_ref
-        damp = 2 * structure.damping * kappa
-
-        def z(x):
-            return np.diag(inertia * (x * x + damp * x + kappa ** 2)) - AERO_FACTOR * fit(x)
-    else:                   # M_s s^2 + diag(m (2 g kappa s + kappa^2)) - (8/pi) A_fit(s)
-        mass, m = structure.mass_matrix(), structure.dof_mass
-        kappa = structure.dof_freq * k_ref
-        damp = 2 * structure.dof_damping * kappa
-
-        def z(x):
-            return mass * (x * x) + np.diag(m * (damp * x + kappa ** 2)) - AERO_FACTOR * fit(x)
-
-    axis = (lambda k: fit(1j * k))
-    try:
-        pk = p_k_method(structure, axis, k_ref, tol=1e-10)
-    except RuntimeError:    # p-k cycles next to a cusp (case 1, k_ref = 0.85): the k-method
-        pk = k_method(structure, axis, k_ref)      # roots at k_ref start Newton instead
+    Where p-k does not converge, the roots with A at k_ref start Newton.  When the structure
+    repeats with the fit's period, Z is block diagonal in the cell phases and each group's
+    (P x P, 2P x 2P for bending and torsion) block is solved on its own: the same roots, at a
+    cost linear in the blade count.  None if a Newton iteration does not converge."""
+    if structure.repeats(fit.period):
+        slots = group_slots(structure.n_blades, fit.period, structure.dofs)
+        parts = [(slots, (lambda x, q=q: fit.group(q, x))) for q in range(fit.n_cells)]
+    else:
+        parts = [(np.arange(structure.n_dofs), fit)]
     roots = []
-    for x, shape in zip(k_ref * pk.p, pk.shapes.T):
+    for dofs, aero in parts:
+        found = _block_roots(structure, dofs, aero, k_ref)
+        if found is None:
+            return None
+        roots.append(found)
+    return np.concatenate(roots)
+
+
+class _OnAxis:
+    """A fitted matrix function on the imaginary axis, k -> G(i k), for an array of k at once
+    (stability's ``batched`` aerodynamics)."""
+
+    batched = True
+
+    def __init__(self, g):
+        self.g = g
+
+    def __call__(self, k):
+        return self.g(1j * np.asarray(k, dtype=float))
+
+
+def _block_roots(structure: Structure, dofs, aero, k_ref: float):
+    """structural_roots on the degrees of freedom `dofs` (all, or a group's slots) with their
+    fitted load matrix aero(s) (..., n, n): the n roots, or None."""
+    inertia, stiffness = structure_terms(structure)
+    if inertia.ndim == 1:
+        inertia = inertia[dofs]
+    else:
+        inertia = inertia[np.ix_(dofs, dofs)]
+    stiffness = stiffness[dofs]
+    if structure.dofs == 1:
+        kappa = structure.freq_ratio[dofs] * k_ref
+        mass, m, damp = np.diag(inertia), inertia, 2 * structure.damping[dofs] * kappa
+    else:           # M_s s^2 + diag(m (2 g kappa s + kappa^2)) - (8/pi) A_fit(s)
+        kappa = structure.dof_freq[dofs] * k_ref
+        mass, m, damp = inertia, structure.dof_mass[dofs], 2 * structure.dof_damping[dofs] * kappa
+
+    def z(x):
+        return mass * (x * x) + np.diag(m * (damp * x + kappa ** 2)) - AERO_FACTOR * aero(x)
+
+    axis = _OnAxis(aero)
+    try:
+        p, shapes, _ = p_k_iterate(inertia, stiffness, axis, k_ref, tol=1e-10)
+    except RuntimeError:    # p-k cycles next to a cusp (case 1, k_ref = 0.85): the roots with
+        p, shapes = pk_roots(inertia, stiffness, axis, k_ref, np.ones(1))   # A at k_ref instead
+        p, shapes = p[0], shapes[0]
+    roots = []
+    for x, shape in zip(k_ref * p, shapes.T):
         for _ in range(NEWTON_STEPS):
             mu, right = np.linalg.eig(z(x))
             left = np.linalg.inv(right)                  # rows: left eigenvectors, u^H v = 1
