@@ -135,13 +135,17 @@ def add_parser(sub):
     p.add_argument("--samples", default="2000", help="samples per sigma")
     p.add_argument("--seed", default="1", help="random seed (samples' seeds derive from it)")
     p.add_argument("--block", help="samples per task (default: ~0.3 s of work)")
+    p.add_argument("--perturb", default=None,
+                   help="a bending-torsion rotor: 'both' (default: each blade's bending frequency "
+                        "moves by its torsion frequency's factor) or 'torsion' (bending as the file)")
     p.set_defaults(func=cmd_mistuning)
 
     p = ssub.add_parser("map",
                         help="stability map over one or two parameters", epilog=EPILOG)
     _common(p)
     p.add_argument("--vary", default="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02",
-                   help="name=values[,name=values]: mach, stagger, gap, x0, spacing, freq, mu, g")
+                   help="name=values[,name=values]: mach, stagger, gap, x0, spacing, freq, mu, g; "
+                        "a bending-torsion rotor also bending_ratio (omega_h/omega_alpha), x_alpha")
     p.set_defaults(func=cmd_map)
 
     p = ssub.add_parser("optimise",
@@ -174,7 +178,8 @@ def cmd_mistuning(args):
     kw = _case(_run_kw(args))
     r = study_mistuning(sigma=args.sigma, samples=_number(args.samples, "--samples", int),
                         seed=_number(args.seed, "--seed", int),
-                        block=None if args.block is None else _number(args.block, "--block", int), **kw)
+                        block=None if args.block is None else _number(args.block, "--block", int),
+                        perturb=args.perturb, **kw)
     return _emit(args, r, print_summary)
 
 

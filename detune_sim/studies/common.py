@@ -86,16 +86,12 @@ def stopped(exc, kept: int, total: int, what: str, out):
 def study_rotor(rotor, case, params):
     """(rotor, label, case): the study's base rotor (a rotor.Rotor, e.g. from --rotor FILE) or
     paper case `case` with `params`; label names it (and the default output folder: case<N> or
-    the file's name); case is the paper case's number, or None."""
+    the file's name); case is the paper case's number, or None.  A bending-torsion rotor
+    (rotor.dofs 2) is taken as it is (no paper case is one)."""
     if rotor is not None:
         from ..rotor import Rotor
         if not isinstance(rotor, Rotor):
             raise ValueError(f"rotor must be a detune_sim Rotor, got {type(rotor).__name__}")
-        if rotor.dofs != 1:        # the kernel and the perturbations are torsion's
-            from ..errors import BadInput
-            raise BadInput(f"--rotor: {rotor.source or rotor.name} is a bending-torsion rotor "
-                           "(model = \"bending-torsion\"); the studies take torsion rotors only "
-                           "(use `detune-sim stability` or `detune-sim run` for it)")
         n = rotor.paper_case()
         if n is not None:
             return rotor, f"case{n}", n

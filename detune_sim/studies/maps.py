@@ -5,7 +5,13 @@ Parameters (``--vary name=values[,name=values]``, values 'start:stop:step' or 'a
 geometry and flow -- mach, stagger (deg), gap (chords), x0 (elastic axis, chords from the LE),
 spacing (alternate spacing detuning d); structure -- freq (alternate frequency detuning delta,
 high set as the rotor's), mu (mass ratio), g (structural damping).  The others keep the rotor's
-values (per blade where the file gives them per blade).  Per point: the least damping over the k range (k-method, kernel.py), its k, the dominant
+values (per blade where the file gives them per blade).  A bending-torsion rotor also takes
+bending_ratio (omega_h/omega_alpha: every blade's bending frequency is that times its torsion
+frequency, so a torsion detuning carries to the bending; without it the bending frequencies stay
+the file's) and x_alpha (centre of gravity aft of the elastic axis on the semichord, every
+blade, |x_alpha| < r_alpha); g stays the torsion damping (g_h as the file), mu sets both masses.
+A torsion rotor refuses those two (one line, exit 2); its map keeps the torsion schema, a
+bending-torsion rotor's adds critical_bending_share (the critical mode's energy in bending).  Per point: the least damping over the k range (k-method, kernel.py), its k, the dominant
 IBPA of that critical mode, and the flutter boundary k's (zero crossings of the least-stable d(k),
 linear between grid points).  Points sharing a geometry share one table (computed once, as tasks,
 kept in the on-disk cache); one task evaluates all the structures of a geometry.  Results go to a
@@ -22,11 +28,11 @@ import numpy as np
 from ..aero.tables import SWEEP_DISC
 from ..cases import CALIBRATED
 from ..ranges import parse_values
-from ..rotor import RotorStructure
+from ..rotor import BendingTorsionStructure, RotorStructure
 from .cluster import start_study, task_id
 from ..errors import ClusterLost, IOFault
 from .common import DEFAULT_OUT, alternate_pattern, k_grid, k_values, stopped, study_rotor
-from .kernel import boundaries, least_damping
+from .kernel import boundaries, kernel_terms, least_damping
 from .store import GridStore, io_fault, write_text
 from .tables import Tables
 
@@ -43,7 +49,11 @@ PARAMETERS = {
     "freq": ("alternate frequency detuning delta (1 +- delta/2)", "1", "structure"),
     "mu": ("mass ratio m/(pi rho b^2)", "1", "structure"),
     "g": ("structural damping g", "1", "structure"),
+    "bending_ratio": ("bending to torsion frequency ratio omega_h/omega_alpha of every blade", "1",
+                      "bending"),
+    "x_alpha": ("centre of gravity aft of the elastic axis, on the semichord", "1", "bending"),
 }
+BENDING_RATIO_MAX = 1000.0
 
 
 @dataclass
@@ -56,6 +66,7 @@ class MapResult:
     critical_ibpa_deg: np.ndarray
     boundary_k: np.ndarray          # grid shape + (N_BOUNDARIES,), NaN-padded
     design: dict                    # the paper case's value of each parameter
+    critical_bending_share: np.ndarray | None = None   # bending-torsion: grid shape; else None
     dataset: object = None          # xarray.Dataset
     out: Path | None = None
     files: list = field(default_factory=list)
@@ -142,9 +153,33 @@ def design_values(rotor) -> dict:
     frequencies are no alternate pattern)."""
     c, st = rotor.cascade, rotor.structure
     alt = alternate_pattern(st.freq_ratio)
-    return {"mach": c.mach, "stagger": c.stagger_deg, "gap": c.gap, "x0": c.x0,
-            "spacing": abs(c.spacing_detuning), "freq": np.nan if alt is None else alt[0],
-            "mu": _one(st.mass_ratio), "g": _one(st.damping)}
+    out = {"mach": c.mach, "stagger": c.stagger_deg, "gap": c.gap, "x0": c.x0,
+           "spacing": abs(c.spacing_detuning), "freq": np.nan if alt is None else alt[0],
+           "mu": _one(st.mass_ratio), "g": _one(st.damping)}
+    if st.dofs == 2:
+        out.update(bending_ratio=_one(st.bending_freq_ratio / st.freq_ratio),
+                   x_alpha=_one(st.x_alpha))
+    return out
+
+
+def check_bending_axes(axes: dict, rotor):
+    """--vary bending_ratio / x_alpha: a bending-torsion rotor's, within their ranges
+    (ValueError, one line, otherwise)."""
+    for name, vals in axes.items():
+        if PARAMETERS[name][2] != "bending":
+            continue
+        if rotor.dofs == 1:
+            others = ", ".join(n for n, v in PARAMETERS.items() if v[2] != "bending")
+            raise ValueError(f"--vary {name} needs a bending-torsion rotor (--rotor FILE with "
+                             f"[structure] model = \"bending-torsion\"); a torsion rotor takes "
+                             f"{others}")
+        if name == "bending_ratio" and not (vals.min() > 0 and vals.max() <= BENDING_RATIO_MAX):
+            raise ValueError(f"--vary bending_ratio must be in (0, {BENDING_RATIO_MAX:g}], got "
+                             f"{vals.min():g}..{vals.max():g}")
+        r = float(np.min(rotor.structure.r_alpha))
+        if name == "x_alpha" and not np.abs(vals).max() < r:
+            raise ValueError(f"--vary x_alpha must be in (-{r:.6g}, {r:.6g}) (|x_alpha| < "
+                             f"r_alpha), got {vals.min():g}..{vals.max():g}")
 
 
 def point_model(rotor, point: dict):
@@ -163,16 +198,26 @@ def point_model(rotor, point: dict):
         freq = RotorStructure.alternate(n, float(point["freq"]), high).freq_ratio
     mass = np.full(n, float(point["mu"])) if "mu" in point else st.mass_ratio
     damping = np.full(n, float(point["g"])) if "g" in point else st.damping
-    return cascade, RotorStructure(mass, st.r_alpha, freq, damping)
+    torsion = RotorStructure(mass, st.r_alpha, freq, damping)
+    if st.dofs == 1:
+        return cascade, torsion
+    bending = float(point["bending_ratio"]) * freq if "bending_ratio" in point \
+        else st.bending_freq_ratio
+    x_alpha = np.full(n, float(point["x_alpha"])) if "x_alpha" in point else st.x_alpha
+    return cascade, BendingTorsionStructure.from_torsion(torsion, bending, x_alpha,
+                                                          st.bending_damping)
 
 
 def evaluate_geometry(table, structures) -> list:
-    """Task: per structure (least damping, its k, critical IBPA, boundary k's) on one table."""
+    """Task: per structure (least damping, its k, critical IBPA, boundary k's) on one table;
+    a bending-torsion structure's tuple ends with the critical mode's bending share."""
     out = []
     for s in structures:
-        r = least_damping(table, s.inertia, s.freq_ratio[None], s.damping)
+        inertia, freq, g = kernel_terms(s)
+        r = least_damping(table, inertia, freq[None], g)
         out.append((float(r.damping[0]), float(r.k[0]), float(r.mode_ibpa_deg[0]),
-                    boundaries(table.k_paper, r.curve[0], N_BOUNDARIES)[0]))
+                    boundaries(table.k_paper, r.curve[0], N_BOUNDARIES)[0])
+                   + (() if r.bending_share is None else (float(r.bending_share[0]),)))
     return out
 
 
@@ -186,6 +231,7 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     n = rotor.n_blades
     ks = k_values(k)
     axes = parse_vary(vary)
+    check_bending_axes(axes, rotor)
     names = tuple(axes)
     shape = tuple(axes[n].size for n in names)
     if int(np.prod(shape)) > MAX_POINTS:
@@ -204,15 +250,19 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
     config = {"study": "map", "rotor": rotor.as_dict(), "vary": {n: axes[n] for n in names},
               "k": ks, "disc": disc.__dict__}
     runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
-    store = GridStore(out / "points.zarr", shape,
-                      {"least_damping": ((), "f8"), "least_k": ((), "f8"),
-                       "critical_ibpa": ((), "f8"), "boundary_k": ((N_BOUNDARIES,), "f8")}, resume)
+    variables = {"least_damping": ((), "f8"), "least_k": ((), "f8"),
+                 "critical_ibpa": ((), "f8"), "boundary_k": ((N_BOUNDARIES,), "f8")}
+    bending = rotor.dofs == 2
+    if bending:
+        variables["critical_bending_share"] = ((), "f8")
+    store = GridStore(out / "points.zarr", shape, variables, resume)
     done = store.done()
     todo = {c: idx for c, idx in groups.items() if not all(done[i] for i in idx)}
     computed = 0
     n_done = int(done.sum())
     try:
-        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir)
+        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir,
+                        rotor.dofs)
         futures, which = [], {}
         for cascade, idx in todo.items():
             f = runner.submit(evaluate_geometry, tables.future(cascade), [models[i][1] for i in idx],
@@ -224,8 +274,11 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
             chunks = tables.chunk_futures(cascade)
             if chunks:
                 tables.store(cascade, runner.results(chunks))
-            for i, (d, kk, ibpa, bk) in zip(groups[cascade], res):
-                store.write(i, {"least_damping": d, "least_k": kk, "critical_ibpa": ibpa, "boundary_k": bk})
+            for i, (d, kk, ibpa, bk, *share) in zip(groups[cascade], res):
+                values = {"least_damping": d, "least_k": kk, "critical_ibpa": ibpa, "boundary_k": bk}
+                if bending:
+                    values["critical_bending_share"] = share[0]
+                store.write(i, values)
             computed += len(groups[cascade])
             n_done += len(groups[cascade])
             if on_point:
@@ -243,6 +296,8 @@ def study_map(case=1, vary="mach=1.1:1.4:0.02,gap=0.7:0.9:0.02", k="0.9:1.3:0.01
                        points_computed=computed, points_reused=int(np.prod(shape)) - computed,
                        tables_computed=k_solves, cluster=runner.description)
     result.rotor = rotor.name
+    if bending:
+        result.critical_bending_share = store.read("critical_bending_share")
     result.dataset = to_dataset(result, ks, rotor, disc)
     path = out / "map.zarr"
     with io_fault(f"writing {path}", f"the points are kept in {out / 'points.zarr'}; "
@@ -289,6 +344,10 @@ def to_dataset(result: MapResult, ks, rotor, disc):
             "long_name": "reduced frequencies (paper's k) where the least-stable d crosses 0",
             "units": nondim, "comment": "NaN: no further crossing; linear between grid points"}),
     }
+    if result.critical_bending_share is not None:
+        data["critical_bending_share"] = (dims, result.critical_bending_share, {
+            "long_name": "kinetic-energy fraction in bending of the critical mode",
+            "units": "1", "comment": "sum_h 4 mu |h|^2 / sum m |q|^2; bending-torsion rotor"})
     attrs = {"Conventions": "CF-1.10", "title": f"stability map of {result.label}",
              "institution": "detune_sim", "source": "detune_sim study map (k-method, paper eq. 8)",
              "references": "README 'Studies'", "case": result.case,
@@ -296,6 +355,8 @@ def to_dataset(result: MapResult, ks, rotor, disc):
              "design_point": _json(result.design), "parameters_fixed": _json(rotor.as_dict()),
              "discretisation": _json(disc.__dict__),
              "history": "created by detune-sim study map"}
+    if result.critical_bending_share is not None:
+        attrs["model"] = "bending-torsion"
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 

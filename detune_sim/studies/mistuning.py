@@ -12,6 +12,17 @@ Per sample: the least damping over the k range (kernel.py, k-method eq. 8 on the
 the resonance crossings), where it occurs and the dominant IBPA of that mode.  The case's table is
 computed once (tasks, on-disk cache) and broadcast to the workers once; a task evaluates a block
 of samples with one stacked eigen-solve.
+
+Bending-torsion rotors (``--perturb``, default ``both``): the torsion frequencies are drawn as
+above, f_alpha = f_alpha,case + sigma z, and each blade's bending frequency moves by the same
+factor, f_h = f_h,case f_alpha / f_alpha,case (a blade that is stiffer is stiffer in both: its
+omega_h/omega_alpha stays the file's; the relative scatter is sigma z / f_alpha,case, = sigma z
+for a tuned blade).  ``--perturb torsion``: the bending frequencies stay the file's.  The same
+seeds and draws as a torsion rotor; x_alpha, the masses and g as the file.  The Parquet table
+then also holds bending_freq_NN, least_bending_share (the critical mode's kinetic-energy fraction
+in bending) and the flags torsion_perturbed / bending_perturbed; summary.json says ``perturbed``.
+The tuned reference keeps the file's x_alpha and g_h, torsion frequencies 1 and every bending
+frequency at the file's mean one.
 """
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,16 +34,19 @@ from ..aero.tables import SWEEP_DISC
 from dataclasses import replace
 
 from ..cases import CALIBRATED
-from ..rotor import RotorStructure
+from ..rotor import BendingTorsionStructure, RotorStructure
 from .cluster import start_study, task_id
 from ..errors import ClusterLost, IOFault
 from .common import DEFAULT_OUT, check_float, check_int, k_grid, k_values, stopped, \
     study_rotor
-from .kernel import least_damping
+from .kernel import kernel_terms, least_damping
 from .store import BlockStore, io_fault, write_text
 from .tables import Tables
 
 SIGMA_MAX = 0.3
+PERTURB = {"both": "torsion and bending frequencies, by the same factor per blade "
+                   "(f_h = f_h,case f_alpha / f_alpha,case)",
+           "torsion": "torsion frequencies only (bending frequencies as the rotor file)"}
 PERCENTILES = (5.0, 50.0, 95.0)
 SAMPLE_COST_S = 7.5e-5       # seconds per sample and k point (stacked 12 x 12 eig; measured 5e-5 in bench)
 TARGET_TASK_S = 0.3          # -> ~0.2 s tasks (bench: 87 samples at 46 k); 2-5 ms per-task overhead
@@ -79,13 +93,18 @@ class MistuningResult:
     cluster: str = ""
     k_solves: int = 0               # aerodynamic k solves computed (not found in the disk cache)
     rotor: str = ""                 # the base rotor's name
+    perturb: str | None = None      # bending-torsion: 'both' or 'torsion' (PERTURB); None: torsion
+    case_mode: str = ""             # the rotor's critical mode (kernel.LeastDamping.label)
 
     @property
     def label(self) -> str:
         return f"case {self.case}" if self.case is not None else self.rotor
 
     def as_json(self):
-        return {"study": "mistuning", "case": self.case, "rotor": self.rotor,
+        extra = {} if self.perturb is None else {
+            "model": "bending-torsion", "perturb": self.perturb, "perturbed": PERTURB[self.perturb],
+            "case_least_mode": self.case_mode}
+        return {"study": "mistuning", "case": self.case, "rotor": self.rotor, **extra,
                 "sigma": list(self.sigma),
                 "samples_per_sigma": int(self.summary[0].n) if self.summary else 0,
                 "case_least_damping": self.case_damping, "case_least_k": self.case_k,
@@ -110,22 +129,50 @@ def sample_frequencies(base, sigma, seeds) -> np.ndarray:
     return base + sigma * z.reshape(len(seeds), base.size)
 
 
-def evaluate_block(table, inertia, g, base, sigma, i_sigma, seed, start, stop) -> dict:
-    """Task: samples start..stop-1 of one sigma, one stacked eigen-solve."""
+def bending_frequencies(bending, base, freq, perturb="both") -> np.ndarray:
+    """(S, N) bending frequency ratios of samples whose torsion frequencies are freq (S, N):
+    the rotor's bending (N,) scaled by freq / base per blade ('both'), or as they are
+    ('torsion')."""
+    bending = np.asarray(bending, dtype=float)
+    if perturb == "torsion":
+        return np.broadcast_to(bending, np.shape(freq)).copy()
+    return bending * (freq / np.asarray(base, dtype=float))
+
+
+def evaluate_block(table, inertia, g, base, sigma, i_sigma, seed, start, stop, bending=None,
+                   perturb="both") -> dict:
+    """Task: samples start..stop-1 of one sigma, one stacked eigen-solve.  Bending-torsion:
+    bending (N,) the rotor's omega_h/omega_0, inertia M_s and g (2N,) (kernel.kernel_terms)."""
     samples = np.arange(start, stop)
     seeds = sample_seeds(seed, i_sigma, samples)
     freq = sample_frequencies(base, sigma, seeds)
-    r = least_damping(table, inertia, freq, g)
-    return {"sample": samples, "seed": seeds, "freq": freq, "least_damping": r.damping,
-            "least_k": r.k, "least_mode": r.mode_ibpa_deg}
+    if bending is None:
+        r = least_damping(table, inertia, freq, g)
+        return {"sample": samples, "seed": seeds, "freq": freq, "least_damping": r.damping,
+                "least_k": r.k, "least_mode": r.mode_ibpa_deg}
+    f_h = bending_frequencies(bending, base, freq, perturb)
+    r = least_damping(table, inertia, np.concatenate([f_h, freq], axis=1), g)
+    return {"sample": samples, "seed": seeds, "freq": freq, "bending_freq": f_h,
+            "least_damping": r.damping, "least_k": r.k, "least_mode": r.mode_ibpa_deg,
+            "least_bending_share": r.bending_share, "perturb": perturb}
 
 
 def block_frame(sigma, block: dict) -> dict:
-    """The Parquet columns of one block, in the table's column order."""
+    """The Parquet columns of one block, in the table's column order (bending-torsion: with
+    bending_freq_NN, least_bending_share and the torsion_/bending_perturbed flags)."""
     cols = {"sigma": np.full(block["sample"].size, float(sigma)), "sample": block["sample"],
             "seed": block["seed"]}
     cols.update({f"freq_{j:02d}": block["freq"][:, j] for j in range(block["freq"].shape[1])})
+    bending = "bending_freq" in block
+    if bending:
+        f_h = block["bending_freq"]
+        cols.update({f"bending_freq_{j:02d}": f_h[:, j] for j in range(f_h.shape[1])})
     cols.update({k: block[k] for k in ("least_damping", "least_k", "least_mode")})
+    if bending:
+        size = block["sample"].size
+        cols["least_bending_share"] = block["least_bending_share"]
+        cols["torsion_perturbed"] = np.full(size, True)
+        cols["bending_perturbed"] = np.full(size, block["perturb"] == "both")
     return cols
 
 
@@ -147,49 +194,83 @@ def _check_sigma(sigma) -> tuple:
     return s
 
 
+def _check_perturb(perturb, rotor):
+    """'both' / 'torsion' for a bending-torsion rotor (None: 'both'); None for a torsion rotor."""
+    if rotor.dofs == 1:
+        if perturb not in (None, "torsion"):
+            raise ValueError(f"--perturb {perturb} needs a bending-torsion rotor (model = "
+                             f"\"bending-torsion\"); a torsion rotor takes only torsion")
+        return None
+    if perturb is None:
+        return "both"
+    if perturb not in PERTURB:
+        raise ValueError(f"--perturb must be one of {', '.join(PERTURB)}, got {perturb!r}")
+    return perturb
+
+
+def tuned_structure(structure):
+    """The reference: the same structure with torsion frequencies 1 (bending-torsion: every
+    bending frequency at the mean of the structure's)."""
+    n = structure.n_blades
+    tuned = RotorStructure(structure.mass_ratio, structure.r_alpha, np.ones(n), structure.damping)
+    if structure.dofs == 1:
+        return tuned
+    return BendingTorsionStructure.from_torsion(
+        tuned, np.full(n, np.mean(structure.bending_freq_ratio)), structure.x_alpha,
+        structure.bending_damping)
+
+
 def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), samples=2000, seed=1,
                     out=None, resume=False, scheduler=None, workers=None, block=None,
                     params=CALIBRATED, disc=SWEEP_DISC, plot=True, runner=None, on_block=None,
-                    cache_dir="default", progress=None, rotor=None) -> MistuningResult:
+                    cache_dir="default", progress=None, rotor=None,
+                    perturb=None) -> MistuningResult:
     """Monte-Carlo mistuning study of `rotor` (a Rotor; default paper case `case` with `params`;
     module docstring); results under `out` (default logs/studies/mistuning-<case<N> or the
     rotor file's name>), persisted block by block; `resume` continues an
     interrupted study.  runner: an existing cluster.Runner (else ``connect(scheduler, workers)``).
-    on_block(done, total): called after each persisted block."""
+    on_block(done, total): called after each persisted block.  perturb: a bending-torsion
+    rotor's 'both' (default) or 'torsion' (module docstring)."""
     rotor, tag, case = study_rotor(rotor, case, params)
     n = rotor.n_blades
     ks = k_values(k)
     sigmas = _check_sigma(sigma)
     samples = check_int("--samples", samples, 1, 10 ** 8)
     seed = check_int("--seed", seed, 0, 2 ** 63 - 1)
+    perturb = _check_perturb(perturb, rotor)
     cascade, structure = rotor.cascade, rotor.structure
     # the reference: the same rotor tuned, uniformly spaced (paper cases: case 1)
     tuned_cascade = replace(cascade, spacing_detuning=0.0)
-    tuned = RotorStructure(structure.mass_ratio, structure.r_alpha, np.ones(n),
-                           structure.damping)
+    tuned = tuned_structure(structure)
     grid = k_grid(cascade, ks, 1.0, n)
     block = auto_block(grid.size) if block is None else check_int("--block", block, 1, 10 ** 6)
     out = Path(out) if out is not None else DEFAULT_OUT / f"mistuning-{tag}"
     config = {"study": "mistuning", "rotor": rotor.as_dict(), "k": ks, "sigma": sigmas,
               "samples": samples, "seed": seed, "block": block, "disc": disc.__dict__}
+    if perturb is not None:                 # (a torsion study's manifest is unchanged)
+        config["perturb"] = perturb
     runner, own, out = start_study(out, config, resume, scheduler, workers, progress, runner)
     store = BlockStore(out / "samples")
     todo = [(i, b) for i in range(len(sigmas)) for b in range(-(-samples // block))]
     done = store.done()
     n_done = sum(t in done for t in todo)
     try:
-        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir)
+        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir,
+                        rotor.dofs)
         table = tables.table(cascade)
-        base = least_damping(table, structure.inertia, structure.freq_ratio[None], structure.damping)
+        inertia, freq, g = kernel_terms(structure)
+        base = least_damping(table, inertia, freq[None], g)
         t_table = tables.table(tuned_cascade)
-        t_res = least_damping(t_table, tuned.inertia, tuned.freq_ratio[None], tuned.damping)
+        t_inertia, t_freq, t_g = kernel_terms(tuned)
+        t_res = least_damping(t_table, t_inertia, t_freq[None], t_g)
         missing = [t for t in todo if t not in done]
         shared = runner.scatter(table) if missing else None
+        bending = () if perturb is None else (structure.bending_freq_ratio, perturb)
         futures, which = [], {}
         for i, b in missing:
             start, stop = b * block, min(samples, (b + 1) * block)
-            f = runner.submit(evaluate_block, shared, structure.inertia, structure.damping,
-                              structure.freq_ratio, sigmas[i], i, seed, start, stop,
+            f = runner.submit(evaluate_block, shared, inertia, g,
+                              structure.freq_ratio, sigmas[i], i, seed, start, stop, *bending,
                               name="mistuning-block")
             futures.append(f)
             which[task_id(f)] = (i, b)
@@ -211,7 +292,7 @@ def study_mistuning(case=1, k="0.9:1.3:0.01", sigma=(0.005, 0.01, 0.02, 0.04), s
     result = MistuningResult(case, sigmas, frame, summary, float(base.damping[0]), float(base.k[0]),
                              float(t_res.damping[0]), grid, out, [out / "samples"],
                              len(missing), len(todo) - len(missing), runner.description, tables.computed,
-                             rotor.name)
+                             rotor.name, perturb, base.label(0))
     result.files.append(_write_summary(result))
     if plot:
         from .plots import mistuning_figure
@@ -257,6 +338,9 @@ def print_summary(result, file=sys.stdout):
     print(f"# {result.label}: least damping d (> 0 unstable) over k = {result.k[0]:g}..{result.k[-1]:g} "
           f"({result.k.size} points); the rotor {result.case_damping:+.3e} at k = {result.case_k:.3f}, "
           f"tuned {result.tuned_damping:+.3e}", file=file)
+    if result.perturb is not None:
+        print(f"# bending-torsion: critical mode {result.case_mode}; perturbed: "
+              f"{PERTURB[result.perturb]}", file=file)
     print(f"{'sigma':>8} {'n':>7} {'P(flutter)':>11} {'95% CI':>17} {'p5':>11} {'median':>11} "
           f"{'p95':>11}", file=file)
     for s in result.summary:

@@ -11,6 +11,10 @@ quantile of d over a fixed set of random mistunings f + sigma z (common random n
 in mistuning.py), i.e. the 5 % quantile of the margin.  ``spacing``: spacing detuning levels
 tried (each its own table); the best over them is reported.
 
+A bending-torsion rotor: the pattern is its torsion detuning; the bending frequencies (x_alpha,
+g_h) stay the file's.  With ``robust``, each random mistuning moves a blade's bending frequency by
+its torsion frequency's factor (mistuning.py's default ``perturb = both``).
+
 Search: scipy.optimize.differential_evolution (vectorized: each generation's population is one
 call, evaluated on the cluster in blocks of stacked eigen-solves, ``updating='deferred'``), then a
 local polish by compass search (the 2n neighbours of the best point evaluated as one batch on the
@@ -31,8 +35,9 @@ from .cluster import check_workers, start_study
 from ..errors import ClusterLost, IOFault
 from .common import DEFAULT_OUT, check_float, check_int, k_grid, k_values, stopped, \
     study_rotor
-from .kernel import least_damping
-from .mistuning import SAMPLE_COST_S, TARGET_TASK_S, sample_frequencies, sample_seeds
+from .kernel import kernel_terms, least_damping
+from .mistuning import SAMPLE_COST_S, TARGET_TASK_S, bending_frequencies, sample_frequencies, \
+    sample_seeds
 from .store import io_fault, open_study, write_text
 from .tables import Tables
 
@@ -61,11 +66,18 @@ def frequencies(pattern, x, n_blades=12) -> np.ndarray:
     return 1.0 + (levels[:, np.arange(n_blades) % 3] if pattern == "abc" else levels)
 
 
-def evaluate_candidates(table, inertia, g, freq, z, robust) -> np.ndarray:
-    """Task: objective of each candidate row of freq (C, N); z (R, N) or None."""
+def evaluate_candidates(table, inertia, g, freq, z, robust, bending=None) -> np.ndarray:
+    """Task: objective of each candidate row of freq (C, N); z (R, N) or None.  Bending-torsion:
+    bending (N,) the rotor's omega_h/omega_0, inertia M_s and g (2N,) (kernel.kernel_terms)."""
     if z is None or robust == 0.0:
+        if bending is not None:
+            freq = np.concatenate([np.broadcast_to(bending, freq.shape), freq], axis=1)
         return least_damping(table, inertia, freq, g).damping
     stacked = (freq[:, None, :] + robust * z[None]).reshape(-1, freq.shape[1])
+    if bending is not None:
+        nominal = np.repeat(freq, z.shape[0], axis=0)
+        f_h = bending_frequencies(bending, 1.0, stacked / nominal)
+        stacked = np.concatenate([f_h, stacked], axis=1)
     d = least_damping(table, inertia, stacked, g).damping.reshape(freq.shape[0], z.shape[0])
     return np.percentile(d, ROBUST_QUANTILE, axis=1)
 
@@ -98,6 +110,7 @@ class OptimiseResult:
     files: list = field(default_factory=list)
     cluster: str = ""
     rotor: str = ""                 # the base rotor's name
+    bending: np.ndarray | None = None   # bending-torsion: the (file's) omega_h/omega_0 per blade
 
     @property
     def label(self) -> str:
@@ -116,7 +129,10 @@ class OptimiseResult:
                           "objective": r.objective, "evaluations": r.evaluations} for r in self.runs],
                 "cluster": self.cluster, "files": [str(p) for p in self.files],
                 "convention": "objective minimised: least damping d (d > 0 unstable)"
-                              + (f", 95 % quantile under mistuning std {self.robust}" if self.robust else "")}
+                              + (f", 95 % quantile under mistuning std {self.robust}" if self.robust else ""),
+                **({} if self.bending is None else {
+                    "model": "bending-torsion", "bending_freq_ratio": self.bending.tolist(),
+                    "detuned": "torsion frequencies (bending frequencies as the rotor file)"})}
 
 
 class Objective:
@@ -131,8 +147,11 @@ class Objective:
 
     def batch(self, candidates) -> np.ndarray:
         freq = frequencies(self.pattern, candidates, self.structure.n_blades)
-        futures = [self.runner.submit(evaluate_candidates, self.table, self.structure.inertia,
-                                      self.structure.damping, freq[i:i + self.block], self.z, self.robust,
+        st = self.structure
+        inertia, _, g = kernel_terms(st)
+        bending = () if st.dofs == 1 else (st.bending_freq_ratio,)
+        futures = [self.runner.submit(evaluate_candidates, self.table, inertia,
+                                      g, freq[i:i + self.block], self.z, self.robust, *bending,
                                       name="optimise-candidates")
                    for i in range(0, freq.shape[0], self.block)]
         out = np.concatenate(self.runner.results(futures))
@@ -221,7 +240,8 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
     try:
         with io_fault(f"making {runs_path}"):
             runs_path.mkdir(exist_ok=True)
-        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir)
+        tables = Tables(runner, n, disc, lambda c: k_grid(c, ks, 1.0, n), 1.0, cache_dir,
+                        rotor.dofs)
         # what the best pattern is compared with: the paper's cases, or the rotor as it is
         paper = ({c: (r.cascade, r.structure) for c in sorted(CASES)
                   for r in [paper_rotor(c, params)]} if case is not None else
@@ -255,11 +275,15 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
         best = min(runs, key=lambda r: r.objective)
         table = tables.table(cascades[runs.index(best)])
         freq = frequencies(pattern, best.x, n)
-        own_d = least_damping(table, structure.inertia, freq, structure.damping)
+        inertia, _, g = kernel_terms(structure)
+        dof_freq = freq if structure.dofs == 1 else \
+            np.concatenate([structure.bending_freq_ratio[None], freq], axis=1)
+        own_d = least_damping(table, inertia, dof_freq, g)
         curves = {}
         for name, (c, st) in paper.items():
             t = tables.table(c)
-            r = least_damping(t, st.inertia, st.freq_ratio[None], st.damping)
+            st_inertia, st_freq, st_g = kernel_terms(st)
+            r = least_damping(t, st_inertia, st_freq[None], st_g)
             curves[name] = (float(r.damping[0]), t.k_paper, r.curve[0])
     except (ClusterLost, IOFault, KeyboardInterrupt) as exc:
         kept = sum((runs_path / f"spacing-{i:02d}.json").exists() for i in range(len(spacings)))
@@ -269,7 +293,8 @@ def study_optimise(case=1, pattern="alternate", max_detuning=0.1, robust=0.0, sp
             runner.close()
     result = OptimiseResult(case, pattern, max_detuning, robust, best.spacing, best.x, freq[0],
                             best.objective, float(own_d.damping[0]), table.k_paper, own_d.curve[0],
-                            curves, runs, out, cluster=runner.description, rotor=rotor.name)
+                            curves, runs, out, cluster=runner.description, rotor=rotor.name,
+                            bending=None if structure.dofs == 1 else structure.bending_freq_ratio)
     hist = out / "convergence.json"
     write_text(hist, json.dumps([{"spacing_detuning": r.spacing, "history": r.history}
                                  for r in runs], indent=1, default=float))

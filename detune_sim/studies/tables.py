@@ -5,6 +5,11 @@ submits tasks only for the k it lacks (chunks of k sized to ~0.5 s), stores what
 that cache as each geometry completes, and hands out ``AeroTable``s (or their futures) to the
 studies.  Workers compute with ``cache_dir=None``: on a remote cluster their disk is not the
 client's.
+
+A bending-torsion rotor's tables (``dofs=2``) are its (2N, 2N) load matrices (RotorAero(dofs=2),
+a cache key of their own); one solve per phase gives the plunge and pitch columns, so a k costs
+what a torsion k costs (measured at 50 cells, 40 periods, 12 blades, cold: uniform 0.0097 s
+torsion / 0.0092 s bending-torsion, alternate spacing 0.029 / 0.026 s): the chunks are sized the same.
 """
 from dataclasses import dataclass, field
 
@@ -19,17 +24,18 @@ TARGET_TASK_S = 0.5
 COST_50_CELLS = {1: 0.022, 2: 1.2}
 
 
-def _solve(cascade, n_blades, disc, ks):
-    """Task: (len(ks), N, N) rotor matrices at full-chord ks (no disk cache on the worker)."""
-    return RotorAero(cascade, n_blades, disc, cache_dir=None).many(ks)
+def _solve(cascade, n_blades, disc, ks, dofs=1):
+    """Task: (len(ks), N, N) rotor matrices at full-chord ks (dofs 2: (len(ks), 2N, 2N)); no
+    disk cache on the worker."""
+    return RotorAero(cascade, n_blades, disc, cache_dir=None, dofs=dofs).many(ks)
 
 
-def _assemble(k, k_paper, chunks, index):
+def _assemble(k, k_paper, chunks, index, dofs=1):
     """Task: the AeroTable of one geometry from cached matrices and computed chunks."""
     parts = {}
     for ks, mats in zip(index, chunks):
         parts.update({kk: a for kk, a in zip(ks, mats)})
-    return AeroTable(k, k_paper, np.array([parts[kk] for kk in k]))
+    return AeroTable(k, k_paper, np.array([parts[kk] for kk in k]), dofs)
 
 
 def chunk_size(cascade, disc) -> int:
@@ -48,10 +54,10 @@ class _Pending:
 
 class Tables:
     """The tables of several geometries; ``grid(cascade)`` gives each one's k grid (paper's k,
-    k_full = k_scale * k_paper)."""
+    k_full = k_scale * k_paper); dofs: 1 torsion, 2 bending-torsion."""
 
-    def __init__(self, runner, n_blades, disc, grid, k_scale=1.0, cache_dir="default"):
-        self.runner, self.n_blades, self.disc = runner, n_blades, disc
+    def __init__(self, runner, n_blades, disc, grid, k_scale=1.0, cache_dir="default", dofs=1):
+        self.runner, self.n_blades, self.disc, self.dofs = runner, n_blades, disc, int(dofs)
         self.grid, self.k_scale, self.cache_dir = grid, float(k_scale), cache_dir
         self._pending = {}
         self.computed = 0          # k solves submitted (not found in the cache)
@@ -60,7 +66,8 @@ class Tables:
         """Submit the missing k of this geometry (idempotent)."""
         if cascade in self._pending:
             return
-        aero = RotorAero(cascade, self.n_blades, self.disc, cache_dir=self.cache_dir)
+        aero = RotorAero(cascade, self.n_blades, self.disc, cache_dir=self.cache_dir,
+                         dofs=self.dofs)
         k_paper = np.asarray(self.grid(cascade), dtype=float)
         k = np.round(self.k_scale * k_paper, 12)
         p = _Pending(aero, k, k_paper)
@@ -70,7 +77,7 @@ class Tables:
             ks = missing[i:i + size]
             p.chunks.append(ks)
             p.futures.append(self.runner.submit(_solve, cascade, self.n_blades, self.disc, ks,
-                                                name="aero-table"))
+                                                self.dofs, name="aero-table"))
         self.computed += len(missing)
         self._pending[cascade] = p
 
@@ -81,7 +88,8 @@ class Tables:
         cached = [float(x) for x in p.k if float(x) in p.aero.cache]
         index = [cached] + [list(ks) for ks in p.chunks]
         mats = [np.array([p.aero.cache[x] for x in cached])] + p.futures
-        return self.runner.submit(_assemble, p.k, p.k_paper, mats, index, name="aero-assemble")
+        return self.runner.submit(_assemble, p.k, p.k_paper, mats, index, self.dofs,
+                                  name="aero-assemble")
 
     def chunk_futures(self, cascade):
         return list(self._pending[cascade].futures)
@@ -92,7 +100,7 @@ class Tables:
         p = self._pending[cascade]
         if p.futures:
             self.store(cascade, self.runner.results(p.futures))
-        return AeroTable(p.k, p.k_paper, p.aero.many(p.k))
+        return AeroTable(p.k, p.k_paper, p.aero.many(p.k), self.dofs)
 
     def store(self, cascade, results):
         """Put computed chunks in the geometry's on-disk cache."""
