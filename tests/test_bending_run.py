@@ -293,18 +293,23 @@ def test_bending_dashboard_and_its_replay_carry_both_motions(cache, tmp_path):
     assert "/rotor/key_bending" in _entities(str(replayed))
 
 
-@pytest.mark.parametrize("study", ["map", "mistuning"])
-def test_studies_refuse_a_bending_rotor_in_one_line(tmp_path, study):
+@pytest.mark.parametrize("study, options, words", [
+    ("map", ["--vary", "x_alpha=0,0.9"], ["--vary x_alpha", "|x_alpha| < r_alpha"]),
+    ("mistuning", ["--perturb", "sideways"], ["--perturb", "both, torsion"])])
+def test_studies_bad_input_on_a_bending_rotor_in_one_line(tmp_path, study, options, words):
+    """The studies take a bending-torsion rotor (issue 21; they refused it before,
+    tests/test_studies_bending.py runs them); its bad options still end in one line, exit 2,
+    nothing written -- as the installed command, a process of its own."""
     pytest.importorskip("dask")
     rotor = tmp_path / "bt.toml"
     rotor.write_text(bending_text())
     out = tmp_path / "study"
     p = subprocess.run([sys.executable, "-m", "detune_sim.cli", "study", study, "--rotor",
-                        str(rotor), "--out", str(out)], capture_output=True, text=True,
+                        str(rotor), "--out", str(out), *options], capture_output=True, text=True,
                        cwd=ROOT, timeout=120)
     assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
     lines = p.stderr.strip().splitlines()
-    assert len(lines) == 1 and "--rotor" in lines[0] and "bending-torsion" in lines[0], lines
+    assert len(lines) == 1 and all(w in lines[0] for w in words), lines
     assert not out.exists()
 
 
