@@ -207,9 +207,6 @@ class RotorNode(Node):
         except (ValueError, OSError) as exc:
             raise ValueError(f"rotor_file: {exc}" if rotor_file else str(exc)) from None
         self.tip_config = rig_config(rotor, probes)
-        if self.tip_config is not None and rotor.dofs != 1:
-            raise ValueError("tip_timing_probes / [tip_timing]: a tip-timing rig reads the "
-                             "torsion alone; not yet with model = \"bending-torsion\"")
         self.scales = SCALES if self.tip_config is None else rig_scales(rotor.scales)
         # the default pace: as many tau per second whatever the scales
         base = replace(base, real_time_factor=base.real_time_factor * self.scales.seconds_per_tau
@@ -224,9 +221,9 @@ class RotorNode(Node):
     def _restart_tip_timing(self) -> None:
         """The tip-timing rotor starts turning now (after a jump of the motion)."""
         if self.tip is not None:
-            state = self.live.blade_state()
-            self.tip.restart(self.sim_time_s, state.angle,
-                             state.rate / self.scales.seconds_per_tau)
+            state, spt = self.live.blade_state(), self.scales.seconds_per_tau
+            plunge = () if state.bending is None else (state.bending, state.bending_rate / spt)
+            self.tip.restart(self.sim_time_s, state.angle, state.rate / spt, *plunge)
 
     def _with_case_defaults(self, parameters):
         names = {p.name for p in parameters}

@@ -36,41 +36,49 @@ def channels() -> list:
 
 
 class NodeTipTiming:
-    """config: the rig; rotor: the node's rotor (its cascade's tip section); k: the operating
-    reduced frequency; scales: the node's (rig) scales.  BadInput at construction if the
-    probes cannot resolve the nodal diameter."""
+    """config: the rig; rotor: the node's rotor (its cascade's tip section; a bending-torsion
+    rotor's plunge is seen too); k: the operating reduced frequency; scales: the node's (rig)
+    scales.  BadInput at construction if the probes cannot resolve the nodal diameter."""
 
     def __init__(self, config, rotor, k: float, scales):
         self.rig = Rig.of(config, k, scales.seconds_per_tau)
         self.rig.layout()
         self.section = TipSection.from_cascade(rotor.cascade, scales.chord_m)
         self.n_blades = rotor.n_blades
+        self.bending = rotor.dofs != 1          # the probes see the plunge too
         self.layout = tip_timing_layout(config.probes_deg, blade_names(self.n_blades))
         self.stream = None
         self.next_revolution = 0
         self.failure = None                 # the last synthesis error (twist beyond its range)
 
-    def restart(self, t_s: float, angle, rate_rad_s) -> None:
-        """The rotor starts turning at t_s (s) with the blades at angle (rad), rate (rad/s);
-        the revolution in progress, if any, is dropped (its index skipped)."""
+    def restart(self, t_s: float, angle, rate_rad_s, plunge=None, plunge_rate=None) -> None:
+        """The rotor starts turning at t_s (s) with the blades at angle (rad), rate (rad/s)
+        [and, bending-torsion, plunge (h/c) and its rate (1/s); None: at rest]; the revolution
+        in progress, if any, is dropped (its index skipped)."""
         if self.stream is not None:
             self.next_revolution = self.stream.synth.next + 1
         synth = Synthesizer(self.section, self.rig.config, self.n_blades,
-                            self.rig.omega_0_rad_s, t_s, self.next_revolution)
+                            self.rig.omega_0_rad_s, t_s, self.next_revolution,
+                            plunge=self.bending)
         self.stream = MotionStream(synth)
-        self.stream.feed([t_s], [angle], [rate_rad_s])
+        rest = [0.0] * self.n_blades
+        extra = () if not self.bending else (
+            [rest if plunge is None else plunge], [rest if plunge_rate is None else plunge_rate])
+        self.stream.feed([t_s], [angle], [rate_rad_s], *extra)
 
     def feed(self, t0_s: float, block) -> list:
         """One published sample's steps (LiveRotor.advance(every_step=True): tau from t0_s,
-        velocity rad/s) -> [(topic, t_ns, CDR bytes)] of the revolutions they complete.  A
-        twist beyond the probes' range (tiptiming.probes.MAX_ALPHA) drops the block; the
-        rotor restarts after it (``failure`` says why)."""
+        velocity rad/s, bending h/c and 1/s) -> [(topic, t_ns, CDR bytes)] of the revolutions
+        they complete.  A twist or plunge beyond the probes' range (tiptiming.probes.MAX_ALPHA,
+        MAX_PLUNGE) drops the block; the rotor restarts after it (``failure`` says why)."""
         time_s = t0_s + block.tau * self.rig.seconds_per_tau
+        plunge = () if not self.bending else (block.bending, block.bending_velocity)
         try:
-            data = self.stream.feed(time_s, block.angle, block.velocity)
+            data = self.stream.feed(time_s, block.angle, block.velocity, *plunge)
         except ValueError as exc:
             self.failure = str(exc)
-            self.restart(float(time_s[-1]), block.angle[-1], block.velocity[-1])
+            self.restart(float(time_s[-1]), block.angle[-1], block.velocity[-1],
+                         *(p[-1] for p in plunge))
             return []
         if data is None:
             return []

@@ -56,10 +56,6 @@ class RunConfig:
     def __post_init__(self):
         if not isinstance(self.rotor, Rotor):
             raise TypeError(f"rotor must be a detune_sim Rotor, got {type(self.rotor).__name__}")
-        if self.rotor.dofs != 1 and self.rotor.tip_timing is not None:
-            raise ValueError("[tip_timing]: a tip-timing rig reads the torsion alone; it is not "
-                             "yet supported with model = \"bending-torsion\" (remove "
-                             "[tip_timing] or use a torsion rotor)")
         if self.excitation not in EXCITATIONS:
             raise ValueError(f"excitation must be one of {', '.join(EXCITATIONS)}, "
                              f"got {self.excitation!r}")

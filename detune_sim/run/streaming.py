@@ -134,7 +134,7 @@ def tip_timing_sink(cfg: RunConfig) -> TipTimingSink | None:
         return None
     return TipTimingSink(cfg.rig, TipSection.from_cascade(cfg.rotor.cascade,
                                                           cfg.scales.chord_m),
-                         cfg.rotor.n_blades, seed=cfg.seed)
+                         cfg.rotor.n_blades, seed=cfg.seed, bending=cfg.rotor.dofs != 1)
 
 
 def run_start(cfg: RunConfig, setup: Setup, n_steps: int,
@@ -150,6 +150,7 @@ def run_start(cfg: RunConfig, setup: Setup, n_steps: int,
                f"{RERUN_SAMPLES_PER_PERIOD} per period of the highest mode) and the last one"}
     params["rrd_decimation"] = rr_step
     if tip is not None:
+        tip.shapes = sim.modes.shapes if sim.dofs != 1 else None
         params["tip_timing"] = tip.rig.describe()
         params["records"]["tip_timing"] = ("MCAP /tip_timing/*: every revolution, stamped at "
                                            "its end")

@@ -49,6 +49,8 @@ from .config import TipTimingConfig
 
 NEWTON_STEPS = 30
 MAX_ALPHA = 0.2          # rad: beyond it the probe can leave the chord; rigid-section formula
+MAX_PLUNGE = 0.1         # chords: moves the point seen along the chord by h tan(xi) (0.17 c at
+                         # xi = 59.5 deg), about what MAX_ALPHA does at station 0.9, x0 0.5
 
 
 def hermite_error_bound(omega_rad_s: float, dt_s: float) -> float:
@@ -134,8 +136,10 @@ class BladeMotion:
 
     @classmethod
     def from_record(cls, record) -> "BladeMotion":
-        """Torsion of a SimulationRecord (angles rad, velocities rad/s)."""
-        return cls(record.time_s, record.angle, record.velocity)
+        """A SimulationRecord's motion: angles rad, velocities rad/s, and a bending-torsion
+        record's plunge h/c and its rate 1/s."""
+        return cls(record.time_s, record.angle, record.velocity,
+                   getattr(record, "bending", None), getattr(record, "bending_velocity", None))
 
     def at(self, t, blade):
         """(alpha, alpha', h, h') at times t (s) of blades ``blade`` (arrays of one shape);
@@ -296,6 +300,9 @@ def _arrivals(motion, section, config, rotor, target, blade):
     if np.max(np.abs(alpha)) > MAX_ALPHA:
         raise BadInput(f"blade twist reaches {np.max(np.abs(alpha)):.3g} rad: beyond "
                        f"{MAX_ALPHA} rad the probe may leave the chord (tip timing)")
+    if motion.plunge is not None and np.max(np.abs(h)) > MAX_PLUNGE:
+        raise BadInput(f"blade plunge reaches {np.max(np.abs(h)):.3g} chords: beyond "
+                       f"{MAX_PLUNGE} chords the probe may leave the chord (tip timing)")
     return t, section.displacement(config.station, alpha, h)[0]
 
 
@@ -310,11 +317,13 @@ class Synthesizer:
     Noise and missing pulses are drawn per revolution from (seed, n), so the data are the same
     however the motion is cut into blocks; the deflections use the pulses' rotor angle (a
     not-a-knot spline through at least five pulses around the block: exact at constant speed and
-    over a constant-acceleration ramp, as over the whole record).
+    over a constant-acceleration ramp, as over the whole record).  plunge: the motions will carry
+    a plunge (bending-torsion), so the margin holds MAX_PLUNGE with MAX_ALPHA.
     """
 
     def __init__(self, section: TipSection, config: TipTimingConfig, n_blades: int,
-                 omega_0_rad_s: float, t_start: float = 0.0, first_revolution: int = 0):
+                 omega_0_rad_s: float, t_start: float = 0.0, first_revolution: int = 0,
+                 plunge: bool = False):
         self.section, self.config, self.n_blades = section, config, int(n_blades)
         self.omega_0_rad_s = float(omega_0_rad_s)
         self.rotor = RotorSpeed.of(config, omega_0_rad_s, t_start)
@@ -323,7 +332,9 @@ class Synthesizer:
         self.next = self.first                      # the next revolution to synthesise
         self.entropy = (config.seed if config.seed is not None
                         else np.random.SeedSequence().entropy)
-        u = max(abs(section.displacement(config.station, a)[0]) for a in (-MAX_ALPHA, MAX_ALPHA))
+        plunges = (-MAX_PLUNGE, 0.0, MAX_PLUNGE) if plunge else (0.0,)
+        u = max(abs(section.displacement(config.station, a, h)[0])
+                for a in (-MAX_ALPHA, MAX_ALPHA) for h in plunges)
         self.margin_rad = max(0.02 * np.pi, 1.5 * u / config.radius_m)
 
     def _angle_at(self, n) -> float:
@@ -398,13 +409,16 @@ class MotionStream:
 
     def __init__(self, synth: Synthesizer):
         self.synth = synth
-        self.motion = None                  # (time s, angle rad, rate rad/s)
+        self.motion = None      # (time s, angle rad, rate rad/s[, plunge chords, rate chords/s])
 
-    def feed(self, time_s, angle, rate) -> "TipTimingData | None":
-        """Samples (n,), (n, N), (n, N) after those fed so far; BadInput from the synthesis
-        (a twist beyond MAX_ALPHA) leaves the stream as it was before this block."""
-        block = (np.asarray(time_s, dtype=float), np.asarray(angle, dtype=float),
-                 np.asarray(rate, dtype=float))
+    def feed(self, time_s, angle, rate, plunge=None, plunge_rate=None) -> "TipTimingData | None":
+        """Samples (n,), (n, N), (n, N) [and plunge (n, N) chords, its rate chords/s: every
+        block or none] after those fed so far; BadInput from the synthesis (a twist beyond
+        MAX_ALPHA, a plunge beyond MAX_PLUNGE) leaves the stream as it was before this block."""
+        block = (time_s, angle, rate) + (() if plunge is None else (plunge, plunge_rate))
+        block = tuple(np.asarray(a, dtype=float) for a in block)
+        if self.motion is not None and len(block) != len(self.motion):
+            raise ValueError("tip timing: every block has a plunge or none does")
         motion = block if self.motion is None else tuple(
             np.concatenate([old, new]) for old, new in zip(self.motion, block))
         time = motion[0]
