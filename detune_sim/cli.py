@@ -846,6 +846,8 @@ def _tip_timing_line(tt: dict) -> str:
         return f"{head}: {state} ({tt['verdict']['reason']})"
     model = tt.get("model_mode")
     mode = "" if model is None else f" = model {model['label']} (d {model['damping_eig']:+.3e})"
+    if model is not None and model.get("tip_bending_share", 0.0) > 0.5:
+        mode += f", its tip deflection {100 * model['tip_bending_share']:.0f} % bending"
     return (f"{head}: {state}: least stable ibpa {least['ibpa_deg']:+.4g} deg at "
             f"{least['frequency']:.5g} omega_0, d = {least['damping']:+.3e} +- "
             f"{least['damping_std']:.1e}{mode}")

@@ -95,6 +95,34 @@ def test_live_rotor_node_to_the_tip_timing_monitor(graph, tmp_path):
     assert "Traceback" not in output(rotor) + output(monitor)
 
 
+def test_live_bending_rotor_node_to_the_tip_timing_monitor(graph, tmp_path):
+    """A bending-torsion rotor file with a rig (case 5 with a bending mode at 0.9 omega_0,
+    tests/test_tiptiming_bending.py's): the node's probes see the plunge too, and the monitor
+    finds the least-stable mode, a bending one (58 % of its tip deflection), d within the
+    acceptance max(10 %, 2e-4) (test_tiptiming_bending: within 1e-5 at 120 revolutions)."""
+    from detune_sim.rotor import Rotor
+    from test_tiptiming_bending import BENDING, RIG
+    path = tmp_path / "bt.toml"
+    path.write_text(Rotor.paper(5).to_toml().replace("[structure]\n", "[structure]\n" + BENDING)
+                    + RIG)
+    procs, domain = graph()
+    rotor = procs.launch("ros_node", f"rotor_file:={path}", "tip_timing_probes:=0,37,95,162",
+                         "pluck_rad:=0.0001", "real_time_factor:=0.05")
+    monitor = procs.launch("ros_node.monitor_node", *MONITOR)
+    procs.probe = probe = Probe(domain)
+    assert wait_until(lambda: probe.got["config"], 3 * STARTUP_S), output(rotor)
+    config = probe.config()
+    assert config["model"]["structure"]["model"] == "bending-torsion"
+    status, values = verdict(probe, 300, output(rotor))
+    assert status.level == ERROR, (status.message, output(monitor))
+    modes = config["model"]["modes_eig"]
+    least = max(modes, key=lambda m: m["damping"])
+    assert least["label"] == "beta=+120/2"
+    check_against_model(values, [m["label"] for m in modes], [m["damping"] for m in modes],
+                        [m["frequency"] for m in modes])
+    assert "Traceback" not in output(rotor) + output(monitor)
+
+
 def test_replayed_run_log_to_the_tip_timing_monitor(graph, tmp_path):
     """`detune-sim run --tip-timing` then `detune-sim replay LOG --ros`: the monitor's verdict
     from the replayed /tip_timing topics is the run's own (btt analyse's)."""

@@ -18,6 +18,7 @@ from mcap.reader import make_reader
 from numpy.testing import assert_allclose
 from scipy.interpolate import CubicHermiteSpline
 
+from detune_sim.cli import _tip_timing_line
 from detune_sim.errors import BadInput
 from detune_sim.rotor import Rotor
 from detune_sim.run import load_parts
@@ -36,6 +37,16 @@ N = 12
 CFG = TipTimingConfig()     # 4 probes at 0, 37, 95, 162 deg, station 0.9, R 0.3 m, 7.3 per rev
 XI = np.radians(SECTION.stagger_deg)
 TIP_SPEED = OMEGA_0 / 7.3 * 0.3                          # Omega R, m/s (328.8)
+# case 5 with a bending mode below the torsion: its least-stable mode is a bending mode
+BENDING = ('model = "bending-torsion"\nx_alpha = 0.1\nbending_frequencies = 0.9\n'
+           'damping_g_bending = 0.001\n')
+RIG = """
+[tip_timing]
+probes_deg = [10, 50, 120, 200]  # replaced by --tip-timing in the run below
+noise_um = 5.0                   # probe noise
+noise_us = 0.01                  # arrival jitter: 3.3 um at 329 m/s tip speed
+seed = 3
+"""
 
 
 def _motion(h0=0.0, a0=0.0, revolutions=12, samples_per_period=40, nu_h=0.9, nu_a=1.07,
@@ -151,17 +162,49 @@ def test_tip_bending_share_of_a_mode_shape():
     assert_allclose(tip_bending_share(SECTION, 0.9, np.r_[0.4 * h, h]), 0.5, rtol=1e-14)
 
 
+def test_the_ros_node_rig_passes_the_plunge():
+    """ros_node.tip_timing.NodeTipTiming (the rotor node's rig, no rclpy needed) on a
+    bending-torsion rotor: its messages are those of a stream fed the same samples with the
+    plunge (bytes), and differ from the twist's alone by the plunge's deflection."""
+    from types import SimpleNamespace
+
+    from ros_node.tip_timing import NodeTipTiming
+
+    from detune_sim.telemetry.mcap_writer import blade_names, tip_timing_messages
+    from detune_sim.telemetry.ros2_schemas import tip_timing_layout
+    from detune_sim.tiptiming.config import rig_scales
+    rotor = Rotor.from_text(Rotor.paper(5).to_toml().replace(
+        "[structure]\n", "[structure]\n" + BENDING), "bt.toml")
+    scales = rig_scales(rotor.scales)
+    motion, _, _, _ = _motion(h0=2e-3, a0=1e-3, revolutions=6)
+    node = NodeTipTiming(CFG, rotor, 1.0, scales)
+    assert node.rig.omega_0_rad_s == pytest.approx(OMEGA_0, rel=1e-12)
+    m = motion
+    node.restart(0.0, m.angle[0], m.rate[0], m.plunge[0], m.plunge_rate[0])
+    block = SimpleNamespace(tau=m.time_s[1:] / scales.seconds_per_tau, angle=m.angle[1:],
+                            velocity=m.rate[1:], bending=m.plunge[1:],
+                            bending_velocity=m.plunge_rate[1:])
+    got = node.feed(0.0, block)
+    assert node.failure is None and len(got) == 3 * 6
+
+    def reference(*plunge):
+        section = TipSection.from_cascade(rotor.cascade, scales.chord_m)
+        stream = MotionStream(Synthesizer(section, CFG, N, OMEGA_0, 0.0, plunge=True))
+        first = [p[:1] for p in plunge]
+        stream.feed(m.time_s[:1], m.angle[:1], m.rate[:1], *first)
+        data = stream.feed(m.time_s[1:], m.angle[1:], m.rate[1:], *[p[1:] for p in plunge])
+        return data, tip_timing_messages(tip_timing_layout(CFG.probes_deg, blade_names(N)),
+                                         data.once_per_rev_s, data.toa_s, data.deflection_um)
+
+    with_plunge, messages = reference(m.plunge, m.plunge_rate)
+    assert got == messages
+    twist_only, _ = reference()
+    seen = with_plunge.deflection_um - twist_only.deflection_um    # ~ -h c / cos xi
+    assert np.abs(seen).max() > 0.9 * 1e6 * 2e-3 * 0.05 / np.cos(XI)
+
+
 # ---------------------------------------------------------------- detune-sim run
 
-BENDING = ('model = "bending-torsion"\nx_alpha = 0.1\nbending_frequencies = 0.9\n'
-           'damping_g_bending = 0.001\n')
-RIG = """
-[tip_timing]
-probes_deg = [10, 50, 120, 200]  # replaced by --tip-timing in the run below
-noise_um = 5.0                   # probe noise
-noise_us = 0.01                  # arrival jitter: 3.3 um at 329 m/s tip speed
-seed = 3
-"""
 REVOLUTIONS = 120                # 120 revolutions of 45.87 tau (per_rev 7.3, k = 1)
 DURATION = 5520
 
@@ -248,3 +291,15 @@ def test_bending_run_identifies_the_least_stable_bending_mode(bending_run):
     assert tt["verdict"]["stable"] is False and out["verdict"]["stable"] is False
     said = [w for w in out["warnings"] if "bending (plunge)" in w]
     assert said and "beta=+120/2" in said[0] and "58 % bending" in said[0]
+    assert _tip_timing_line(tt).endswith("its tip deflection 58 % bending")
+
+
+def test_btt_analyse_of_the_bending_run_log_says_what_the_run_said(bending_run):
+    prefix, out = bending_run
+    done = subprocess.run([sys.executable, "-m", "detune_sim.cli", "btt", "analyse",
+                           str(prefix.with_suffix(".mcap")), "--json"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    said = json.loads(done.stdout)
+    assert said["modes"] == out["tip_timing"]["modes"]
+    assert said["verdict"] == out["tip_timing"]["verdict"]
