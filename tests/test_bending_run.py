@@ -174,12 +174,15 @@ def test_bending_rotor_in_memory_and_saved(cache, tmp_path, monkeypatch):
         np.testing.assert_array_equal(z["bending"], rec.bending)
 
 
-def test_bending_rotor_with_tip_timing_is_refused_before_work(cache, tmp_path):
+def test_bending_rotor_with_a_too_short_tip_timing_run_is_refused_before_work(cache, tmp_path):
+    """A bending rotor takes [tip_timing] (tests/test_tiptiming_bending.py runs one); its
+    checks still come before any work: 20 tau hold no revolution."""
     rotor = tmp_path / "bt.toml"
     rotor.write_text(bending_text() + "\n[tip_timing]\nprobes_deg = [0, 37, 95, 162]\n")
     p = _run([str(rotor), "--duration", "20", "--out", str(tmp_path / "x")], cache)
     assert p.returncode == 2 and "Traceback" not in p.stderr
-    assert len(p.stderr.strip().splitlines()) == 1 and "[tip_timing]" in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1
+    assert "--duration 20 tau holds 0 revolution(s) of tip timing" in p.stderr
     assert not list(tmp_path.glob("x*"))
 
 
