@@ -50,7 +50,8 @@ from .config import TipTimingConfig
 NEWTON_STEPS = 30
 MAX_ALPHA = 0.2          # rad: beyond it the probe can leave the chord; rigid-section formula
 MAX_PLUNGE = 0.1         # chords: moves the point seen along the chord by h tan(xi) (0.17 c at
-                         # xi = 59.5 deg), about what MAX_ALPHA does at station 0.9, x0 0.5
+                         # xi = 59.5 deg; a twist of MAX_ALPHA moves it by 0.1-0.22 c at
+                         # station 0.9, x0 0.5)
 
 
 def hermite_error_bound(omega_rad_s: float, dt_s: float) -> float:
