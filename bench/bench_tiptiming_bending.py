@@ -13,8 +13,14 @@ Synthesised with 4 probes (0, 37, 95, 162 deg), 5 um + 10 ns, per seed, and anal
 probes alone on the first R revolutions.
 
     .venv/bin/python -m bench.bench_tiptiming_bending [--seeds 8]
+
+Writes bench/results/tiptiming_bending.json (docs/tiptiming.md renders it: `python -m
+bench.readme`).
 """
 import argparse
+import json
+import os
+from pathlib import Path
 import time
 
 import detune_sim  # noqa: F401  (before numpy: one BLAS thread)
@@ -34,6 +40,8 @@ K_REF = 1.0
 ROTORS = {"bending": dict(x_alpha=0.1, omega_h=0.9, pluck=1e-4),
           "torsion": dict(x_alpha=0.1, omega_h=0.7, pluck=1e-3)}
 LENGTHS = (60, 80, 120)
+RESULTS = Path(__file__).resolve().parent / "results" / "tiptiming_bending.json"
+COMMAND = ".venv/bin/python -m bench.bench_tiptiming_bending"
 
 
 def bending_rotor(x_alpha: float, omega_h: float, case: int = 5) -> Rotor:
@@ -66,6 +74,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=8)
     args = ap.parse_args(argv)
+    out, t0 = {}, time.perf_counter()
     for name, spec in ROTORS.items():
         start = time.perf_counter()
         motion, eig, period, shapes, section = simulate(spec, max(LENGTHS))
@@ -77,6 +86,14 @@ def main(argv=None):
         print(f"{name}: model least-stable {labels[least]} d = {damping[least]:+.4e}, nu = "
               f"{frequency[least]:.5f}; next d = {np.sort(damping)[-2]:+.4e}; tip deflection "
               f"{100 * share:.0f} % bending")
+        m_dof = bending_rotor(spec["x_alpha"], spec["omega_h"]).structure.dof_mass
+        energy = m_dof * np.abs(shapes[:, least]) ** 2          # kinetic energy per dof
+        bending_energy = float(energy[:m_dof.size // 2].sum() / energy.sum())
+        row = {**spec, "model": {"label": labels[least], "participation": bending_energy,
+                                 "damping": float(damping[least]),
+                                 "frequency": float(frequency[least]),
+                                 "next_damping": float(np.sort(damping)[-2])},
+               "tip_bending_share": float(share), "lengths": []}
         for r in LENGTHS:
             errors, stds, right = [], [], 0
             for seed in range(args.seeds):
@@ -97,7 +114,19 @@ def main(argv=None):
             print(f"  R = {r:3d}: least-stable right {right}/{args.seeds}; |d - d_model| max "
                   f"{e.max():.2e}, rms {np.sqrt(np.mean(e ** 2)):.2e}; reported std median "
                   f"{np.median(stds) if stds else np.nan:.2e}")
+            row["lengths"].append({
+                "revolutions": r, "seeds": args.seeds, "right": right,
+                "max_abs_error": None if not errors else float(e.max()),
+                "rms_error": None if not errors else float(np.sqrt(np.mean(e ** 2))),
+                "median_std": None if not stds else float(np.median(stds))})
         print(f"  ({time.perf_counter() - start:.0f} s)")
+        out[name] = row
+    RESULTS.parent.mkdir(exist_ok=True)
+    command = COMMAND + ("" if args.seeds == 8 else f" --seeds {args.seeds}")
+    RESULTS.write_text(json.dumps({"command": command, "k_ref": K_REF, "rotors": out,
+                                   "seconds": time.perf_counter() - t0, "cpus": os.cpu_count()},
+                                  indent=1))
+    print(f"written {RESULTS}")
 
 
 if __name__ == "__main__":
