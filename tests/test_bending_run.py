@@ -375,3 +375,25 @@ def test_bending_foxglove_layout_is_a_valid_export_of_the_bending_joints():
     assert paths("Plot!bladeangles") == [f"/blade_states.position[{12 + j}]" for j in range(12)]
     assert paths("Plot!bladebending") == [f"/blade_states.position[{j}]" for j in range(12)]
     assert len(paths("Plot!modaldamping")) == 2 * 24 + 1
+
+
+@pytest.mark.parametrize("excitation", ["wave", "random"])
+def test_wave_and_random_excitations_start_both_motions(excitation):
+    """A bending-torsion rotor's wave and random initial states move the bending too (they had
+    left it at rest); the torsion part is the torsion-only rotor's state, value for value."""
+    from detune_sim.run import RunConfig
+    bt = Rotor.from_text(bending_text())
+    kw = dict(excitation=excitation, amplitude=0.01, ibpa_deg=30.0, seed=5, cache=None, k=1.0)
+    both = RunConfig(bt, **kw).excite().initial
+    alone = RunConfig(bt.replace(structure=bt.structure.torsion), **kw).excite().initial
+    np.testing.assert_array_equal(both.angle, alone.angle)
+    np.testing.assert_array_equal(both.rate, alone.rate)
+    assert alone.bending is None
+    n = bt.n_blades
+    if excitation == "wave":      # h_n / c = 0.01 cos(n 30 deg), rate -0.01 k sin(n 30 deg)
+        phase = np.deg2rad(30.0) * np.arange(n)
+        np.testing.assert_allclose(both.bending, 0.01 * np.cos(phase), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(both.bending_rate, -0.01 * np.sin(phase), rtol=0, atol=1e-15)
+    else:                         # independent of the angles, with the amplitude's scatter
+        assert np.all(both.bending != both.angle)
+        assert 0.002 < np.std(both.bending) < 0.03 and 0.002 < np.std(both.bending_rate) < 0.03

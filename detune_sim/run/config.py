@@ -110,13 +110,15 @@ class RunConfig:
 
     def excite(self) -> Excitation:
         n, k_ref = self.rotor.n_blades, self.k_ref
-        if self.excitation == "pluck":         # bending and torsion: both motions, h/c = rad
+        both = self.rotor.dofs == 2             # bending and torsion: both motions, h/c = rad
+        if self.excitation == "pluck":
             return Excitation(initial=pluck(n, self.blade, self.amplitude,
-                                            None if self.rotor.dofs == 1 else self.amplitude))
+                                            self.amplitude if both else None))
         if self.excitation == "wave":
-            return Excitation(initial=travelling_wave(n, self.ibpa_deg, self.amplitude, k_ref))
+            return Excitation(initial=travelling_wave(n, self.ibpa_deg, self.amplitude, k_ref,
+                                                      both))
         if self.excitation == "random":
-            return Excitation(initial=random_state(n, self.amplitude, self.seed, k_ref))
+            return Excitation(initial=random_state(n, self.amplitude, self.seed, k_ref, both))
         if self.excitation == "kick":
             return Excitation(kicks=(Kick(0.0, self.blade, self.amplitude),))
         if self.excitation == "noise":

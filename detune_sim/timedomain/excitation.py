@@ -71,20 +71,30 @@ def pluck(n_blades: int, blade: int, amplitude: float, bending: float | None = N
     return BladeState(angle, np.zeros(n_blades), h)
 
 
-def travelling_wave(n_blades: int, sigma_deg: float, amplitude: float, k_ref: float) -> BladeState:
-    """alpha_n = amplitude cos(k_ref tau + n sigma) at tau = 0 (angles and rates)."""
+def travelling_wave(n_blades: int, sigma_deg: float, amplitude: float, k_ref: float,
+                    bending: bool = False) -> BladeState:
+    """alpha_n = amplitude cos(k_ref tau + n sigma) at tau = 0 (angles and rates); bending (a
+    bending-torsion rotor): h_n/c the same wave (h/c = rad, as pluck)."""
     phase = np.deg2rad(finite("sigma_deg", sigma_deg)) * np.arange(n_blades)
     a = finite("amplitude", amplitude)
-    return BladeState(a * np.cos(phase), -a * positive("k_ref", k_ref) * np.sin(phase))
+    angle, rate = a * np.cos(phase), -a * positive("k_ref", k_ref) * np.sin(phase)
+    return BladeState(angle, rate, angle.copy(), rate.copy()) if bending else \
+        BladeState(angle, rate)
 
 
 def random_state(n_blades: int, amplitude: float, seed: int | None = None,
-                 k_ref: float = 1.0) -> BladeState:
-    """Independent normal angles (std amplitude, rad) and rates (std amplitude k_ref), seeded."""
+                 k_ref: float = 1.0, bending: bool = False) -> BladeState:
+    """Independent normal angles (std amplitude, rad) and rates (std amplitude k_ref), seeded;
+    bending: then h/c and its rate drawn the same way (the angles and rates are those of the
+    torsion-only draw with the same seed)."""
     rng = np.random.default_rng(seed)
     a = finite("amplitude", amplitude)
-    return BladeState(a * rng.standard_normal(n_blades),
-                      a * positive("k_ref", k_ref) * rng.standard_normal(n_blades))
+    w = positive("k_ref", k_ref)
+    angle, rate = a * rng.standard_normal(n_blades), a * w * rng.standard_normal(n_blades)
+    if not bending:
+        return BladeState(angle, rate)
+    return BladeState(angle, rate, a * rng.standard_normal(n_blades),
+                      a * w * rng.standard_normal(n_blades))
 
 
 @dataclass(frozen=True)
