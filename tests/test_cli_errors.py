@@ -3,7 +3,6 @@ traceback, checked before any work, no existing file changed.  Plus --help / --v
 console script."""
 import os
 import signal
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dask_cluster import free_port
 from detune_sim import __version__
 from detune_sim.telemetry.mcap_writer import TelemetryWriter
 
@@ -26,12 +26,6 @@ def place(tmp_path_factory):
     (d / "log.replay.rrd").write_bytes(b"keep me")
     (d / "old.mcap").write_bytes(b"old run")
     return d
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _snapshot(d):
@@ -66,7 +60,7 @@ CASES = [
 
 @pytest.mark.parametrize("argv,option", CASES, ids=[" ".join(c[0]) for c in CASES])
 def test_bad_output_location(place, argv, option, tmp_path):
-    argv = [a.format(d=place, port=_free_port()) for a in argv]
+    argv = [a.format(d=place, port=free_port()) for a in argv]
     if argv[0] == "run" and "--out" not in argv:
         argv += ["--out", str(tmp_path / "r")]
     before = _snapshot(place)

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dask_cluster import free_port, stop
 from detune_sim import errors
 from detune_sim.aero.tables import read_npz
 
@@ -53,23 +54,6 @@ def _popen(*argv, env=None):
 def _error_lines(stderr):
     """stderr without the studies' '# ...' information lines."""
     return [line for line in stderr.splitlines() if not line.startswith("# ")]
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _stop(proc, timeout=15):
-    """Stop a process we started, by its pid: SIGTERM, then SIGKILL."""
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(10)
 
 
 # ================================================================== 2. corrupt cache files
@@ -235,7 +219,7 @@ class Cluster:
     """`dask scheduler` (with its dashboard port) and `dask worker --no-nanny` processes."""
 
     def __init__(self, logs: Path, workers=1, dashboard=True):
-        self.port, self.dash = _free_port(), _free_port()
+        self.port, self.dash = free_port(), free_port()
         self.address = f"tcp://127.0.0.1:{self.port}"
         self.logs, self.procs, self.workers = logs, [], []
         args = ["--dashboard-address", f"127.0.0.1:{self.dash}"] if dashboard else ["--no-dashboard"]
@@ -281,7 +265,7 @@ class Cluster:
 
     def stop(self):
         for p in reversed(self.procs):
-            _stop(p)
+            stop(p)
 
 
 @pytest.fixture
@@ -351,7 +335,7 @@ def not_schedulers(cluster, tmp_path):
     """Addresses with something else than a Dask scheduler behind them."""
     c = cluster()
     (tmp_path / "www").mkdir()
-    web = subprocess.Popen([PY, "-m", "http.server", str(_free_port()), "--bind", "127.0.0.1",
+    web = subprocess.Popen([PY, "-m", "http.server", str(free_port()), "--bind", "127.0.0.1",
                             "--directory", str(tmp_path / "www")], stdout=subprocess.PIPE,
                            stderr=subprocess.STDOUT, text=True)
     silent, hole = _Silent(), _Blackhole()
@@ -365,7 +349,7 @@ def not_schedulers(cluster, tmp_path):
                             "not a Dask scheduler"),
             "silent": (f"tcp://127.0.0.1:{silent.port}", "accepts connections but says nothing",
                        "not a Dask scheduler"),
-            "closed port": (f"tcp://127.0.0.1:{_free_port()}", "cannot reach the Dask scheduler",
+            "closed port": (f"tcp://127.0.0.1:{free_port()}", "cannot reach the Dask scheduler",
                             "connection refused: nothing listens there"),
             "worker": (c.worker_address(), "is a Dask worker, not a scheduler",
                        f"its scheduler is {c.address}"),
@@ -377,7 +361,7 @@ def not_schedulers(cluster, tmp_path):
     finally:
         hole.close()
         silent.close()
-        _stop(web)
+        stop(web)
 
 
 NOT_SCHEDULERS = ["dashboard", "http.server", "silent", "closed port", "no answer", "worker",
@@ -473,7 +457,7 @@ def test_scheduler_killed_mid_mistuning_then_resume(cluster, tmp_path):
         _, err = proc.communicate(timeout=60)
         to_exit = time.monotonic() - t
     finally:
-        _stop(proc)
+        stop(proc)
     assert proc.returncode == errors.EXIT_CLUSTER_LOST == 6, err
     lines = _error_lines(err)
     assert len(lines) == 1 and "Traceback" not in err and "distributed" not in err, err
@@ -518,7 +502,7 @@ def test_scheduler_killed_mid_map_then_resume(cluster, tmp_path):
         c.scheduler.send_signal(signal.SIGKILL)
         _, err = proc.communicate(timeout=60)
     finally:
-        _stop(proc)
+        stop(proc)
     assert proc.returncode == 6, err
     lines = _error_lines(err)
     kept = _map_done(out)
@@ -549,7 +533,7 @@ def test_scheduler_killed_mid_optimise(cluster, tmp_path):
         c.scheduler.send_signal(signal.SIGKILL)
         _, err = proc.communicate(timeout=60)
     finally:
-        _stop(proc)
+        stop(proc)
     assert first.startswith(f"# Dask scheduler {c.address}")
     assert proc.returncode == 6, err
     assert _error_lines(err) == [
@@ -572,7 +556,7 @@ def _kill_first_worker_mid_study(c, out, blocks, timeout):
         c.workers[0].send_signal(signal.SIGKILL)
         _, err = proc.communicate(timeout=timeout)
     finally:
-        _stop(proc)
+        stop(proc)
     return proc, err
 
 
@@ -622,7 +606,7 @@ def test_no_worker_yet_says_so_and_waits(cluster, tmp_path):
         c.add_worker(wait=False)
         _, err = proc.communicate(timeout=300)
     finally:
-        _stop(proc)
+        stop(proc)
     assert line.startswith(f"# no Dask worker is connected to the scheduler at {c.address}: "
                            "waiting"), line
     assert proc.returncode == 0 and not _error_lines(err), err
@@ -643,7 +627,7 @@ def test_sigterm_stops_a_study_like_ctrl_c(tmp_path):
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
     finally:
-        _stop(proc)
+        stop(proc)
     assert proc.returncode == 128 + signal.SIGTERM == 143, err
     lines = _error_lines(err)
     kept = len(_parts(out))

@@ -8,7 +8,6 @@ Real components: a LocalCluster of 2 worker processes and a separately started `
 """
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -20,6 +19,7 @@ import pytest
 
 pytest.importorskip("distributed")
 
+from dask_cluster import external_cluster, free_port, stop  # noqa: E402
 from detune_sim import cli  # noqa: E402
 from detune_sim.aero.cascade import Discretisation  # noqa: E402
 from detune_sim.aero.tables import RotorAero  # noqa: E402
@@ -52,22 +52,6 @@ def _reference(case, structure=None, k=K):
 
 # ------------------------------------------------------------------ clusters
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _stop(proc):
-    if proc.poll() is None:
-        proc.terminate()                 # by its pid
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-
-
 @pytest.fixture(scope="module")
 def sync():
     return connect("synchronous", quiet=True)
@@ -88,34 +72,8 @@ def _dask_cmd(*args):
 @pytest.fixture(scope="module")
 def external(tmp_path_factory):
     """`dask scheduler` + `dask worker` started like a cluster user does, on ports of their own."""
-    from distributed import Client
-
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    logs = tmp_path_factory.mktemp("dask")
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    bindir = Path(sys.executable).parent
-    procs = [subprocess.Popen([str(bindir / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                               "--no-dashboard"], stdout=open(logs / "s.log", "w"),
-                              stderr=subprocess.STDOUT, env=env)]
-    procs.append(subprocess.Popen([str(bindir / "dask"), "worker", address, "--host", "127.0.0.1",
-                                   "--nthreads", "1", "--nworkers", "1", "--no-dashboard"],
-                                  stdout=open(logs / "w.log", "w"), stderr=subprocess.STDOUT, env=env))
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with Client(address, timeout="2s", set_as_default=False) as c:
-                    c.wait_for_workers(1, timeout=60)
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.3)
-        yield {"address": address, "procs": procs, "env": env, "bindir": bindir, "logs": logs}
-    finally:
-        for p in reversed(procs):
-            _stop(p)
+    with external_cluster(tmp_path_factory.mktemp("dask")) as cluster:
+        yield cluster
 
 
 def _external_runner(external):
@@ -311,7 +269,7 @@ def test_interrupted_client_resumes_with_identical_results(sync, tmp_path):
         proc.send_signal(signal.SIGINT)                  # Ctrl-C to the client
         _, err = proc.communicate(timeout=60)
     finally:
-        _stop(proc)
+        stop(proc)
     assert proc.returncode == 130, err
     parts = len(list((out / "samples").glob("part-*.parquet")))
     assert 1 <= parts < 120                              # some, not all, of the 120 blocks
@@ -414,7 +372,7 @@ def test_existing_output_and_unreachable_scheduler(tmp_path, capsys):
     assert cli.main(base) == 2 and "--resume" in capsys.readouterr().err
     assert cli.main(base + ["--samples", "6", "--resume"]) == 2       # other options than the run's
     assert "--resume" in capsys.readouterr().err
-    port = _free_port()
+    port = free_port()
     assert cli.main(["study", "map", "--scheduler", f"tcp://127.0.0.1:{port}",
                      "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err

@@ -8,10 +8,6 @@ Coarse aerodynamics (20 cells, 20 periods), 6 blades, short k ranges: every comp
 *same* tables, so the discretisation error does not enter.
 """
 import json
-import os
-import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -21,6 +17,7 @@ import pytest
 
 pytest.importorskip("distributed")
 
+from dask_cluster import external_cluster  # noqa: E402
 from detune_sim import cli  # noqa: E402
 from detune_sim.aero.cascade import Discretisation  # noqa: E402
 from detune_sim.aero.tables import RotorAero  # noqa: E402
@@ -80,54 +77,11 @@ def _reference(structure, table):
 
 # ------------------------------------------------------------------ clusters (as test_studies.py)
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _stop(proc):
-    if proc.poll() is None:
-        proc.terminate()                 # by its pid
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-
-
 @pytest.fixture(scope="module")
 def external(tmp_path_factory):
     """`dask scheduler` + `dask worker`, started like a cluster user does, on a port of its own."""
-    from distributed import Client
-
-    port = _free_port()
-    address = f"tcp://127.0.0.1:{port}"
-    logs = tmp_path_factory.mktemp("dask")
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
-    bindir = Path(sys.executable).parent
-    procs = [subprocess.Popen([str(bindir / "dask"), "scheduler", "--host", "127.0.0.1", "--port",
-                               str(port), "--no-dashboard"], stdout=open(logs / "s.log", "w"),
-                              stderr=subprocess.STDOUT, env=env)]
-    procs.append(subprocess.Popen([str(bindir / "dask"), "worker", address, "--host", "127.0.0.1",
-                                   "--nthreads", "1", "--nworkers", "1", "--no-dashboard"],
-                                  stdout=open(logs / "w.log", "w"), stderr=subprocess.STDOUT,
-                                  env=env))
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                with Client(address, timeout="2s", set_as_default=False) as c:
-                    c.wait_for_workers(1, timeout=60)
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.3)
-        yield address
-    finally:
-        for p in reversed(procs):
-            _stop(p)
+    with external_cluster(tmp_path_factory.mktemp("dask")) as cluster:
+        yield cluster["address"]
 
 
 @pytest.fixture(scope="module")
