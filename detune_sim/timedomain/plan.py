@@ -89,11 +89,11 @@ def plan_model(aero, structure, k_ref: float, band=None, tol: float | None = Non
             k = np.unique(np.round(np.concatenate([k, near[(near > k[0]) & (near < k[-1])]]), 12))
             a = _sample(aero, k, workers, structure.n_dofs)
             cluster = ~np.isin(k, lattice)
-    skip = {}
-    for _ in range(MAX_REFITS + 1):
+    skip, fit, bad, memo = {}, None, None, {}
+    for _ in range(MAX_REFITS + 1):         # a refit fits and solves again only the bad groups
         fit = fit_rotor(k, a, period, crossings, tol, cluster=cluster, skip=skip, dofs=dofs,
-                        weights=fit_weights(structure, period))
-        model = build_state_space(structure, fit, k_ref)
+                        weights=fit_weights(structure, period), previous=fit, only=bad)
+        model = build_state_space(structure, fit, k_ref, memo)
         bad = unstable_groups(model)
         if not bad:
             break

@@ -204,7 +204,8 @@ def sample_points(band) -> np.ndarray:
 
 
 def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
-              orders=ORDERS, cluster=None, skip=None, dofs: int = 1, weights=None) -> RotorFit:
+              orders=ORDERS, cluster=None, skip=None, dofs: int = 1, weights=None,
+              previous: "RotorFit | None" = None, only=None) -> RotorFit:
     """Fit samples a[i] = A(k[i]) (n_k, N, N), k > 0 increasing, repeating every `period` blades.
 
     crossings: (k, beta_deg) or (k, beta_deg, lean) where a group phase sits on an acoustic
@@ -220,6 +221,8 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
     (another group's cluster once gave a group without crossings an unstable coupled pole).
     dofs: 2 for (n_k, 2N, 2N) bending-torsion load matrices (groups 2P x 2P); weights: (2P,)
     relative uncoupled masses of a group's slots: the fit is of W^-1/2 G W^-1/2 (default 1).
+    previous, only: a refit (plan.plan_model) fits only the groups in `only` and takes the others
+    from `previous`, the fit of the same samples (what fitting them again would give).
     """
     k = np.asarray(k, dtype=float)
     a = np.asarray(a, dtype=complex)
@@ -247,6 +250,9 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
     s = 1j * kk
     groups = []
     for q in range(m // 2 + 1):
+        if previous is not None and only is not None and q not in only:
+            groups.append(previous.groups[q])
+            continue
         mirror = (m - q) % m
         h = np.concatenate([g[:, q], np.conj(g[::-1, mirror])])
         beta = 360.0 * q / m

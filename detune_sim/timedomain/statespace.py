@@ -235,7 +235,7 @@ def _seeded(parts, seeds):
     return values[pick], shapes[:, pick]
 
 
-def structural_roots(structure: Structure, fit: RotorFit, k_ref: float):
+def structural_roots(structure: Structure, fit: RotorFit, k_ref: float, memo: dict | None = None):
     """Roots s (1/tau) of the model's own characteristic matrix
     Z(s) = I (s^2 + 2 g kappa s + kappa^2) - (8/pi) A_fit(s), one per p-k root of the same
     fitted aerodynamics on the real axis: from it, Newton on the eigenvalue mu(s) of Z(s) that
@@ -246,17 +246,23 @@ def structural_roots(structure: Structure, fit: RotorFit, k_ref: float):
     Where p-k does not converge, the roots with A at k_ref start Newton.  When the structure
     repeats with the fit's period, Z is block diagonal in the cell phases and each group's
     (P x P, 2P x 2P for bending and torsion) block is solved on its own: the same roots, at a
-    cost linear in the blade count.  None if a Newton iteration does not converge."""
-    if structure.repeats(fit.period):
-        slots = group_slots(structure.n_blades, fit.period, structure.dofs)
-        parts = [(slots, (lambda x, q=q: fit.group(q, x))) for q in range(fit.n_cells)]
-    else:
-        parts = [(np.arange(structure.n_dofs), fit)]
+    cost linear in the blade count.  None if a Newton iteration does not converge.
+    memo: {cell phase q: (its group's GroupFit, roots)} kept across calls on one structure and
+    k_ref (plan.plan_model's refits): a group whose fit is the same object is not solved again."""
+    if not structure.repeats(fit.period):
+        return _block_roots(structure, np.arange(structure.n_dofs), fit, k_ref)
+    slots = group_slots(structure.n_blades, fit.period, structure.dofs)
+    m, memo = fit.n_cells, {} if memo is None else memo
     roots = []
-    for dofs, aero in parts:
-        found = _block_roots(structure, dofs, aero, k_ref)
-        if found is None:
-            return None
+    for q in range(m):
+        group = fit.groups[q if q <= m // 2 else m - q]      # its representative (rfa.group)
+        if q in memo and memo[q][0] is group:
+            found = memo[q][1]
+        else:
+            found = _block_roots(structure, slots, lambda x, q=q: fit.group(q, x), k_ref)
+            if found is None:
+                return None
+            memo[q] = (group, found)
         roots.append(found)
     return np.concatenate(roots)
 
@@ -356,9 +362,10 @@ def cell_basis(n_blades: int, period: int, dofs: int = 1):
     return np.array(cols).T, np.array(group)
 
 
-def build_state_space(structure: Structure, fit: RotorFit, k_ref: float) -> StateSpaceModel:
+def build_state_space(structure: Structure, fit: RotorFit, k_ref: float,
+                      memo: dict | None = None) -> StateSpaceModel:
     """Assemble the real model for a structure, a RotorFit with the same blade count (and
-    degrees of freedom per blade), k_ref > 0."""
+    degrees of freedom per blade), k_ref > 0; memo: structural_roots' (refits of one plan)."""
     if fit.n_blades != structure.n_blades:
         raise ValueError(f"aerodynamic fit has {fit.n_blades} blades, structure has "
                          f"{structure.n_blades}")
@@ -429,4 +436,4 @@ def build_state_space(structure: Structure, fit: RotorFit, k_ref: float) -> Stat
     basis, group_of = (cell_basis(nb, period, dofs) if structure.repeats(period)
                        else (None, None))
     return StateSpaceModel(a, b, c, d, nb, k_ref, period, basis, tuple(groups), group_of,
-                           structural_roots(structure, fit, k_ref), dofs)
+                           structural_roots(structure, fit, k_ref, memo), dofs)
