@@ -6,11 +6,17 @@ sit outside the data; tests/test_plots.py checks that no two texts overlap.
 """
 import math
 from pathlib import Path
+import textwrap
 
 import numpy as np
 
 UNSTABLE_SHADE = dict(color="tab:red", alpha=0.07, lw=0, zorder=0)
 SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+
+
+def _title(ax, text: str, size: float) -> None:
+    """A title wrapped to the axes' width (a rotor's long name otherwise runs off the figure)."""
+    ax.set_title("\n".join(textwrap.wrap(text, 95)), fontsize=size)
 
 
 def _plt():
@@ -71,8 +77,8 @@ def mistuning_figure(result, path) -> Path:
                    label=f"the same rotor tuned: d = {result.tuned_damping:+.2e}")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_ylabel(f"least damping d{unit} over k")
-    ax.set_title(f"Random mistuning of {result.label}: {result.summary[0].n} samples per sigma, "
-                 f"k = {result.k[0]:g}..{result.k[-1]:g}", fontsize=10)
+    _title(ax, f"Random mistuning of {result.label}: {result.summary[0].n} samples per sigma, "
+           f"k = {result.k[0]:g}..{result.k[-1]:g}", 10)
     ax.grid(alpha=0.3)
     shade_unstable(ax)
     fig.legend(*ax.get_legend_handles_labels(), fontsize=8, loc="outside lower center", ncol=2,
@@ -153,8 +159,7 @@ def map_figure(result, path) -> Path:
         ax.set_xlabel(_label(nx))
         ax.set_ylabel(_label(ny))
         ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), frameon=False)
-    ax.set_title(f"Stability map of {result.label} (k-method, least damping over the k range)",
-                 fontsize=10)
+    _title(ax, f"Stability map of {result.label} (k-method, least damping over the k range)", 10)
     path = Path(path)
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -187,8 +192,8 @@ def optimise_figure(result, path) -> Path:
     shade_unstable(ax)
     ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.11), frameon=False, ncol=2)
     extra = f", robust to sigma = {result.robust:g}" if result.robust else ""
-    ax.set_title(f"Optimised detuning for {result.label}: {result.pattern}, spread <= "
-                 f"{result.max_detuning:g}, spacing detuning {result.spacing:g}{extra}", fontsize=9.5)
+    _title(ax, f"Optimised detuning for {result.label}: {result.pattern}, spread <= "
+           f"{result.max_detuning:g}, spacing detuning {result.spacing:g}{extra}", 9.5)
     j = np.arange(result.freq.size)
     axf.bar(j, result.freq - 1.0, color=np.where(j % 2, "tab:blue", "tab:cyan"))
     axf.axhline(0.0, color="k", lw=0.8)
