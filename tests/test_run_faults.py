@@ -113,6 +113,31 @@ def test_disk_full_mid_run(small_disk, cache):
         assert make_reader(f).get_summary().statistics.message_count >= parts["tau"].size
 
 
+def test_rerun_writer_stopped_by_a_full_disk_says_no_space(small_disk):
+    """Rerun's file writer says only that its thread stopped; the run's error names the full
+    disk whichever writer (MCAP or Rerun) meets it first."""
+    from detune_sim.run.sinks import Block, RerunSink, RunStart
+    sink = RerunSink(small_disk / "r.rrd", overwrite=True)
+    sink.start(RunStart(params={"case": 1}, n_blades=4, moment_unit="1", span_s=1.0,
+                        eig=(["m0"], [-0.01], [1.0]), rrd_step=1))
+    sink.flush()
+    with open(small_disk / "filler", "wb") as f:
+        os.posix_fallocate(f.fileno(), 0, shutil.disk_usage(small_disk).free)
+    t = np.arange(20000) * 1e-3
+    rng = np.random.default_rng(0)
+    try:
+        with pytest.raises(OSError) as err:
+            for k in range(50):
+                sink.states(Block(tau=t, time_s=t + k, angle=rng.random((t.size, 4)),
+                                  velocity=rng.random((t.size, 4)),
+                                  moment=rng.random((t.size, 4))))
+                sink.flush()
+    finally:
+        sink.close()
+    assert err.value.errno == errno.ENOSPC
+    assert "No space left on device" in str(err.value) and "Rerun" in str(err.value)
+
+
 def test_kill_9_then_repair(tmp_path, cache):
     """Power loss: meta.json's span is current as parts complete; the MCAP has no summary and
     the .rrd does not verify until `detune-sim repair`, which keeps every sample and the

@@ -9,6 +9,7 @@ always (also after an error or a signal: the file stays valid with what was writ
 what was sent so far readable (after each part of PREFIX.parts).
 """
 import errno
+import os
 from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass
 
@@ -268,6 +269,27 @@ class FoxgloveSink:
         pass                                # the caller stops the server (after its summary)
 
 
+def _space_errno(path, probe: int = 1 << 20) -> int:
+    """Why a writer thread stopped, which Rerun does not say: ENOSPC when the place of `path`
+    has or takes less than `probe` more bytes (an unlinked probe file), else EIO."""
+    where = os.path.dirname(os.path.abspath(path))
+    full = (errno.ENOSPC, errno.EDQUOT)
+    try:
+        st = os.statvfs(where)
+        if st.f_bavail * st.f_frsize < probe:
+            return errno.ENOSPC
+        fd = os.open(where, os.O_TMPFILE | os.O_WRONLY)
+    except OSError as exc:
+        return exc.errno if exc.errno in full else errno.EIO
+    try:
+        os.posix_fallocate(fd, 0, probe)
+        return errno.EIO
+    except OSError as exc:
+        return exc.errno if exc.errno in full else errno.EIO
+    finally:
+        os.close(fd)
+
+
 class RerunSink:
     """The Rerun dashboard: blade series decimated to RERUN_SAMPLES_PER_PERIOD samples per
     period of the highest mode (and the last sample), flushed to the .rrd after each part."""
@@ -301,8 +323,9 @@ class RerunSink:
         try:
             self.rec.flush(timeout_sec=10.0)
         except RuntimeError as exc:      # its file writer stopped: a write failed (full disk)
-            raise OSError(errno.EIO, f"the Rerun recording stopped writing ({exc})",
-                          str(self.path)) from exc
+            code = _space_errno(self.path)
+            raise OSError(code, f"{os.strerror(code)} (the Rerun recording stopped writing: "
+                                f"{exc})", str(self.path)) from exc
 
     def finish(self, end: RunEnd):
         if end.locus is not None:
