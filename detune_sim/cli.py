@@ -1281,10 +1281,7 @@ def main(argv=None):
     parser = _delegated_parser(argv[0]) if argv and argv[0] in DELEGATED else build_parser()
     args = parser.parse_args(_join_negative_values(argv))
     try:
-        if _signal.getsignal(_signal.SIGINT) is _starting_interrupted:
-            _signal.signal(_signal.SIGINT, _signal.default_int_handler)
-        if _signal.getsignal(_signal.SIGTERM) is _starting_interrupted:
-            _signal.signal(_signal.SIGTERM, _signal.SIG_DFL)
+        _started()
         code = args.func(args)
         sys.stdout.flush()           # a closed pipe shows here, not at the interpreter's exit
         return code
@@ -1314,5 +1311,15 @@ def main(argv=None):
         return getattr(exc, "exit_status", 130)
 
 
+def _started():
+    """Python's own handlers back in place of the start-up one."""
+    if _signal.getsignal(_signal.SIGINT) is _starting_interrupted:
+        _signal.signal(_signal.SIGINT, _signal.default_int_handler)
+    if _signal.getsignal(_signal.SIGTERM) is _starting_interrupted:
+        _signal.signal(_signal.SIGTERM, _signal.SIG_DFL)
+
+
 if __name__ == "__main__":
     sys.exit(main())
+if os.path.basename(sys.argv[0] if sys.argv else "") != "detune-sim":
+    _started()       # imported by a program of the user's: its signals are its own

@@ -1,5 +1,6 @@
-"""Local processes of the study tests: free ports, stopping by pid, and an external
-`dask scheduler` + `dask worker` pair started as a cluster user starts them."""
+"""Local processes of the study tests: free ports, stopping by pid, the study's own local
+cluster, and an external `dask scheduler` + `dask worker` pair started as a cluster user starts
+them."""
 from contextlib import contextmanager
 import os
 from pathlib import Path
@@ -58,3 +59,16 @@ def external_cluster(logs: Path):
     finally:
         for p in reversed(procs):
             stop(p)
+
+
+@contextmanager
+def local_runner(workers: int = 2):
+    """The studies' own LocalCluster (studies.cluster.connect) with `workers` workers up."""
+    from detune_sim.studies.cluster import connect
+
+    runner = connect(None, workers=workers, progress=False, quiet=True)
+    try:
+        runner.client.wait_for_workers(workers, timeout=60)
+        yield runner
+    finally:
+        runner.close()

@@ -146,3 +146,14 @@ def test_out_in_a_folder_this_user_cannot_enter(tmp_path):
     assert code == 2 and err.count("\n") == 1, err
     assert f"--out: cannot reach {tmp_path / 'x'} (Permission denied)" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_importing_the_cli_leaves_a_programs_signals_alone():
+    """A user's program that imports detune_sim.cli keeps Python's SIGINT / SIGTERM handlers
+    (the start-up handler is the command's own, installed while its imports load)."""
+    probe = ("import signal, detune_sim.cli; "
+             "print(signal.getsignal(signal.SIGINT) is signal.default_int_handler, "
+             "signal.getsignal(signal.SIGTERM) == signal.SIG_DFL)")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          timeout=120)
+    assert done.stdout.split() == ["True", "True"], done.stderr

@@ -19,7 +19,7 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from dask_cluster import external_cluster, free_port, stop  # noqa: E402
+from dask_cluster import external_cluster, free_port, local_runner, stop  # noqa: E402
 from detune_sim import cli  # noqa: E402
 from detune_sim.aero.cascade import Discretisation  # noqa: E402
 from detune_sim.aero.tables import RotorAero  # noqa: E402
@@ -59,10 +59,8 @@ def sync():
 
 @pytest.fixture(scope="module")
 def local():
-    runner = connect(None, workers=2, progress=False, quiet=True)
-    runner.client.wait_for_workers(2, timeout=60)
-    yield runner
-    runner.close()
+    with local_runner(2) as runner:
+        yield runner
 
 
 def _dask_cmd(*args):

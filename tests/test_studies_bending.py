@@ -17,7 +17,7 @@ import pytest
 
 pytest.importorskip("distributed")
 
-from dask_cluster import external_cluster  # noqa: E402
+from dask_cluster import external_cluster, local_runner  # noqa: E402
 from detune_sim import cli  # noqa: E402
 from detune_sim.aero.cascade import Discretisation  # noqa: E402
 from detune_sim.aero.tables import RotorAero  # noqa: E402
@@ -86,10 +86,8 @@ def external(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def local():
-    runner = connect(None, workers=2, progress=False, quiet=True)
-    runner.client.wait_for_workers(2, timeout=60)
-    yield runner
-    runner.close()
+    with local_runner(2) as runner:
+        yield runner
 
 
 # ------------------------------------------------------------------ the kernel

@@ -29,6 +29,7 @@ from detune_sim.tiptiming.config import TipTimingConfig
 from detune_sim.tiptiming.probes import (MAX_PLUNGE, BladeMotion, MotionStream, RotorSpeed,
                                          Synthesizer, TipSection, hermite_error_bound,
                                          synthesize)
+from test_tiptiming_run import RIG      # the rig of the torsion run's test
 
 ROOT = Path(__file__).resolve().parents[1]
 OMEGA_0 = 8000.0            # rad/s (chord 0.05 m, 400 m/s, k = 1)
@@ -40,13 +41,6 @@ TIP_SPEED = OMEGA_0 / 7.3 * 0.3                          # Omega R, m/s (328.8)
 # case 5 with a bending mode below the torsion: its least-stable mode is a bending mode
 BENDING = ('model = "bending-torsion"\nx_alpha = 0.1\nbending_frequencies = 0.9\n'
            'damping_g_bending = 0.001\n')
-RIG = """
-[tip_timing]
-probes_deg = [10, 50, 120, 200]  # replaced by --tip-timing in the run below
-noise_um = 5.0                   # probe noise
-noise_us = 0.01                  # arrival jitter: 3.3 um at 329 m/s tip speed
-seed = 3
-"""
 
 
 def _motion(h0=0.0, a0=0.0, revolutions=12, samples_per_period=40, nu_h=0.9, nu_a=1.07,

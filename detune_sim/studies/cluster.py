@@ -316,10 +316,10 @@ def connect(scheduler=None, workers=None, progress=None, quiet=False) -> Runner:
         runner = Runner(client, None, f"Dask scheduler {text}", progress, address=f"at {text}")
     else:
         n = workers or os.cpu_count() or 1
-        # no dashboard without bokeh: the scheduler's http server would serve no pages
-        dashboard = "127.0.0.1:0" if _has_bokeh() else None
+        # the scheduler's http server (the dashboard with bokeh, else health and metrics
+        # only) on a free port: it otherwise tries 8787, warning when another cluster has it
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               scheduler_port=0, dashboard_address=dashboard)
+                               scheduler_port=0, dashboard_address="127.0.0.1:0")
         client = Client(cluster, set_as_default=False)
         runner = Runner(client, cluster, f"Dask LocalCluster, {n} worker(s) at "
                                          f"{cluster.scheduler_address}", progress)
