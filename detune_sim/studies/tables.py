@@ -19,9 +19,10 @@ from ..aero.tables import RotorAero
 from .kernel import AeroTable
 
 TARGET_TASK_S = 0.5
-# measured seconds per k of one rotor matrix at 50 cells (uniform: 0.022, alternate spacing: 1.2),
-# scaled with cells^2; only used to size the chunks
-COST_50_CELLS = {1: 0.022, 2: 1.2}
+# seconds per k of one 12-blade rotor matrix at 50 cells, cold (measured uniform / alternate:
+# 0.0097 / 0.029 s quiet, 0.039 / 0.107 s beside a test suite), scaled with cells^2; only used
+# to size the chunks (the alternate one had stayed at an old solver's 1.2 s: one k per task)
+COST_50_CELLS = {1: 0.02, 2: 0.06}
 
 
 def _solve(cascade, n_blades, disc, ks, dofs=1):
