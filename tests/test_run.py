@@ -130,6 +130,62 @@ def test_mode_beside_a_crossing_needs_the_resolved_cut(monkeypatch):
     assert all(g.n_branch == 0 for g in fit.groups) and gaps.max() > 5e-4
 
 
+def _mistuned_gaps(seed, k_ref):
+    """Case-1 geometry with 12 random blade frequencies (std 0.02): the model's modes against
+    the exact continued roots (coarse), and the rotor's resonance crossings."""
+    from detune_sim.aero.resonance import resonance_crossings
+    from detune_sim.aero.tables import RotorAero
+    from detune_sim.cases import CALIBRATED, build
+    from detune_sim.continuation import continued_roots
+    from detune_sim.rotor import RotorStructure, random_mistuning
+    from detune_sim.timedomain import build_state_space
+    from detune_sim.timedomain.plan import fit_aero
+
+    cascade, tuned = build(1, CALIBRATED)
+    structure = RotorStructure(tuned.mass_ratio, tuned.r_alpha,
+                               random_mistuning(12, 0.02, seed).freq_ratio, tuned.damping)
+    aero = RotorAero(cascade, 12, COARSE)
+    crossings = resonance_crossings(cascade, 12, 0.5 * k_ref, 1.6 * k_ref)
+    model = build_state_space(structure, fit_aero(aero, structure, k_ref), k_ref)
+    exact = continued_roots(structure, aero, k_ref, aero_many=aero.many, branch_points=crossings)
+    p = exact.p[exact.converged]
+    return np.array([np.min(np.abs(model.modes().p - x)) for x in p]), p, crossings
+
+
+def test_a_cut_between_modes_on_both_sides_of_its_crossing(monkeypatch):
+    """Random mistuning (seed 9, k_ref 1.0) puts two modes astride the -30 deg crossing at
+    k = 1.0409 (2.6e-3 below, at 36 deg under the -Re s direction, and 5e-4 above, at 9 deg
+    over it).  A cut leaning 45 deg away from the nearer leaves the other on the wrong sheet
+    (measured 3.4e-4 off its exact root here, 2.6e-4 with the fine aerodynamics); the planner's
+    cut halfway between the two rays keeps every mode within 1e-4 (7.1e-5; fine: 5.8e-5)."""
+    from detune_sim.timedomain import plan
+
+    monkeypatch.setattr(plan, "STORE_FITS", False)      # the fit cache does not key the rule
+    gaps, p, crossings = _mistuned_gaps(9, 1.0)
+    k_cr = [c[0] for c in crossings if abs(c[1] + 30.0) < 1e-6 and abs(c[0] - 1.04) < 0.01]
+    assert len(k_cr) == 1 and ((p.imag < k_cr[0]) & (p.imag > k_cr[0] - 0.005)).any() \
+        and ((p.imag > k_cr[0]) & (p.imag < k_cr[0] + 0.005)).any()      # modes on both sides
+    assert p.size >= 11 and gaps.max() < 1e-4
+    monkeypatch.setattr(plan, "_between", lambda modes, kc, lean: float(lean))
+    assert _mistuned_gaps(9, 1.0)[0].max() > 2e-4                        # the 45 deg cut
+
+
+def test_cut_leans_keep_45_degrees_where_they_separate():
+    """plan._between: a cut that already leaves every mode near its crossing on its own side
+    keeps its lean (every rotor verified before); modes on both sides get the ray halfway."""
+    from detune_sim.timedomain.plan import _between
+
+    kc = 1.0
+    below = np.array([-0.004 + 1j * (kc - 0.01)])                 # -68 deg
+    assert _between(below, kc, 1) == 1.0
+    astride = np.array([-0.0036 + 1j * (kc - 0.0026), -0.0035 + 1j * (kc + 0.00055)])
+    angles = np.degrees(np.arctan2(astride.imag - kc, -astride.real))   # -35.8, +8.9
+    lean = _between(astride, kc, -1)
+    np.testing.assert_allclose(lean * 45.0, angles.mean(), rtol=1e-12)
+    far = np.array([-0.004 + 1j * (kc + 0.05)])                   # beyond RESOLVE_WITHIN
+    assert _between(np.concatenate([below, far]), kc, 1) == 1.0
+
+
 def test_structural_modes_are_the_continued_roots_not_the_largest_residues(monkeypatch):
     """Case 1, k_ref = 0.95 (coarse): the sigma = +90 mode lies 0.006 above its crossing and
     shares its residue with a root of the cut (d ~ -3e-2, the larger residue).  The modes are

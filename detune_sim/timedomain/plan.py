@@ -32,7 +32,7 @@ import numpy as np
 from ..aero.tables import clear_cache, group_crossings, read_npz, save_npz, source_fingerprint, \
     warn_unreadable
 from ..errors import BadNumbers
-from .rfa import CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
+from .rfa import BRANCH_ANGLE, CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
     fit_rotor, sample_points
 from .statespace import build_state_space, unstable_groups
 
@@ -205,13 +205,32 @@ def cut_leans(structure, k, a, k_ref: float, period: int, crossings) -> list:
         roots = p_k_method(structure, interpolated, k_ref, tol=1e-8)
     except RuntimeError:
         roots = k_method(structure, interpolated, k_ref)
-    k_mode = k_ref * roots.frequency
+    s_mode = k_ref * (roots.damping + 1j * roots.frequency)
     owner = roots.ibpa_deg if period == 1 else roots.pair_phase_deg    # dominant cell phase
     leans = []
     for kc, ph in crossings:
         mine = (np.array([_same_phase(o, ph) for o in owner]) if structure.repeats(period)
-                else np.ones(k_mode.size, bool))
-        pool = k_mode[mine] if mine.any() else k_mode
-        nearest = pool[np.argmin(np.abs(pool - kc))]
-        leans.append(0 if abs(nearest - kc) >= RESOLVE_WITHIN else (1 if nearest < kc else -1))
+                else np.ones(s_mode.size, bool))
+        pool = s_mode[mine] if mine.any() else s_mode
+        nearest = pool[np.argmin(np.abs(pool.imag - kc))].imag
+        if abs(nearest - kc) >= RESOLVE_WITHIN:
+            leans.append(0)
+            continue
+        leans.append(_between(pool, kc, 1 if nearest < kc else -1))
     return leans
+
+
+def _between(modes, kc: float, lean: int) -> float:
+    """The lean of a cut from i kc that leaves every mode within RESOLVE_WITHIN on its own side
+    (those below kc under the cut, those above over it): `lean` (+-BRANCH_ANGLE, away from the
+    nearest mode) if it does, else the angle halfway between the two sides' nearest rays (modes
+    on both sides: a randomly mistuned rotor), as a fraction of BRANCH_ANGLE."""
+    modes = modes[np.abs(modes.imag - kc) < RESOLVE_WITHIN]
+    angle = np.degrees(np.arctan2(modes.imag - kc, -modes.real))    # from -Re s, + towards +Im
+    below, above = angle[modes.imag < kc], angle[modes.imag >= kc]
+    low = below.max() if below.size else -90.0
+    high = above.min() if above.size else 90.0
+    if low < lean * BRANCH_ANGLE < high or low >= high:
+        return float(lean)            # separates them, or no straight cut can: as before
+    mid = float(np.clip(0.5 * (low + high), -BRANCH_ANGLE, BRANCH_ANGLE) / BRANCH_ANGLE)
+    return mid if mid else 1e-6 * lean       # 0 is "not resolved"

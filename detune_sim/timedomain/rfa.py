@@ -27,7 +27,9 @@ approximations), extra samples CLUSTER on both sides of k_cr, and leaves out onl
 NEEDLE_RESOLVED.  A rational model follows the continued function only away from its cut, and
 the eigenvalue a mode must have is the root continued from its own side of k_cr
 (continuation.py): so the cut leaves the axis at BRANCH_ANGLE, leaning away from the group's
-nearest mode (plan.cut_leans).  tests/test_timedomain.py checks this on sqrt(s - i k_cr) itself,
+nearest mode (plan.cut_leans); where modes lie on both sides of k_cr (random mistuning) and that
+cut would leave one on the other sheet, it leaves halfway between their two rays (seed 9 of
+case-1 geometry with 2 % scatter, k_ref 1.0: a mode 2.6e-4 off its exact root, 5.8e-5 so).  tests/test_timedomain.py checks this on sqrt(s - i k_cr) itself,
 tests/test_run.py on case 3 at k_ref = 0.9 (a mode 0.005 below k_cr with |Re s| = 0.008: 1.1e-3
 from the exact root with the needle left out, 8e-6 with the cut; a horizontal cut, measured
 once, only reached 2e-4 even with 30 poles).  RESOLVE_WITHIN: with 0.015 (the needle) a heavily
@@ -280,11 +282,13 @@ def fit_rotor(k, a, period: int, crossings=(), tol: float | None = None,
                     k.size, dofs)
 
 
-def branch_poles(k_cr: float, lean: int = 1) -> np.ndarray:
-    """BRANCH_POLES fixed poles on the cut from s = i k_cr into Re s < 0, at BRANCH_ANGLE from
-    the -Re s direction, towards +Im s for lean = +1 (-Im s for -1); k_cr < 0 on a mirror side."""
+def branch_poles(k_cr: float, lean: float = 1) -> np.ndarray:
+    """BRANCH_POLES fixed poles on the cut from s = i k_cr into Re s < 0, at lean x BRANCH_ANGLE
+    from the -Re s direction, towards +Im s for lean > 0 (+1 / -1: away from a mode below /
+    above k_cr; between them when modes lie on both sides, plan.cut_leans); k_cr < 0 on a
+    mirror side."""
     d = np.geomspace(BRANCH_NEAR, BRANCH_FAR, BRANCH_POLES)
-    return 1j * k_cr - d * np.exp(-1j * np.sign(lean) * np.deg2rad(BRANCH_ANGLE))
+    return 1j * k_cr - d * np.exp(-1j * lean * np.deg2rad(BRANCH_ANGLE))
 
 
 def _same_phase(phase_deg, beta_deg):
