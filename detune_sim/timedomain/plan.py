@@ -32,8 +32,8 @@ import numpy as np
 from ..aero.tables import clear_cache, group_crossings, read_npz, save_npz, source_fingerprint, \
     warn_unreadable
 from ..errors import BadNumbers
-from .rfa import BRANCH_ANGLE, CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, band_for, \
-    fit_rotor, sample_points
+from .rfa import BRANCH_ANGLE, CLUSTER, RESOLVE_WITHIN, RotorFit, _same_phase, aero_period, \
+    band_for, fit_rotor, sample_points
 from .statespace import build_state_space, unstable_groups
 
 MAX_REFITS = 4      # refits of the groups whose coupled model has an unstable aerodynamic pole
