@@ -62,6 +62,9 @@ OFF_PAPER = {
         (1.0,)),
     "case-1 geometry, 12 random frequencies (std 0.02, seed 7)": (
         lambda: _case1(freq_ratio=random_mistuning(12, 0.02, 7).freq_ratio), (1.0,)),
+    # two modes astride the -30 deg crossing: the cut between them (plan.cut_leans)
+    "case-1 geometry, 12 random frequencies (std 0.02, seed 9)": (
+        lambda: _case1(freq_ratio=random_mistuning(12, 0.02, 9).freq_ratio), (1.0,)),
     "M 1.25, stagger 55, gap 0.9, x0 0.4 (case-1 structure)": (
         lambda: Rotor(Cascade(1.25, 55.0, 0.9, 0.4), Rotor.paper(1).structure, name="m125"),
         (0.8, 1.0)),
