@@ -115,7 +115,8 @@ def test_disk_full_mid_run(small_disk, cache):
 
 def test_rerun_writer_stopped_by_a_full_disk_says_no_space(small_disk):
     """Rerun's file writer says only that its thread stopped; the run's error names the full
-    disk whichever writer (MCAP or Rerun) meets it first."""
+    disk whichever writer (MCAP or Rerun) meets it first, also once the MCAP writer has cut
+    its failed chunk back off the disk (2 MiB free again: CI's case)."""
     from detune_sim.run.sinks import Block, RerunSink, RunStart
     sink = RerunSink(small_disk / "r.rrd", overwrite=True)
     sink.start(RunStart(params={"case": 1}, n_blades=4, moment_unit="1", span_s=1.0,
@@ -132,10 +133,16 @@ def test_rerun_writer_stopped_by_a_full_disk_says_no_space(small_disk):
                                   velocity=rng.random((t.size, 4)),
                                   moment=rng.random((t.size, 4))))
                 sink.flush()
+        assert err.value.errno == errno.ENOSPC
+        assert "No space left on device" in str(err.value) and "Rerun" in str(err.value)
+        # the MCAP writer cuts back a chunk it could not write (1 MB chunks): space comes back
+        filler = small_disk / "filler"
+        os.truncate(filler, filler.stat().st_size - (2 << 20))
+        with pytest.raises(OSError) as again:
+            sink.flush()
+        assert again.value.errno == errno.ENOSPC, again.value
     finally:
         sink.close()
-    assert err.value.errno == errno.ENOSPC
-    assert "No space left on device" in str(err.value) and "Rerun" in str(err.value)
 
 
 def test_kill_9_then_repair(tmp_path, cache):

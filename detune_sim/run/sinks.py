@@ -269,9 +269,12 @@ class FoxgloveSink:
         pass                                # the caller stops the server (after its summary)
 
 
-def _space_errno(path, probe: int = 1 << 20) -> int:
+def _space_errno(path, probe: int = 16 << 20) -> int:
     """Why a writer thread stopped, which Rerun does not say: ENOSPC when the place of `path`
-    has or takes less than `probe` more bytes (an unlinked probe file), else EIO."""
+    has or takes less than `probe` more bytes (an unlinked probe file), else EIO.  16 MiB, well
+    over a page: the MCAP writer cuts a chunk it could not write back off its file (up to
+    MCAP_CHUNK and more freed again), so a full disk can show over 1 MiB free by the time
+    Rerun's stop is seen (CI and a fresh clone: 'EIO' with the 1 MiB probe)."""
     where = os.path.dirname(os.path.abspath(path))
     full = (errno.ENOSPC, errno.EDQUOT)
     try:
