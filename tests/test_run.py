@@ -70,15 +70,21 @@ class _nothing:
         return False
 
 
-def _model_and_exact(case, k_ref):
+def _model_and_exact(case, k_ref, freq_ratio=None):
+    """The paper case's model (coarse) and its exact continued roots; freq_ratio: the blade
+    frequencies instead of the case's."""
     from detune_sim.aero.resonance import resonance_crossings
     from detune_sim.aero.tables import RotorAero
     from detune_sim.cases import CALIBRATED, build
     from detune_sim.continuation import continued_roots
+    from detune_sim.rotor import RotorStructure
     from detune_sim.timedomain import build_state_space
     from detune_sim.timedomain.plan import fit_aero
 
     cascade, structure = build(case, CALIBRATED)
+    if freq_ratio is not None:
+        structure = RotorStructure(structure.mass_ratio, structure.r_alpha, freq_ratio,
+                                   structure.damping)
     aero = RotorAero(cascade, 12, COARSE)
     fit = fit_aero(aero, structure, k_ref)
     model = build_state_space(structure, fit, k_ref)
@@ -131,25 +137,12 @@ def test_mode_beside_a_crossing_needs_the_resolved_cut(monkeypatch):
 
 
 def _mistuned_gaps(seed, k_ref):
-    """Case-1 geometry with 12 random blade frequencies (std 0.02): the model's modes against
-    the exact continued roots (coarse), and the rotor's resonance crossings."""
-    from detune_sim.aero.resonance import resonance_crossings
-    from detune_sim.aero.tables import RotorAero
-    from detune_sim.cases import CALIBRATED, build
-    from detune_sim.continuation import continued_roots
-    from detune_sim.rotor import RotorStructure, random_mistuning
-    from detune_sim.timedomain import build_state_space
-    from detune_sim.timedomain.plan import fit_aero
+    """Case-1 geometry with 12 random blade frequencies (std 0.02): the gaps of the model's
+    modes to the converged exact roots, and those roots."""
+    from detune_sim.rotor import random_mistuning
 
-    cascade, tuned = build(1, CALIBRATED)
-    structure = RotorStructure(tuned.mass_ratio, tuned.r_alpha,
-                               random_mistuning(12, 0.02, seed).freq_ratio, tuned.damping)
-    aero = RotorAero(cascade, 12, COARSE)
-    crossings = resonance_crossings(cascade, 12, 0.5 * k_ref, 1.6 * k_ref)
-    model = build_state_space(structure, fit_aero(aero, structure, k_ref), k_ref)
-    exact = continued_roots(structure, aero, k_ref, aero_many=aero.many, branch_points=crossings)
-    p = exact.p[exact.converged]
-    return np.array([np.min(np.abs(model.modes().p - x)) for x in p]), p, crossings
+    _, _, exact, gaps = _model_and_exact(1, k_ref, random_mistuning(12, 0.02, seed).freq_ratio)
+    return gaps, exact.p[exact.converged]
 
 
 def test_a_cut_between_modes_on_both_sides_of_its_crossing(monkeypatch):
@@ -161,8 +154,12 @@ def test_a_cut_between_modes_on_both_sides_of_its_crossing(monkeypatch):
     from detune_sim.timedomain import plan
 
     monkeypatch.setattr(plan, "STORE_FITS", False)      # the fit cache does not key the rule
-    gaps, p, crossings = _mistuned_gaps(9, 1.0)
-    k_cr = [c[0] for c in crossings if abs(c[1] + 30.0) < 1e-6 and abs(c[0] - 1.04) < 0.01]
+    from detune_sim.aero.resonance import resonance_crossings
+    from detune_sim.cases import CALIBRATED, build
+
+    gaps, p = _mistuned_gaps(9, 1.0)
+    k_cr = [c[0] for c in resonance_crossings(build(1, CALIBRATED)[0], 12, 0.5, 1.6)
+            if abs(c[1] + 30.0) < 1e-6 and abs(c[0] - 1.04) < 0.01]
     assert len(k_cr) == 1 and ((p.imag < k_cr[0]) & (p.imag > k_cr[0] - 0.005)).any() \
         and ((p.imag > k_cr[0]) & (p.imag < k_cr[0] + 0.005)).any()      # modes on both sides
     assert p.size >= 11 and gaps.max() < 1e-4

@@ -30,9 +30,10 @@ the eigenvalue a mode must have is the root continued from its own side of k_cr
 nearest mode (plan.cut_leans); where modes lie on both sides of k_cr (random mistuning) and that
 cut would leave one on the other sheet, it leaves halfway between their two rays (seed 9 of
 case-1 geometry with 2 % scatter, k_ref 1.0: a mode 2.6e-4 off its exact root, 5.8e-5 so).
-tests/test_timedomain.py checks this on sqrt(s - i k_cr) itself, tests/test_run.py on case 3 at k_ref = 0.9 (a mode 0.005 below k_cr with |Re s| = 0.008: 1.1e-3
-from the exact root with the needle left out, 8e-6 with the cut; a horizontal cut, measured
-once, only reached 2e-4 even with 30 poles).  RESOLVE_WITHIN: with 0.015 (the needle) a heavily
+tests/test_timedomain.py checks this on sqrt(s - i k_cr) itself, tests/test_run.py on case 3
+at k_ref = 0.9 (a mode 0.005 below k_cr with |Re s| = 0.008: 1.1e-3 from the exact root with
+the needle left out, 8e-6 with the cut; a horizontal cut, measured once, only reached 2e-4 even
+with 30 poles).  RESOLVE_WITHIN: with 0.015 (the needle) a heavily
 damped mode 0.020 from its crossing (case 3, k_ref = 1.05, d = -0.016) was 4.2e-4 off; with
 0.04 every mode of the five cases at k_ref 0.9 .. 1.2 in steps of 0.05 is within 3e-5
 (bench.verify_timedomain).
