@@ -2,15 +2,19 @@
 import signal as _signal
 import sys as _sys
 
+from .interrupts import RUN_STARTING, after_imports as _after_imports
+
 
 def _starting_interrupted(signum, frame):        # a signal while the imports below load
     _sys.stderr.write("detune-sim: interrupted while starting (nothing done)\n")
     raise SystemExit(128 + signum)
 
 
+_STARTING = _after_imports(_starting_interrupted)
+_INTERRUPT = _after_imports(_signal.default_int_handler)   # the command's, once it has started
 for _sig in (_signal.SIGINT, _signal.SIGTERM):
     if _signal.getsignal(_sig) in (_signal.SIG_DFL, _signal.default_int_handler):
-        _signal.signal(_sig, _starting_interrupted)
+        _signal.signal(_sig, _STARTING)
 
 import argparse
 import json
@@ -687,7 +691,10 @@ def cmd_run(args):
     # Rerun's file sink reports a full disk itself, in a log line of its own at the end; the
     # run says it once, with what the files hold (set before rerun is imported)
     os.environ.setdefault("RUST_LOG", "warn,re_log_encoding=off,re_sdk::recording_stream=off")
-    from .run import SignalGuard
+    try:
+        from .run import SignalGuard
+    except KeyboardInterrupt:             # delivered when the run's modules have loaded
+        raise KeyboardInterrupt(RUN_STARTING) from None
     with SignalGuard() as guard:          # first: a signal at any later moment is handled
         return _run(args, guard)
 
@@ -737,26 +744,17 @@ def _out_prefix(text):
 
 
 def _run(args, guard):
-    from .aero.cascade import Discretisation
-    from .errors import EXIT_ANALYSIS, BadInput
-    from .run import RunConfig, stream
-
-    for name in ("cells", "periods"):
-        if getattr(args, name) < 4:
-            raise ValueError(f"--{name} must be an integer >= 4, got {getattr(args, name)}")
-    max_size = None if args.max_size is None else _size(args.max_size)
-    _out_prefix(args.out)
-    if args.seed < 0:
-        raise BadInput(f"--seed must be an integer >= 0, got {args.seed}")
-    cache = _cache_dir(args.cache)
-    rotor = load_rotor(args, default_case=5)
-    rotor = rotor.replace(scales=_scales(rotor, args), tip_timing=_tip_timing(rotor, args))
-    cfg = RunConfig(rotor, args.k, args.duration, args.dt, args.excitation, args.blade,
-                    args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
-                    disc=Discretisation(cells=args.cells, periods=args.periods), cache=cache)
-    live = _foxglove_view(args)
-    progress = _RunProgress(not args.quiet and sys.stderr.isatty(), rotor.n_blades, args.dt)
     try:
+        from .errors import EXIT_ANALYSIS
+        from .run import stream
+        cfg, max_size = _run_config(args)
+    except KeyboardInterrupt:             # checks and the rotor: nothing started or written yet
+        raise KeyboardInterrupt(RUN_STARTING) from None
+    live = None
+    try:
+        live = _foxglove_view(args)
+        progress = _RunProgress(not args.quiet and sys.stderr.isatty(), cfg.rotor.n_blades,
+                                args.dt)
         result = stream(cfg, args.out, overwrite=args.overwrite, guard=guard, progress=progress,
                         setup_progress=progress.setup, max_size=max_size, foxglove=live,
                         foxglove_wait=args.foxglove_wait)
@@ -796,6 +794,31 @@ def _run(args, guard):
         sys.stderr.flush()
         os._exit(128 + (guard.signum or 2))
     return EXIT_ANALYSIS if out["analysis_failed"] else 0
+
+
+def _run_config(args):
+    """The run's checks and configuration (before anything is started or written):
+    (RunConfig, --max-size in bytes or None)."""
+    from .aero.cascade import Discretisation
+    from .errors import BadInput
+    from .run import RunConfig
+
+    for name in ("cells", "periods"):
+        if getattr(args, name) < 4:
+            raise ValueError(f"--{name} must be an integer >= 4, got {getattr(args, name)}")
+    max_size = None if args.max_size is None else _size(args.max_size)
+    _out_prefix(args.out)
+    if args.seed < 0:
+        raise BadInput(f"--seed must be an integer >= 0, got {args.seed}")
+    cache = _cache_dir(args.cache)
+    rotor = load_rotor(args, default_case=5)
+    rotor = rotor.replace(scales=_scales(rotor, args), tip_timing=_tip_timing(rotor, args))
+    cfg = RunConfig(rotor, args.k, args.duration, args.dt, args.excitation, args.blade,
+                    args.amplitude, args.ibpa, args.noise, args.engine_order, args.seed,
+                    disc=Discretisation(cells=args.cells, periods=args.periods), cache=cache)
+    return cfg, max_size
+
+
 
 
 def _print_run(cfg, result):
@@ -1281,7 +1304,7 @@ def main(argv=None):
     parser = _delegated_parser(argv[0]) if argv and argv[0] in DELEGATED else build_parser()
     args = parser.parse_args(_join_negative_values(argv))
     try:
-        _started()
+        _started(command=True)
         code = args.func(args)
         sys.stdout.flush()           # a closed pipe shows here, not at the interpreter's exit
         return code
@@ -1307,15 +1330,16 @@ def main(argv=None):
             return EXIT_IO
         raise
     except KeyboardInterrupt as exc:    # errors.Interrupted says what is kept, and its signal
-        print(f"detune-sim {args.command}: {exc or 'interrupted'}", file=sys.stderr)
+        print(f"detune-sim {args.command}: {str(exc) or 'interrupted'}", file=sys.stderr)
         return getattr(exc, "exit_status", 130)
 
 
-def _started():
-    """Python's own handlers back in place of the start-up one."""
-    if _signal.getsignal(_signal.SIGINT) is _starting_interrupted:
-        _signal.signal(_signal.SIGINT, _signal.default_int_handler)
-    if _signal.getsignal(_signal.SIGTERM) is _starting_interrupted:
+def _started(command=False):
+    """Python's own handlers back in place of the start-up one; for the command, SIGINT's
+    KeyboardInterrupt waits for an import under way to finish (interrupts.after_imports)."""
+    if _signal.getsignal(_signal.SIGINT) is _STARTING:
+        _signal.signal(_signal.SIGINT, _INTERRUPT if command else _signal.default_int_handler)
+    if _signal.getsignal(_signal.SIGTERM) is _STARTING:
         _signal.signal(_signal.SIGTERM, _signal.SIG_DFL)
 
 

@@ -157,3 +157,35 @@ def test_importing_the_cli_leaves_a_programs_signals_alone():
     done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           timeout=120)
     assert done.stdout.split() == ["True", "True"], done.stderr
+
+
+# the run as its console script, with SIGINT sent while the run's modules load
+SIGNAL_WHILE_LOADING = """import os, signal, sys
+class SignalWhileLoading:
+    def find_spec(self, name, path=None, target=None):
+        if name == "detune_sim.run":
+            sys.meta_path.remove(self)
+            os.kill(os.getpid(), signal.SIGINT)
+        return None
+sys.meta_path.insert(0, SignalWhileLoading())
+sys.argv = ["detune-sim", "run", "--case", "1", "--duration", "10", "--out", {out!r}]
+from detune_sim.cli import main
+sys.exit(main())
+"""
+
+
+def test_ctrl_c_while_the_run_loads_says_so_and_writes_nothing(tmp_path):
+    """The signal is taken once the modules have loaded (a KeyboardInterrupt inside them had
+    printed `detune-sim run: ` and nothing more, or ended the process by SIGINT)."""
+    program = tmp_path / "program.py"
+    program.write_text(SIGNAL_WHILE_LOADING.format(out=str(tmp_path / "run")))
+    done = subprocess.run([sys.executable, "-m", "program"], capture_output=True, text=True,
+                          cwd=tmp_path, timeout=120)
+    assert done.returncode == 130, (done.returncode, done.stderr)
+    # taken where the modules are done: still starting, or already in the set-up
+    assert done.stderr.strip() in (
+        "detune-sim run: interrupted during the set-up (aerodynamic tables and fit; the table "
+        "samples computed so far are cached): nothing simulated, no files written",
+        "detune-sim run: interrupted while starting: nothing simulated, no files written"), \
+        done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "__pycache__") == ["program.py"]

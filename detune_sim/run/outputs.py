@@ -3,8 +3,9 @@ any work), what an existing output is, and whether the outputs fit on the disk."
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
+
+from ..places import try_writing
 
 FORMATS = ("npz", "mcap", "rrd")              # the in-memory batch form (batch.save)
 STREAM_FORMATS = ("parts", "mcap", "rrd")     # the streaming run
@@ -72,9 +73,7 @@ def writable_location(path, option: str) -> Path:
     if _read_only(base):
         raise ValueError(f"{option}: cannot write in {base} (read-only file system)")
     try:                     # the only sure test (root, /proc, network file systems): try it
-        fd, probe = tempfile.mkstemp(dir=base, prefix=".detune-sim-probe-")
-        os.close(fd)
-        os.unlink(probe)
+        try_writing(base)
     except OSError as exc:
         raise ValueError(f"{option}: cannot write in {base} "
                          f"({(exc.strerror or str(exc)).lower()})") from None

@@ -3,11 +3,14 @@ import signal
 import threading
 from contextlib import contextmanager
 
+from ..interrupts import after_imports
+
 
 class SignalGuard:
     """SIGINT / SIGTERM while installed: KeyboardInterrupt (set-up, analysis), or inside
     ``deferred()`` only noted (streaming, closing files): the loop stops after its block.
-    ``signum`` is the first signal received."""
+    ``signum`` is the first signal received; one that meets an import is taken when the import
+    is done (interrupts.after_imports)."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -19,7 +22,7 @@ class SignalGuard:
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
             for sig in self.SIGNALS:
-                self._previous[sig] = signal.signal(sig, self._handle)
+                self._previous[sig] = signal.signal(sig, after_imports(self._handle))
         return self
 
     def __exit__(self, *exc):

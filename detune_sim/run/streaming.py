@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from .. import __version__
+from ..interrupts import RUN_STARTING
 from ..record import ModeEstimate
 from ..telemetry.mcap_writer import bending_units
 from ..timedomain.simulator import _block as output_block
@@ -45,21 +46,26 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     (started after the set-up, left running for the caller to stop); the simulation starts
     when a client subscribes to /blade_states or after foxglove_wait s."""
     guard = guard or SignalGuard()
-    paths = check_outputs(prefix, overwrite, STREAM_FORMATS)
-    n_total = int(round(cfg.duration / cfg.dt))
-    step = rerun_decimation(cfg.dt, cfg.k_ref, [MODE_MARGIN * cfg.rotor.structure.freq_ratio.max()])
-    # bending and torsion: 2N series of each (the parts' columns, the joints, the dashboard)
-    check_space(paths["mcap"], estimate_size(n_total + 1, cfg.rotor.n_blades * cfg.rotor.dofs,
-                                             step)["total"], max_size)
+    try:
+        paths = check_outputs(prefix, overwrite, STREAM_FORMATS)
+        n_total = int(round(cfg.duration / cfg.dt))
+        step = rerun_decimation(cfg.dt, cfg.k_ref,
+                                [MODE_MARGIN * cfg.rotor.structure.freq_ratio.max()])
+        # bending and torsion: 2N series of each (the parts' columns, the joints, the dashboard)
+        check_space(paths["mcap"], estimate_size(n_total + 1, cfg.rotor.n_blades * cfg.rotor.dofs,
+                                                 step)["total"], max_size)
+    except KeyboardInterrupt:
+        raise RunInterrupted(RUN_STARTING, guard.signum) from None
     setup = setup or set_up(cfg, guard, setup_progress)
     t_start = time.perf_counter()
     sim = setup.sim
     n_steps = int(round(cfg.duration / sim.dt_tau))
-    tip = tip_timing_sink(cfg)
-    start = run_start(cfg, setup, n_steps, tip)
-    live = None if foxglove is None else FoxgloveSink(foxglove, foxglove_wait,
-                                                       lambda: guard.stopped)
-    sinks, ident = Sinks(paths, overwrite, part_samples, live, tip), None
+    with guard.deferred():          # a signal from here on stops the run after its first block
+        tip = tip_timing_sink(cfg)
+        start = run_start(cfg, setup, n_steps, tip)
+        live = None if foxglove is None else FoxgloveSink(foxglove, foxglove_wait,
+                                                           lambda: guard.stopped)
+        sinks, ident = Sinks(paths, overwrite, part_samples, live, tip), None
     try:
         with guard.deferred():
             sinks.start(start)

@@ -78,6 +78,7 @@ def _terminate_like_interrupt():
     import signal
 
     from ..errors import Interrupted
+    from ..interrupts import after_imports, interrupts_by_default
     from .cluster import note_signal
 
     def handler(signum, frame):
@@ -85,8 +86,8 @@ def _terminate_like_interrupt():
         raise Interrupted(f"interrupted ({signal.Signals(signum).name})", signum)
     note_signal(None)
     for sig in (signal.SIGINT, signal.SIGTERM):
-        if signal.getsignal(sig) in (signal.SIG_DFL, signal.default_int_handler, None):
-            signal.signal(sig, handler)
+        if interrupts_by_default(signal.getsignal(sig)):
+            signal.signal(sig, after_imports(handler))
 
 
 def _run_kw(args):

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import BadInput, IOFault
+from ..places import try_writing
 
 MANIFEST = "study.json"
 
@@ -27,8 +28,6 @@ def check_place(out, option="--out") -> Path:
     """The study folder `out` can be made (or is a folder) and written in: BadInput (exit 2,
     one line naming the option) otherwise.  Nothing is left behind (a probe file is created
     and removed: the only sure test, for root, read-only mounts, /proc)."""
-    import tempfile
-
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise BadInput(f"{option}: {out} is a file, not a folder; choose another {option}")
@@ -39,9 +38,7 @@ def check_place(out, option="--out") -> Path:
         raise BadInput(f"{option}: {base} is a file, so {out} cannot be made; choose another "
                        f"{option}")
     try:
-        fd, probe = tempfile.mkstemp(dir=base, prefix=".detune-sim-probe-")
-        os.close(fd)
-        os.unlink(probe)
+        try_writing(base)
     except OSError as exc:
         reason = (exc.strerror or str(exc) or type(exc).__name__).lower()
         raise BadInput(f"{option}: cannot write in {base} (a file there: {reason}); choose "
