@@ -33,6 +33,7 @@ from detune_sim.aero.tables import RotorAero
 from detune_sim.continuation import continued_roots
 from detune_sim.geometry import Cascade
 from detune_sim.rotor import BendingTorsionStructure, Rotor, RotorStructure, random_mistuning
+from detune_sim import identify
 from detune_sim.identify import (DECAY_EXTRA_ORDER, DECAY_HANKEL_COLUMNS, identify_decay,
                                  match_modes)
 from detune_sim.run import mode_band
@@ -72,6 +73,8 @@ OFF_PAPER = {
         lambda: _case1(mass_ratio=np.full(12, 100.0), damping=np.full(12, 0.002)), (1.0,)),
 }
 IDENT_ORDERS = (24, 32, 48)         # identification orders compared with the default
+ANOTHER_FIT_ORDERS = (64, 96, 128)  # extra poles of the other fits of a mode's record
+                                    # (_another_fit keeps the closest)
 IDENT_COLUMNS = (200, 400)          # Hankel widths compared with the default
 ROUNDING = 1e-15                    # relative perturbation of the record: identification's
                                     # sensitivity to rounding
@@ -116,6 +119,15 @@ def verify(rotor, k_ref, tables, bending=None):
         by_columns[str(width)] = max(abs(m.damping - model_d[m.label]) for m in found)
     noisy = angle * (1 + ROUNDING * np.random.default_rng(n_blades).standard_normal(angle.shape))
     perturbed = {m.label: m for m in identify_decay(noisy, 0.05, k_ref, basis, band=band)}
+    worst = max(modes.labels, key=lambda lab: abs(ident[lab].damping - model_d[lab]))
+    unresolved = None
+    if abs(ident[worst].damping - model_d[worst]) > 1e-5:
+        unresolved = _another_fit(model, modes, basis, angle, k_ref, worst)
+        # the control: the same fits for the mode with the fewest model eigenvalues near it
+        lam = model.eigenvalues()
+        isolated = min(modes.labels, key=lambda lab: np.sum(
+            abs(lam - modes.s[list(modes.labels).index(lab)]) < 0.02 * k_ref))
+        unresolved["control"] = _another_fit(model, modes, basis, angle, k_ref, isolated)
     structural = set(np.round(modes.s, 9))
     others = [s for s in model.eigenvalues() if s.imag >= 0 and np.round(s, 9) not in structural]
     rows = []
@@ -150,6 +162,7 @@ def verify(rotor, k_ref, tables, bending=None):
         "identified_by_columns": by_columns,
         "identified_rounding_shift": max(abs(perturbed[r["label"]].damping - r["d_identified"])
                                          for r in rows),
+        "identified_worst": worst, "identified_unresolved": unresolved,
         "max_dd_pk_vs_exact": max(abs(r["d_pk"] - r["d_exact"]) for r in rows),
         "max_re_nonstructural": max(s.real for s in others) / k_ref,
         "seconds": time.perf_counter() - t0, "modes": rows}
@@ -160,6 +173,45 @@ def verify(rotor, k_ref, tables, bending=None):
     out["ident_ok"] = out["max_dd_identified_vs_model"] <= 1e-5 and \
         abs(out["least_d_identified"] - out["least_d_exact"]) <= tol
     return out
+
+
+def _another_fit(model, modes, basis, angle, k_ref, label):
+    """Whether the record determines the mode `label` to 1e-5 at all: in its (decimated) modal
+    coordinate, the record's own accuracy (the stepped record against the eigen-expansion of the
+    same model from the same initial state, relative 2-norm) and the closest of the fits with
+    ANOTHER_FIT_ORDERS + 2 exponentials (pencil and Levenberg-Marquardt, as identify_decay's):
+    its relative residual, and how far its pole nearest the mode lies from the model's.  A
+    residual of the order of the record's accuracy with the pole far more than 1e-5 off:
+    another sum of exponentials is the record about as well as the model is."""
+    lam, vec = np.linalg.eig(model.a)
+    x0 = np.zeros(model.n_states)
+    x0[:model.n_dofs] = angle[0]                          # the pluck: displaced, at rest
+    t = np.arange(angle.shape[0]) * 0.05
+    amp = (model.c[:model.n_dofs] @ vec) * np.linalg.solve(vec, x0)
+    expansion = (np.exp(np.outer(t, lam)) @ amp.T).real
+    i = list(modes.labels).index(label)
+    q, dt, _ = identify._coordinates(angle, 0.05, k_ref, basis)
+    q_exp, _, _ = identify._coordinates(expansion, 0.05, k_ref, basis)
+    col = basis.groups[[j for j, g in enumerate(basis.labels) if label in g][0]]
+    y = q[:, col] / np.abs(q[:, col]).max()
+    y_exp = q_exp[:, col] / np.abs(q[:, col]).max()
+    accuracy = float(np.linalg.norm(y - y_exp) / np.linalg.norm(y))
+    s_mode, best = modes.s[i], None
+    for extra in ANOTHER_FIT_ORDERS:
+        order = 2 * len(col) + extra
+        _, vh = identify._hankel_svd(y, order, DECAY_HANKEL_COLUMNS)
+        w = vh[:order].T
+        s = np.log(np.linalg.eigvals(identify._lstsq(w[:-len(col)], w[len(col):]))) / dt
+        s = s[np.isfinite(s)]
+        s, err, _ = identify._refine(y, np.arange(y.shape[0]) * dt, s,
+                                     np.array([np.argmin(abs(s - s_mode))]))
+        fit = {"fit_poles": int(s.size),
+               "fit_residual": float(np.linalg.norm(err) / np.linalg.norm(y)),
+               "fit_dd": float((s[np.argmin(abs(s - s_mode))] - s_mode).real / k_ref)}
+        if best is None or fit["fit_residual"] < best["fit_residual"]:
+            best = fit
+    return {"label": label, "record_accuracy": accuracy, **best,
+            "model_eigenvalues_within_0.02": int(np.sum(abs(lam - s_mode) < 0.02 * k_ref))}
 
 
 def _line(name, r):

@@ -247,3 +247,39 @@ def test_rerun_feed_sends_every_step_th_sample_and_the_last(step):
     feed.flush(final=True)
     sent = np.concatenate(Logger.t)
     np.testing.assert_array_equal(sent, np.union1d(np.arange(0, start, step), [start - 1]))
+
+
+RANDOM_ROTOR = """name = "case-1 geometry, 2 % random frequencies"
+blades = 12
+[flow]
+mach = 1.15
+[cascade]
+stagger_deg = 59.53
+gap = 0.7889
+elastic_axis = 0.3275
+[structure]
+mass_ratio = 200.0
+r_alpha = 0.5773502691896258
+damping_g = 0.0
+pattern = "random"
+std = 0.02
+seed = 7
+"""
+
+
+def test_a_mode_the_record_cannot_separate_from_a_crossing_is_said(cache, tmp_path):
+    """Seed 7's sigma=-60 mode lies 2.8e-4 below the -30 deg acoustic-resonance crossing: its
+    identified d is far off the model's (measured 5e-4 to 9e-4), and the run says why; every
+    other mode is identified within 1e-5 and draws no warning."""
+    rotor = tmp_path / "random.toml"
+    rotor.write_text(RANDOM_ROTOR)
+    p = _run([str(rotor), "--k", "1.0", "--duration", "400", "--out", str(tmp_path / "r"),
+              "--json"], cache)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    off = {m["label"]: abs(m["damping_identified"] - m["damping_eig"]) for m in out["modes"]}
+    doubts = [w for w in out["warnings"] if w.startswith("identification:")]
+    assert sorted(lab for lab, x in off.items() if x > 1e-5) == ["sigma=-60"], off
+    assert off["sigma=-60"] > 1e-4
+    assert len(doubts) == 1 and doubts[0].startswith("identification: sigma=-60's d"), doubts
+    assert "crossing at k = 1.041 (sigma -30 deg)" in doubts[0]

@@ -27,8 +27,8 @@ from .setup import Setup, prepare
 from .signals import RunInterrupted, SignalGuard
 from .sinks import (RERUN_SAMPLES_PER_PERIOD, Block, FoxgloveSink, RunEnd, RunStart, Sinks,
                     rerun_decimation)
-from .summary import (RunResult, bending_shares, locus_json, mode_summaries, references,
-                      verdict)
+from .summary import (RunResult, bending_shares, identification_doubts, locus_json,
+                      mode_summaries, references, verdict)
 from .tip_timing import TipTimingSink
 
 BLOCK_STEPS = 5_000         # steps per simulated block: ~0.05-0.1 s, the interrupt latency
@@ -330,6 +330,10 @@ def _result(cfg, setup, sinks, ident, done, start, n_steps, guard, t_start) -> R
             f"`detune-sim stability` are not affected)")
     modes = mode_summaries(sim.eigen_modes(), done.identified, done.refs,
                            bending_shares(setup.structure, sim.modes.shapes))
+    if cfg.method == "decay" and done.identified:
+        warnings += identification_doubts(modes, sim.model, setup.rotor.cascade,
+                                          setup.rotor.n_blades, setup.k_ref,
+                                          min(ID_SPAN_TAU, sim.steps * sim.dt_tau))
     elapsed = time.perf_counter() - t_start
     return RunResult(
         modes=modes, verdict=verdict(modes), fit=start.params["fit"],

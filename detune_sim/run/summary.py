@@ -16,6 +16,12 @@ from ..identify import match_modes
 from ..stability import k_method, participation, root_locus
 
 
+IDENT_AGREEMENT = 1e-5   # |d identified - d model| of a free decay where the record determines
+                         # the mode: met on every verified rotor but for modes beside a crossing
+NEIGHBOURHOOD = 0.02     # |dp| within which other model eigenvalues ring down with a mode, and
+                         # |d nu| (in k / k_ref) of an acoustic-resonance crossing that sets them
+
+
 @dataclass(frozen=True)
 class ModeSummary:
     """One structural mode: d and nu = omega / omega_0 by each method (None: not computed)."""
@@ -120,6 +126,46 @@ def mode_summaries(eig, identified=(), refs=None, shares=None) -> list:
             m.label if b is None else f"{m.label} ({participation(b)})", m.damping, m.frequency,
             None if i is None else i.damping, None if i is None else i.damping_std,
             None if i is None else i.frequency, **refs.get(m.label, {}), bending_share=b))
+    return out
+
+
+def identification_doubts(modes, model, cascade, n_blades: int, k_ref: float,
+                          record_tau: float) -> list:
+    """Warnings for the modes of a free decay (ModeSummary) identified from a record of
+    record_tau more than IDENT_AGREEMENT off the time-domain model's eigenvalue: how far, and
+    for a model that mixes every phase in every mode (no block basis: mistuned) the
+    acoustic-resonance crossing within NEIGHBOURHOOD, if any, with the count of the model's
+    eigenvalues (its branch cut's poles) within NEIGHBOURHOOD of the mode.  Measured on two
+    randomly mistuned rotors (bench.verify_timedomain --rotors): a sum of exponentials whose
+    pole is 1.5e-4 off fits the record within a few times the record's own accuracy (1e-12),
+    so no identification separates the mode from them."""
+    mixed = model.basis is None
+    p = model.eigenvalues() / k_ref
+    nu = [m.frequency_eig for m in modes]
+    crossings = resonance_crossings(cascade, n_blades, (min(nu) - NEIGHBOURHOOD) * k_ref,
+                                    (max(nu) + NEIGHBOURHOOD) * k_ref) if mixed else []
+    out = []
+    for m in modes:
+        if m.damping_identified is None or not np.isfinite(m.damping_identified):
+            continue
+        off = m.damping_identified - m.damping_eig
+        if abs(off) <= IDENT_AGREEMENT:
+            continue
+        why = (f"the record ({record_tau:.4g} tau) does not determine it better (400 tau "
+               f"did on the verified rotors)")
+        near = [c for c in crossings if abs(c[0] / k_ref - m.frequency_eig) < NEIGHBOURHOOD]
+        if near:
+            kc, phase, _ = min(near, key=lambda c: abs(c[0] / k_ref - m.frequency_eig))
+            others = int(np.sum(np.abs(p - complex(m.damping_eig, m.frequency_eig))
+                                < NEIGHBOURHOOD)) - 1
+            why = (f"it lies {abs(kc / k_ref - m.frequency_eig):.1e} in omega/omega_0 from the "
+                   f"acoustic-resonance crossing at k = {kc:.4g} (sigma {phase:+.0f} deg), "
+                   f"whose branch-cut poles ring down with it ({others} other model "
+                   f"eigenvalues within {NEIGHBOURHOOD} of it): the record ({record_tau:.4g} "
+                   f"tau) does not separate them")
+        out.append(f"identification: {m.label}'s d from the record ({m.damping_identified:+.3e}) "
+                   f"is {abs(off):.1e} off the model's ({m.damping_eig:+.3e}); {why}; the "
+                   f"model's d is the mode's")
     return out
 
 
