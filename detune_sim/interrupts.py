@@ -9,6 +9,7 @@ RETRY_S later, until no import is under way.
 """
 import signal
 import threading
+from contextlib import contextmanager
 
 RETRY_S = 0.02          # s between deliveries of a signal that met an import
 RUN_STARTING = "interrupted while starting: nothing simulated, no files written"   # `run`'s
@@ -23,11 +24,29 @@ def importing(frame) -> bool:
     return False
 
 
+_held = 0                # depth of hold()
+
+
+@contextmanager
+def hold():
+    """While entered (main thread), after_imports' handlers wait as they do for an import: for
+    a step that must not stop half-way (starting worker processes: workers.signals_blocked).
+    Blocking the signal alone is not enough: one the process took just before still runs its
+    Python handler at the next bytecode, inside the step."""
+    global _held
+    _held += 1
+    try:
+        yield
+    finally:
+        _held -= 1
+
+
 def after_imports(handler):
     """A signal handler that calls handler(signum, frame) at once, or, when the signal meets an
-    import, sends the signal again RETRY_S later (to whatever handler is installed then)."""
+    import or a hold(), sends the signal again RETRY_S later (to whatever handler is installed
+    then)."""
     def deliver(signum, frame):
-        if importing(frame):
+        if _held or importing(frame):
             again = threading.Timer(RETRY_S, signal.pthread_kill,   # to the main thread, which
                                     (threading.main_thread().ident, signum))   # it wakes
             again.daemon = True

@@ -19,6 +19,8 @@ from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
 from multiprocessing import context as _context, popen_spawn_posix, spawn
 
+from .interrupts import hold
+
 _MAIN_KEYS = ("init_main_from_path", "init_main_from_name")
 _PREPARING = threading.Lock()
 
@@ -76,24 +78,43 @@ def ignore_signals(parent: int | None = None):
 
 @contextmanager
 def signals_blocked():
-    """Hold SIGINT / SIGTERM while worker processes start (they inherit the mask); delivered
-    when the block ends."""
+    """Hold SIGINT / SIGTERM while worker processes start (they inherit the mask), and the
+    handlers of interrupts.after_imports (a signal taken just before); delivered after."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    with hold():
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def process_pool(workers: int, method: str | None = None) -> ProcessPoolExecutor:
     """A pool of `workers` processes (method 'fork' | 'spawn', default start_method()) that
     ignore Ctrl-C and never re-run the main script.  The workers start at the first submits:
-    make those inside ``signals_blocked()``."""
+    make those inside ``signals_blocked()`` (start_pool does)."""
     return ProcessPoolExecutor(int(workers), mp_context=_context_for(method or start_method()),
                                initializer=ignore_signals, initargs=(os.getpid(),))
+
+
+def start_pool(workers: int, method: str | None, jobs) -> tuple:
+    """process_pool(workers, method) with its first submits, jobs [(fn, args)], inside
+    ``signals_blocked()``: (pool, futures).  A signal held meanwhile is delivered as the block
+    ends; that KeyboardInterrupt, like any failure here, kills the pool before it propagates
+    (left to the interpreter's exit, workers still reading their start-up data from the
+    parent printed EOFError / FileNotFoundError tracebacks)."""
+    pool = None
+    try:
+        with signals_blocked():
+            pool = process_pool(workers, method)
+            futures = [pool.submit(fn, *args) for fn, args in jobs]
+    except BaseException:
+        if pool is not None:
+            kill_pool(pool)
+        raise
+    return pool, futures
 
 
 def kill_pool(pool: ProcessPoolExecutor) -> None:

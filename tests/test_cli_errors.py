@@ -179,13 +179,16 @@ def test_ctrl_c_while_the_run_loads_says_so_and_writes_nothing(tmp_path):
     printed `detune-sim run: ` and nothing more, or ended the process by SIGINT)."""
     program = tmp_path / "program.py"
     program.write_text(SIGNAL_WHILE_LOADING.format(out=str(tmp_path / "run")))
+    cold = tmp_path / "cache"            # a cold table cache: the set-up starts table workers
     done = subprocess.run([sys.executable, "-m", "program"], capture_output=True, text=True,
-                          cwd=tmp_path, timeout=120)
+                          cwd=tmp_path, timeout=120, env=dict(os.environ, DETUNE_SIM_CACHE=str(cold)))
     assert done.returncode == 130, (done.returncode, done.stderr)
-    # taken where the modules are done: still starting, or already in the set-up
+    # one line (no worker's traceback), taken where the modules are done: still starting (a few
+    # lines of the command between its steps say only `interrupted`), or in the set-up
     assert done.stderr.strip() in (
         "detune-sim run: interrupted during the set-up (aerodynamic tables and fit; the table "
         "samples computed so far are cached): nothing simulated, no files written",
-        "detune-sim run: interrupted while starting: nothing simulated, no files written"), \
-        done.stderr
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name != "__pycache__") == ["program.py"]
+        "detune-sim run: interrupted while starting: nothing simulated, no files written",
+        "detune-sim run: interrupted"), done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()
+                  if p.name not in ("__pycache__", "cache")) == ["program.py"]

@@ -54,3 +54,25 @@ def test_a_signal_meeting_an_import_is_taken_after_it(tmp_path):
     (after_imports(print), False)])
 def test_interrupts_by_default(handler, expected):
     assert interrupts_by_default(handler) is expected
+
+
+def test_a_signal_during_a_hold_is_taken_after_it():
+    """interrupts.hold (workers.signals_blocked: worker processes starting): the handler waits
+    for the step to end, then interrupts."""
+    import os
+    import time
+
+    from detune_sim.interrupts import hold
+    previous = signal.signal(signal.SIGINT, after_imports(signal.default_int_handler))
+    try:
+        try:
+            with hold():
+                os.kill(os.getpid(), signal.SIGINT)
+                for _ in range(20):          # 0.2 s of bytecodes: the handler does not raise
+                    time.sleep(0.01)
+        except KeyboardInterrupt:
+            pytest.fail("the signal interrupted the hold")
+        with pytest.raises(KeyboardInterrupt):
+            time.sleep(5)                    # sent again RETRY_S later, it wakes the sleep
+    finally:
+        signal.signal(signal.SIGINT, previous)

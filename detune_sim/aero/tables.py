@@ -24,7 +24,7 @@ import tempfile
 
 import numpy as np
 
-from ..workers import kill_pool, process_pool, signals_blocked
+from ..workers import kill_pool, start_pool
 from .cascade import CascadeSolver, Discretisation
 from ..conventions import MOTIONS
 from .influence import rotor_matrix_from_phases, rotor_phases
@@ -304,9 +304,13 @@ class TableJob:
         if self.todo:
             job = partial(_rotor_matrices, aero.cascade, aero.n_blades, aero.disc,
                           list(aero.siblings), dofs=aero.dofs)
-            with signals_blocked():
-                self.pool = process_pool(min(int(workers), len(self.todo)), method)
-                self._pending = {self.pool.submit(job, k): k for k in self.todo}
+            self.pool, futures = start_pool(min(int(workers), len(self.todo)), method,
+                                            [(job, (k,)) for k in self.todo])
+            try:
+                self._pending = dict(zip(futures, self.todo))
+            except BaseException:         # a signal here: no caller holds this job to kill it
+                self.kill()
+                raise
 
     @property
     def total(self) -> int:

@@ -4,7 +4,7 @@ import time
 
 import numpy as np
 
-from ..workers import kill_pool, process_pool, signals_blocked
+from ..workers import kill_pool, start_pool
 
 MAX_IN_FLIGHT = 4           # track windows queued for the identification worker (bounded)
 FINISH_WAIT_S = 2.0         # at the end, queued track windows are waited for up to about this
@@ -76,9 +76,9 @@ class OnlineIdentification:
         self.hist = np.zeros((0, n_blades))
         self.id_samples = id_samples
         self.id_parts, self.id_count, self.id_future = [], 0, None
-        with signals_blocked():        # spawned (the run has threads), never re-running main
-            self.pool = process_pool(1, "spawn")
-            self.pool.submit(_warm)          # the worker imports while the simulation runs
+        # spawned (the run has threads), never re-running main; the worker imports while the
+        # simulation runs
+        self.pool, _ = start_pool(1, "spawn", [(_warm, ())])
         self.inflight = []                   # (time_s, future)
         self.windows = self.skipped = self.identified = 0
         self.failures = {}                   # reason -> count

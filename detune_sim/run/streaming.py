@@ -46,7 +46,7 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
     (started after the set-up, left running for the caller to stop); the simulation starts
     when a client subscribes to /blade_states or after foxglove_wait s."""
     guard = guard or SignalGuard()
-    try:
+    try:            # until the sinks exist, a signal leaves nothing: RunInterrupted says so
         paths = check_outputs(prefix, overwrite, STREAM_FORMATS)
         n_total = int(round(cfg.duration / cfg.dt))
         step = rerun_decimation(cfg.dt, cfg.k_ref,
@@ -54,18 +54,18 @@ def stream(cfg: RunConfig, prefix, *, overwrite=False, guard: SignalGuard | None
         # bending and torsion: 2N series of each (the parts' columns, the joints, the dashboard)
         check_space(paths["mcap"], estimate_size(n_total + 1, cfg.rotor.n_blades * cfg.rotor.dofs,
                                                  step)["total"], max_size)
+        setup = setup or set_up(cfg, guard, setup_progress)
+        t_start = time.perf_counter()
+        sim = setup.sim
+        n_steps = int(round(cfg.duration / sim.dt_tau))
+        with guard.deferred():      # a signal from here on stops the run after its first block
+            tip = tip_timing_sink(cfg)
+            start = run_start(cfg, setup, n_steps, tip)
+            live = None if foxglove is None else FoxgloveSink(foxglove, foxglove_wait,
+                                                               lambda: guard.stopped)
+            sinks, ident = Sinks(paths, overwrite, part_samples, live, tip), None
     except KeyboardInterrupt:
         raise RunInterrupted(RUN_STARTING, guard.signum) from None
-    setup = setup or set_up(cfg, guard, setup_progress)
-    t_start = time.perf_counter()
-    sim = setup.sim
-    n_steps = int(round(cfg.duration / sim.dt_tau))
-    with guard.deferred():          # a signal from here on stops the run after its first block
-        tip = tip_timing_sink(cfg)
-        start = run_start(cfg, setup, n_steps, tip)
-        live = None if foxglove is None else FoxgloveSink(foxglove, foxglove_wait,
-                                                           lambda: guard.stopped)
-        sinks, ident = Sinks(paths, overwrite, part_samples, live, tip), None
     try:
         with guard.deferred():
             sinks.start(start)
