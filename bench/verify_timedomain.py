@@ -63,6 +63,8 @@ OFF_PAPER = {
         (1.0,)),
     "case-1 geometry, 12 random frequencies (std 0.02, seed 7)": (
         lambda: _case1(freq_ratio=random_mistuning(12, 0.02, 7).freq_ratio), (1.0,)),
+    "case-1 geometry, 12 random frequencies (std 0.02, seed 8)": (
+        lambda: _case1(freq_ratio=random_mistuning(12, 0.02, 8).freq_ratio), (1.0,)),
     # two modes astride the -30 deg crossing: the cut between them (plan.cut_leans)
     "case-1 geometry, 12 random frequencies (std 0.02, seed 9)": (
         lambda: _case1(freq_ratio=random_mistuning(12, 0.02, 9).freq_ratio), (1.0,)),
