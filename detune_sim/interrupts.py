@@ -1,11 +1,12 @@
 """Signal handlers that wait for a module being imported to finish loading (stdlib only).
 
-A KeyboardInterrupt raised while a module loads can cross an ``eval`` of the module's own
-(numpy.f2py builds its tables with eval while scipy loads); CPython then counts the interrupt as
-unhandled, and however the program catches it, ends the process by SIGINT at exit: status -2
-instead of the command's 130, seen with Ctrl-C 0.4-0.5 s after ``detune-sim run`` started.  A
-half-loaded module is no state to stop in either.  ``after_imports`` delivers such a signal again
-RETRY_S later, until no import is under way.
+A KeyboardInterrupt raised while a module loads can cross an ``eval`` or ``exec`` of a string
+(numpy.f2py builds its tables so while scipy loads, and so is every dataclass); CPython then
+counts the interrupt as unhandled, and a program run with ``python -m`` ends by SIGINT at exit
+however it caught it: status -2 instead of the command's 130, seen with Ctrl-C 0.4-0.5 s after
+``python -m detune_sim.cli run`` started.  A half-loaded module is no state to stop in either.
+``after_imports`` delivers such a signal again RETRY_S later, until no import (nor a ``hold``,
+a step that must not stop half-way) is under way.
 """
 import signal
 import threading
