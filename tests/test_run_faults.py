@@ -151,7 +151,9 @@ def test_kill_9_then_repair(tmp_path, cache):
     originals; replay and load_parts say what they recovered."""
     out = tmp_path / "r"
     proc = _start(out, cache, duration="1e6")
-    _wait_for_part(out, proc, n=2)
+    # a part is renamed into place before meta.json says so: killed at two parts, meta.json
+    # could still say one (a suite saw it); at three, the second's meta.json is long written
+    _wait_for_part(out, proc, n=3)
     proc.send_signal(signal.SIGKILL)
     proc.communicate(timeout=60)
     meta = json.loads(Path(f"{out}.parts", "meta.json").read_text())
